@@ -1,0 +1,1 @@
+"""hsmc: multi-model hybrid sliding mode control for robot manipulators."""

@@ -1,0 +1,404 @@
+"""Compiled kernels: the one implementation of every law in hsmc.
+
+Every equation of the paper that runs inside the closed loop lives here exactly once,
+as a small numba function that writes into caller-supplied buffers.  Both simulation
+paths call these functions:
+
+* the readable path (``hsmc.simulator``) calls them one by one from Python objects
+  (robots, controllers, criteria, supervisors), so every piece can be inspected,
+  replaced or branched;
+* the fast path (``hsmc._fastloop``) calls the very same functions from one compiled
+  loop, so the two paths agree to rounding (the equivalence tests check 1e-9).
+
+Why one file: numba's on-disk cache is keyed on the source file of each function, and
+a cached caller is *not* invalidated when a callee in another file changes.  Keeping
+the callees of the compiled loop in one module makes any edit invalidate them together.
+
+Conventions: ``n`` joints, ``p`` parameters, float64 everywhere; out-buffers are the
+last arguments and are fully overwritten.  Equation numbers refer to
+Islam & Liu, "Robust Tracking Using Hybrid Control System" (``docs/method.md``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# nogil: batches run scenarios on threads, one per core (hsmc.batch).
+_JIT = dict(cache=True, nogil=True)
+
+BOUNDARY_SIGN = 0  # K sgn(S), eq. (2)
+BOUNDARY_SAT = 1  # K sat(S/phi), the boundary-layer version (Section II)
+BOUNDARY_LINEAR = 2  # K S/phi, the paper's feedback-linearizing regulator (II.A)
+
+
+# --------------------------------------------------------------------------------------
+# Two-link planar arm in the horizontal plane, eq. (4), theta = (m1 l^2, m2 l^2).
+# C is the Christoffel form (NOTES.md): C = [[-h dq2, -h (dq1 + dq2)], [h dq1, 0]],
+# h = theta2 sin q2, so that dM/dt - 2C is skew-symmetric ("property 2").
+# --------------------------------------------------------------------------------------
+
+
+@njit(**_JIT)
+def twolink_mass_into(q, theta, out):
+    """M(q) of eq. (4): m11 = th1 + 2 th2 + 2 th2 cos q2, m12 = m21 = th2 (1 + cos q2), m22 = th2."""
+    c = np.cos(q[1])
+    out[0, 0] = theta[0] + 2.0 * theta[1] + 2.0 * theta[1] * c
+    out[0, 1] = theta[1] * (1.0 + c)
+    out[1, 0] = out[0, 1]
+    out[1, 1] = theta[1]
+
+
+@njit(**_JIT)
+def twolink_coriolis_into(q, dq, theta, out):
+    """C(q, dq), Christoffel form (not the paper's printed C, see docs/method.md)."""
+    h = theta[1] * np.sin(q[1])
+    out[0, 0] = -h * dq[1]
+    out[0, 1] = -h * (dq[0] + dq[1])
+    out[1, 0] = h * dq[0]
+    out[1, 1] = 0.0
+
+
+@njit(**_JIT)
+def twolink_regressor_into(q, dq, v, a, out):
+    """Slotine-Li regressor: Y(q, dq, v, a) theta = M(q) a + C(q, dq) v (no gravity)."""
+    c = np.cos(q[1])
+    s = np.sin(q[1])
+    out[0, 0] = a[0]
+    out[0, 1] = (2.0 + 2.0 * c) * a[0] + (1.0 + c) * a[1] - s * (dq[1] * v[0] + (dq[0] + dq[1]) * v[1])
+    out[1, 0] = 0.0
+    out[1, 1] = (1.0 + c) * a[0] + a[1] + s * dq[0] * v[0]
+
+
+@njit(**_JIT)
+def twolink_filter_regressors_into(q, dq, w1, w2):
+    """Regressors of the momentum and of the rest of the dynamics, for filtering.
+
+    The dynamics are tau = d/dt(M dq) - (dM/dt) dq + C dq + g.  With p = M dq = W1 theta
+    and -(dM/dt) dq + C dq + g = -C^T dq + g = W2 theta (using dM/dt = C + C^T), a
+    first-order filter a/(s+a) applied to both sides gives tau_f = (a (W1 - W1_f) + W2_f)
+    theta, with no joint acceleration (docs/method.md, measured criterion).
+    """
+    c = np.cos(q[1])
+    s = np.sin(q[1])
+    w1[0, 0] = dq[0]
+    w1[0, 1] = (2.0 + 2.0 * c) * dq[0] + (1.0 + c) * dq[1]
+    w1[1, 0] = 0.0
+    w1[1, 1] = (1.0 + c) * dq[0] + dq[1]
+    w2[0, 0] = 0.0
+    w2[0, 1] = 0.0
+    w2[1, 0] = 0.0
+    w2[1, 1] = s * dq[0] * (dq[0] + dq[1])
+
+
+@njit(**_JIT)
+def _twolink_accel(q1, q2, v1, v2, tau1, tau2, th1, th2):
+    # Forward dynamics of eq. (4): ddq = M^-1 (tau - C dq); 2x2 solve by Cramer's rule.
+    c = np.cos(q2)
+    h = th2 * np.sin(q2)
+    m11 = th1 + 2.0 * th2 + 2.0 * th2 * c
+    m12 = th2 * (1.0 + c)
+    m22 = th2
+    r1 = tau1 + h * v2 * (2.0 * v1 + v2)
+    r2 = tau2 - h * v1 * v1
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+@njit(**_JIT)
+def twolink_forward_into(q, dq, tau, theta, out):
+    """Forward dynamics ddq = M(q)^-1 (tau - C(q, dq) dq) of eq. (4)."""
+    a1, a2 = _twolink_accel(q[0], q[1], dq[0], dq[1], tau[0], tau[1], theta[0], theta[1])
+    out[0] = a1
+    out[1] = a2
+
+
+@njit(**_JIT)
+def twolink_rk4_inplace(q, dq, tau, theta, h):
+    """One classical RK4 step of length h of eq. (4) with the torque held (ZOH)."""
+    t1, t2, th1, th2 = tau[0], tau[1], theta[0], theta[1]
+    x1, x2, v1, v2 = q[0], q[1], dq[0], dq[1]
+    a1, a2 = _twolink_accel(x1, x2, v1, v2, t1, t2, th1, th2)
+    k1 = (v1, v2, a1, a2)
+    b1, b2 = _twolink_accel(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1],
+                            v1 + 0.5 * h * a1, v2 + 0.5 * h * a2, t1, t2, th1, th2)
+    k2 = (v1 + 0.5 * h * a1, v2 + 0.5 * h * a2, b1, b2)
+    c1, c2 = _twolink_accel(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1],
+                            v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, t1, t2, th1, th2)
+    k3 = (v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, c1, c2)
+    d1, d2 = _twolink_accel(x1 + h * k3[0], x2 + h * k3[1], v1 + h * c1, v2 + h * c2, t1, t2, th1, th2)
+    k4 = (v1 + h * c1, v2 + h * c2, d1, d2)
+    w = h / 6.0
+    q[0] = x1 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+    q[1] = x2 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    dq[0] = v1 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+    dq[1] = v2 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+
+
+# --------------------------------------------------------------------------------------
+# Sliding variables and control laws (Section II, eqs. 2 and 5)
+# --------------------------------------------------------------------------------------
+
+
+@njit(**_JIT)
+def sliding_into(q, dq, qd, dqd, ddqd, lam, e, de, s, dqr, ddqr):
+    """e = q - qd, de = dq - dqd, S = de + lam e, dqr = dqd - lam e, ddqr = ddqd - lam de."""
+    for j in range(q.shape[0]):
+        e[j] = q[j] - qd[j]
+        de[j] = dq[j] - dqd[j]
+        s[j] = de[j] + lam[j] * e[j]
+        dqr[j] = dqd[j] - lam[j] * e[j]
+        ddqr[j] = ddqd[j] - lam[j] * de[j]
+
+
+@njit(**_JIT)
+def smc_law_into(y, theta_hat, s, kd, k, phi, boundary, tau_max, out):
+    """tau = Sat[Y theta_hat - Kd S - K sw(S/phi)], eqs. (2) and (5).
+
+    sw is sgn (eq. 2), sat (boundary layer) or the identity (the known-theta regulator
+    of Section II.A); Sat clips each joint to +-tau_max (inf: no limit).
+    """
+    n = s.shape[0]
+    for j in range(n):
+        acc = 0.0
+        for i in range(theta_hat.shape[0]):
+            acc += y[j, i] * theta_hat[i]
+        x = s[j] / phi[j]
+        if boundary == BOUNDARY_SIGN:
+            sw = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+        elif boundary == BOUNDARY_SAT:
+            sw = min(1.0, max(-1.0, x))
+        else:
+            sw = x
+        u = acc - kd[j] * s[j] - k[j] * sw
+        out[j] = min(tau_max[j], max(-tau_max[j], u))
+
+
+@njit(**_JIT)
+def projection_flow_inplace(theta, rate, lo, hi, delta, horizon):
+    """Advance theta_hat by ``horizon`` along the projected adaptive law, exactly.
+
+    The law is d(theta_hat)/dt = Proj(theta_hat, Gamma Psi) with Psi = -Y^T S held over the
+    control period (ZOH).  Per component, Khalil's smooth projection reads
+    r                              inside [a, b], or when r points back inside,
+    r (1 + (b - theta)/delta)      above b with r > 0,
+    r (1 + (theta - a)/delta)      below a with r < 0,
+    with r = gamma Psi.  With r held this ODE is piecewise linear in theta, so its flow
+    has a closed form: linear motion up to the bound, then exponential approach to
+    b + delta (or a - delta), which it never crosses.  Hence theta_hat stays in Omega_delta
+    for any input sequence, not only in the limit of small steps.
+    """
+    for i in range(theta.shape[0]):
+        r = rate[i]
+        x = theta[i]
+        t = horizon
+        if r > 0.0:
+            if x < hi[i]:
+                t_hit = (hi[i] - x) / r
+                if t <= t_hit:
+                    theta[i] = x + r * t
+                    continue
+                x = hi[i]
+                t -= t_hit
+            top = hi[i] + delta[i]
+            theta[i] = top - (top - x) * np.exp(-r * t / delta[i])
+        elif r < 0.0:
+            if x > lo[i]:
+                t_hit = (lo[i] - x) / r
+                if t <= t_hit:
+                    theta[i] = x + r * t
+                    continue
+                x = lo[i]
+                t -= t_hit
+            bottom = lo[i] - delta[i]
+            theta[i] = bottom + (x - bottom) * np.exp(r * t / delta[i])
+
+
+@njit(**_JIT)
+def adaptation_rate_into(y, s, gamma, out):
+    """Unprojected rate Gamma Psi with Psi = -Y^T S (the adaptive law of Section II)."""
+    for i in range(y.shape[1]):
+        acc = 0.0
+        for j in range(y.shape[0]):
+            acc += y[j, i] * s[j]
+        out[i] = -gamma[i] * acc
+
+
+# --------------------------------------------------------------------------------------
+# Lyapunov quantities (eq. 3) and resetting criteria (Section III)
+# --------------------------------------------------------------------------------------
+
+
+@njit(**_JIT)
+def quad_form(m, s):
+    """s^T m s."""
+    acc = 0.0
+    for i in range(s.shape[0]):
+        for j in range(s.shape[0]):
+            acc += s[i] * m[i, j] * s[j]
+    return acc
+
+
+@njit(**_JIT)
+def lyapunov_rate(s, tau, y, theta):
+    """dV/dt of V = S^T M S / 2 (eq. 3) along the plant: S^T (tau - Y(q, dq, dqr, ddqr) theta).
+
+    Uses M dS/dt = tau - Y theta - C S and the skew-symmetry of dM/dt - 2C.
+    """
+    acc = 0.0
+    for j in range(s.shape[0]):
+        yt = 0.0
+        for i in range(theta.shape[0]):
+            yt += y[j, i] * theta[i]
+        acc += s[j] * (tau[j] - yt)
+    return acc
+
+
+@njit(**_JIT)
+def resetting_violated(s, vdot, v, sigma, dead_zone):
+    """The resetting inequality dV/dt + sigma V <= 0 is violated, outside the dead zone.
+
+    It is checked only while max |S_j| > dead_zone: inside a small neighbourhood of the
+    sliding surface the sign of dV/dt is decided by terms of the size of the
+    discretisation and the adaptation drift, and checking there makes Algorithm 1 cycle
+    (NOTES.md, measured).
+    """
+    big = 0.0
+    for j in range(s.shape[0]):
+        big = max(big, abs(s[j]))
+    return big > dead_zone and vdot + sigma * v > 0.0
+
+
+@njit(**_JIT)
+def foh_coefficients(a, period):
+    """Exact discretisation of x' = a (u - x) over one period for u linear between samples.
+
+    x_k = alpha x_{k-1} + g0 u_{k-1} + g1 u_k; for a held (ZOH) input use g0 + g1 on u_{k-1}.
+    """
+    alpha = np.exp(-a * period)
+    g1 = 1.0 - (1.0 - alpha) / (a * period)
+    g0 = 1.0 - alpha - g1
+    return alpha, g0, g1
+
+
+@njit(**_JIT)
+def monitor_init(w1, w1f, w2f, tauf, w1p, w2p, w2, rmat, bvec, cval):
+    """Initial state of the measured monitor: W1_f(0) = W1(0), so a (W1 - W1_f) filters dp/dt exactly."""
+    w1f[:, :] = w1
+    w2f[:, :] = 0.0
+    tauf[:] = 0.0
+    w1p[:, :] = w1
+    w2p[:, :] = w2
+    rmat[:, :] = 0.0
+    bvec[:] = 0.0
+    cval[0] = 0.0
+
+
+@njit(**_JIT)
+def monitor_update(w1, w2, tau_prev, a, alpha, g0, g1, beta, period,
+                   w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval):
+    """One sample of the measured monitoring signal (docs/method.md).
+
+    Filters (a/(s+a)) of W1 and W2 (first-order hold: they are sampled continuous
+    signals) and of the applied torque (zero-order hold: it is held), the filtered
+    regressor Yf = a (W1 - W1_f) + W2_f with tau_f = Yf theta for the true plant, and the
+    exponentially forgotten moments R = int e^{-rho(t-s)} Yf^T Yf, b = int ... Yf^T tau_f,
+    c = int ... tau_f^T tau_f (beta = e^{-rho T}).  A candidate's cost is then
+    J(theta) = theta^T R theta - 2 theta^T b + c, for any number of candidates in O(p^2) each.
+    """
+    n, p = w1.shape
+    for j in range(n):
+        tauf[j] = alpha * tauf[j] + (g0 + g1) * tau_prev[j]
+        for i in range(p):
+            w1f[j, i] = alpha * w1f[j, i] + g0 * w1p[j, i] + g1 * w1[j, i]
+            w2f[j, i] = alpha * w2f[j, i] + g0 * w2p[j, i] + g1 * w2[j, i]
+            yf[j, i] = a * (w1[j, i] - w1f[j, i]) + w2f[j, i]
+            w1p[j, i] = w1[j, i]
+            w2p[j, i] = w2[j, i]
+    for i in range(p):
+        acc = 0.0
+        for j in range(n):
+            acc += yf[j, i] * tauf[j]
+        bvec[i] = beta * bvec[i] + period * acc
+        for l in range(p):
+            acc = 0.0
+            for j in range(n):
+                acc += yf[j, i] * yf[j, l]
+            rmat[i, l] = beta * rmat[i, l] + period * acc
+    acc = 0.0
+    for j in range(n):
+        acc += tauf[j] * tauf[j]
+    cval[0] = beta * cval[0] + period * acc
+
+
+@njit(**_JIT)
+def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, out):
+    """theta_est = clip((R + mu I)^-1 (b + mu prior), Omega): the plant as the data see it.
+
+    With little excitation R is small and the estimate falls back to ``prior`` (the
+    estimate in the loop), so the measured trigger does not fire on no evidence.
+    """
+    p = bvec.shape[0]
+    a = rmat.copy()
+    rhs = bvec.copy()
+    for i in range(p):
+        a[i, i] += mu
+        rhs[i] += mu * prior[i]
+    sol = np.linalg.solve(a, rhs)
+    for i in range(p):
+        out[i] = min(hi[i], max(lo[i], sol[i]))
+
+
+@njit(**_JIT)
+def quadratic_cost(theta, rmat, bvec):
+    """J(theta) - c = theta^T R theta - 2 theta^T b (the constant c does not rank models)."""
+    acc = 0.0
+    p = theta.shape[0]
+    for i in range(p):
+        acc -= 2.0 * theta[i] * bvec[i]
+        for l in range(p):
+            acc += theta[i] * rmat[i, l] * theta[l]
+    return acc
+
+
+@njit(**_JIT)
+def weighted_distance(theta, ref, weight):
+    """(theta - ref)^T diag(weight) (theta - ref): the oracle's exact model distance."""
+    acc = 0.0
+    for i in range(theta.shape[0]):
+        d = theta[i] - ref[i]
+        acc += weight[i] * d * d
+    return acc
+
+
+@njit(**_JIT)
+def best_candidate_quadratic(thetas, rmat, bvec):
+    """argmin over candidates 1..N (rows 1.. of ``thetas``) of the monitoring cost."""
+    best = 1
+    best_val = np.inf
+    for i in range(1, thetas.shape[0]):
+        v = quadratic_cost(thetas[i], rmat, bvec)
+        if v < best_val:
+            best_val = v
+            best = i
+    return best, best_val
+
+
+@njit(**_JIT)
+def best_candidate_distance(thetas, ref, weight):
+    """argmin over candidates 1..N of the exact distance to the plant (oracle)."""
+    best = 1
+    best_val = np.inf
+    for i in range(1, thetas.shape[0]):
+        v = weighted_distance(thetas[i], ref, weight)
+        if v < best_val:
+            best_val = v
+            best = i
+    return best, best_val
+
+
+@njit(**_JIT)
+def prerouted_next(index, n_candidates):
+    """Algorithm 1: the next candidate in order; from the initial controller (0) to 1,
+    after the last back to 1 (the paper is silent on wrap-around)."""
+    return 1 if index >= n_candidates else index + 1

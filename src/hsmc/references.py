@@ -1,0 +1,132 @@
+"""Reference trajectories q_d(t) with consistent q̇_d and q̈_d.
+
+A reference is exogenous: it does not depend on the closed loop, so the simulator
+samples it once on the control grid (``sample(t) -> (qd, dqd, ddqd)``, each
+len(t) x n) and both simulation paths read the same arrays.
+
+* :class:`PrefilteredSquareWave`: the paper's square wave (period 8 s, +-1 rad) through a
+  critically damped 2nd-order filter q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A),
+  discretised exactly (matrix exponential) for the square wave held between samples,
+  which is exact when its edges fall on the grid.
+* :class:`Sinusoid`: q_d = offset + A sin(w t + phase), analytic derivatives.
+* :class:`SampledTrajectory`: user samples of q_d(t), a twice differentiable cubic
+  spline through them.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.linalg import expm
+
+__all__ = ["Reference", "PrefilteredSquareWave", "Sinusoid", "SampledTrajectory"]
+
+
+class Reference(ABC):
+    """Base class: ``n`` joints and ``sample(t)`` returning (qd, dqd, ddqd), each len(t) x n."""
+
+    n: int
+
+    @abstractmethod
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q_d, q̇_d, q̈_d on the times ``t``."""
+
+
+@dataclass(frozen=True)
+class PrefilteredSquareWave(Reference):
+    """Square wave r(t) = +-amplitude (period ``period``, +amplitude first) through the
+    critically damped prefilter with natural frequency ``wn`` (the paper: 8 s, 1 rad, 2 rad/s).
+
+    ``initial`` is the filter's initial output q_d(0) (at rest); the paper does not say.
+    The grid passed to ``sample`` must be uniform.
+    """
+
+    n: int = 2
+    amplitude: float = 1.0
+    period: float = 8.0
+    wn: float = 2.0
+    initial: float = 0.0
+
+    def square(self, t: np.ndarray) -> np.ndarray:
+        """r(t): +amplitude on [0, T/2), -amplitude on [T/2, T), ...; edges robust to rounding."""
+        half = self.period / 2.0
+        phase = np.floor(np.asarray(t, float) / half + 1e-9).astype(np.int64)
+        return np.where(phase % 2 == 0, self.amplitude, -self.amplitude)
+
+    def sample(self, t):
+        t = np.asarray(t, float)
+        w = self.wn
+        # state x = (qd, dqd): x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
+        a = np.array([[0.0, 1.0], [-w * w, -2.0 * w]])
+        b = np.array([0.0, w * w])
+        x = np.array([self.initial, 0.0])
+        r = self.square(t)
+        out = np.empty((t.size, 3))
+        if t.size > 1:
+            h = t[1] - t[0]
+            aug = np.zeros((3, 3))
+            aug[:2, :2] = a * h
+            aug[:2, 2] = b * h
+            e = expm(aug)
+            phi, gam = e[:2, :2], e[:2, 2]
+        for k in range(t.size):
+            out[k, 0] = x[0]
+            out[k, 1] = x[1]
+            out[k, 2] = w * w * (r[k] - x[0]) - 2.0 * w * x[1]
+            if k + 1 < t.size:
+                x = phi @ x + gam * r[k]
+        cols = [np.repeat(out[:, i:i + 1], self.n, axis=1) for i in range(3)]
+        return cols[0], cols[1], cols[2]
+
+
+@dataclass(frozen=True)
+class Sinusoid(Reference):
+    """q_d,j(t) = offset_j + amplitude_j sin(omega_j t + phase_j)."""
+
+    amplitude: tuple = (1.0, 1.0)
+    omega: tuple = (1.0, 1.0)
+    phase: tuple = (0.0, 0.0)
+    offset: tuple = (0.0, 0.0)
+
+    @property
+    def n(self) -> int:  # type: ignore[override]
+        return len(self.amplitude)
+
+    def sample(self, t):
+        t = np.asarray(t, float)[:, None]
+        a, w = np.asarray(self.amplitude), np.asarray(self.omega)
+        arg = w * t + np.asarray(self.phase)
+        return (np.asarray(self.offset) + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg))
+
+
+@dataclass(frozen=True)
+class SampledTrajectory(Reference):
+    """A user trajectory: samples ``q`` (m x n) at strictly increasing times ``t`` (m),
+    through a cubic spline (not-a-knot) so q_d, q̇_d, q̈_d are consistent."""
+
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self):
+        t = np.asarray(self.t, float)
+        q = np.asarray(self.q, float)
+        if q.ndim == 1:
+            q = q[:, None]
+        if t.ndim != 1 or t.size < 4 or q.shape[0] != t.size:
+            raise ValueError("SampledTrajectory needs >= 4 times and one row of q per time")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("SampledTrajectory times must be strictly increasing")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "q", q)
+
+    @property
+    def n(self) -> int:  # type: ignore[override]
+        return self.q.shape[1]
+
+    def sample(self, t):
+        spline = CubicSpline(self.t, self.q, axis=0)
+        t = np.clip(np.asarray(t, float), self.t[0], self.t[-1])
+        return spline(t), spline(t, 1), spline(t, 2)

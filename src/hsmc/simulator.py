@@ -1,0 +1,150 @@
+"""The closed-loop simulator (general path): a sampled-data controller on a continuous plant.
+
+Timing (docs/method.md): the controller runs every ``control_period`` T and its torque
+is held (zero-order hold); the plant is integrated with classical RK4 at the fixed step
+``dt`` = T / m.  Parameter jumps (events) take effect at the first integration step at
+or after their time.  The reference is sampled once on the control grid.
+
+The loop below is the whole algorithm; each line calls one component:
+
+    for k in 0..N-1:
+        obs   = plant state and reference at t_k (+ true theta for simulation-only parts)
+        out, state = controller.step(state, obs, T)      # torque held over [t_k, t_k+T)
+        log row k
+        m RK4 steps of the plant with out.tau and the scheduled theta
+        stop, marked diverged, if the state is non-finite or leaves the bound
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controllers import Observation
+from .results import Trajectory
+from .robots import Robot, rk4_step
+
+__all__ = ["ParameterJump", "simulate", "DivergenceError", "Timing"]
+
+
+@dataclass(frozen=True)
+class ParameterJump:
+    """At ``time`` the plant's theta becomes ``theta`` (Fig. 3's payload changes)."""
+
+    time: float
+    theta: tuple
+
+
+class DivergenceError(RuntimeError):
+    """The run left the state bound or became non-finite; ``trajectory`` holds the
+    samples computed up to then (status "diverged")."""
+
+    def __init__(self, message: str, trajectory: Trajectory):
+        super().__init__(message)
+        self.trajectory = trajectory
+
+
+@dataclass(frozen=True)
+class Timing:
+    """The run's grid: N control samples of period T, each m RK4 steps of dt."""
+
+    duration: float
+    dt: float
+    control_period: float
+
+    def __post_init__(self):
+        if not (self.dt > 0 and self.control_period > 0 and self.duration > 0):
+            raise ValueError("duration, dt and control_period must be > 0")
+        if abs(self.control_period / self.dt - self.substeps) > 1e-9 * self.substeps or self.substeps < 1:
+            raise ValueError("control_period must be a whole number of integration steps dt")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_period / self.dt))
+
+    @property
+    def n_samples(self) -> int:
+        return int(round(self.duration / self.control_period))
+
+    def grid(self) -> np.ndarray:
+        return np.arange(self.n_samples) * self.control_period
+
+
+def event_schedule(theta0, events, timing: Timing):
+    """(step indices, thetas): theta becomes thetas[i] from integration step steps[i] on."""
+    events = sorted(events, key=lambda ev: ev.time)
+    steps = np.array([int(np.ceil(ev.time / timing.dt - 1e-9)) for ev in events], dtype=np.int64)
+    thetas = np.array([np.asarray(ev.theta, float) for ev in events]).reshape(len(events), np.size(theta0))
+    return steps, thetas
+
+
+def _new_log(n_samples, n, p):
+    z = lambda *shape: np.full((n_samples,) + shape, np.nan)  # noqa: E731
+    return dict(t=z(), q=z(n), dq=z(n), q_des=z(n), dq_des=z(n), ddq_des=z(n), e=z(n), s=z(n),
+                tau=z(n), theta_hat=z(p), theta=z(p), candidate=np.zeros(n_samples, np.int64), V=z())
+
+
+def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing, events=(),
+             state_bound: float = 1e3, raise_on_divergence: bool = True) -> Trajectory:
+    """Run the closed loop on the general (Python) path and return the trajectory.
+
+    ``theta`` is the plant's true parameter vector at t = 0, ``events`` a sequence of
+    :class:`ParameterJump`.  On divergence raises :class:`DivergenceError` (carrying the
+    partial trajectory) unless ``raise_on_divergence`` is False.
+    """
+    T, m, N = timing.control_period, timing.substeps, timing.n_samples
+    t_grid = timing.grid()
+    qd, dqd, ddqd = reference.sample(t_grid)
+    ev_steps, ev_thetas = event_schedule(theta, events, timing)
+    theta_now = np.array(theta, dtype=np.float64)
+    q, dq = np.array(q0, dtype=np.float64), np.array(dq0, dtype=np.float64)
+    truth = controller.requires_plant_truth
+    state = controller.init(q, dq, T)
+    log, switches = _new_log(N, plant.n, plant.p), []
+    status, message, next_ev, done = "ok", "", 0, N
+    for k in range(N):
+        step0 = k * m
+        while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0:
+            theta_now = ev_thetas[next_ev].copy()
+            next_ev += 1
+        obs = _observation(k, t_grid[k], q, dq, qd[k], dqd[k], ddqd[k], theta_now if truth else None)
+        out, state = controller.step(state, obs, T)
+        _record(log, k, obs, out, theta_now, plant)
+        if out.switch is not None:
+            switches.append(out.switch)
+        for j in range(m):
+            while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
+                theta_now = ev_thetas[next_ev].copy()
+                next_ev += 1
+            q, dq = rk4_step(plant, q, dq, out.tau, theta_now, timing.dt)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
+                and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
+            status, done = "diverged", k + 1
+            message = divergence_message(t_grid[k] + T, q, dq, state_bound)
+            break
+    traj = Trajectory(**{key: val[:done] for key, val in log.items()}, switches=switches,
+                      status=status, message=message, path="general", period=T)
+    if status != "ok" and raise_on_divergence:
+        raise DivergenceError(message, traj)
+    return traj
+
+
+def divergence_message(t, q, dq, bound) -> str:
+    return (f"simulation diverged at t = {t:.6g} s: q = {np.array2string(np.asarray(q), precision=4)}, "
+            f"dq = {np.array2string(np.asarray(dq), precision=4)} (non-finite or beyond the state bound "
+            f"{bound:g}); the samples up to then are kept")
+
+
+def _observation(k, t, q, dq, qd, dqd, ddqd, theta_true):
+    return Observation(k, float(t), q, dq, qd, dqd, ddqd, None if theta_true is None else theta_true.copy())
+
+
+def _record(log, k, obs, out, theta_now, plant):
+    log["t"][k] = obs.t
+    log["q"][k], log["dq"][k] = obs.q, obs.dq
+    log["q_des"][k], log["dq_des"][k], log["ddq_des"][k] = obs.qd, obs.dqd, obs.ddqd
+    log["e"][k], log["s"][k], log["tau"][k] = out.e, out.s, out.tau
+    log["theta_hat"][k], log["theta"][k] = out.theta_hat, theta_now
+    log["candidate"][k] = out.candidate
+    log["V"][k] = 0.5 * out.s @ plant.mass_matrix(obs.q, theta_now) @ out.s

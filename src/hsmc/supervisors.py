@@ -1,0 +1,84 @@
+"""Supervisors: the switching logic of Section III, with a dwell time.
+
+Both share the resetting inequality dV/dt + sigma V <= 0, checked only outside a dead
+zone max_j |S_j| <= dead_zone, and only once ``dwell`` has passed since the last
+decision; ``judge`` says which law it is applied to, the torque in the loop
+("estimate") or the in-loop candidate's own law ("candidate") (the first dwell is the initial controller's, steps B of Algorithms 1 and 2).
+They differ in where they go when the inequality is violated:
+
+* :class:`PreRouted` (Algorithm 1): to the next candidate in order (1, 2, ..., N, 1, ...);
+* :class:`Instantaneous` (Algorithm 2): at once to the candidate that best approximates
+  the plant by the criterion's score, if it scores better than the estimate now in the
+  loop (so resets never increase the criterion: the non-increasing sequence of the
+  proof of Theorem 2); otherwise nothing changes and a new dwell starts.
+
+A reset sets theta_hat to theta_i; adaptation (if on) goes on from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _kernels as K
+
+__all__ = ["PreRouted", "Instantaneous"]
+
+SUPERVISOR_CODES = {"alg1": 1, "alg2": 2}
+
+
+JUDGES = ("candidate", "estimate")
+
+
+@dataclass(frozen=True)
+class _Supervisor:
+    dwell: float = 0.03
+    sigma: float = 0.0
+    dead_zone: float = 0.02
+    judge: str = "estimate"
+
+    def __post_init__(self):
+        if self.judge not in JUDGES:
+            raise ValueError(f"judge must be one of {JUDGES}")
+        if self.dwell <= 0 or self.sigma < 0 or self.dead_zone < 0:
+            raise ValueError("dwell must be > 0, sigma and dead_zone >= 0")
+
+    def violated(self, s, vdot, v) -> bool:
+        return bool(K.resetting_violated(s, vdot, v, self.sigma, self.dead_zone))
+
+    def dwell_steps(self, period: float) -> int:
+        """The dwell as a whole number of control periods (at least one)."""
+        return max(1, int(round(self.dwell / period)))
+
+
+@dataclass(frozen=True)
+class PreRouted(_Supervisor):
+    """Algorithm 1: pre-routed switching through the candidates in order.
+
+    By default the inequality judges candidate i by its own law tau^i(theta_i) (eq. 5):
+    the search asks "is this model right?", not "has the estimate adapted well enough?"
+    (with ``judge="estimate"`` the search can stall one model short, docs/reproduction.md).
+    """
+
+    judge: str = "candidate"
+    kind = "alg1"
+
+    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true):
+        """-> (new index, score of theta_hat, score of the new candidate); no scores needed."""
+        return int(K.prerouted_next(index, thetas.shape[0] - 1)), np.nan, np.nan
+
+
+@dataclass(frozen=True)
+class Instantaneous(_Supervisor):
+    """Algorithm 2: instantaneous reset to the best-approximating candidate."""
+
+    kind = "alg2"
+
+    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true):
+        """-> (new index or None when no candidate improves on theta_hat, scores)."""
+        best, best_score = criterion.best(cstate, thetas, theta_true)
+        current = criterion.score(cstate, theta_hat, theta_true)
+        if best_score < current:
+            return best, current, best_score
+        return None, current, best_score
