@@ -332,21 +332,48 @@ def monitor_update(w1, w2, tau_prev, a, alpha, g0, g1, beta, period,
 
 
 @njit(**_JIT)
-def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, out):
+def spd_solve_into(a, rhs, work, out):
+    """Solve a x = rhs for symmetric positive definite a by Cholesky, without allocating
+    (a and rhs are left untouched; work is p x p)."""
+    p = rhs.shape[0]
+    for i in range(p):
+        for j in range(i + 1):
+            acc = a[i, j]
+            for l in range(j):
+                acc -= work[i, l] * work[j, l]
+            if i == j:
+                work[i, i] = np.sqrt(acc)
+            else:
+                work[i, j] = acc / work[j, j]
+    for i in range(p):  # forward: L y = rhs
+        acc = rhs[i]
+        for l in range(i):
+            acc -= work[i, l] * out[l]
+        out[i] = acc / work[i, i]
+    for i in range(p - 1, -1, -1):  # backward: L^T x = y
+        acc = out[i]
+        for l in range(i + 1, p):
+            acc -= work[l, i] * out[l]
+        out[i] = acc / work[i, i]
+
+
+@njit(**_JIT)
+def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, work_a, work_l, work_r, out):
     """theta_est = clip((R + mu I)^-1 (b + mu prior), Omega): the plant as the data see it.
 
     With little excitation R is small and the estimate falls back to ``prior`` (the
     estimate in the loop), so the measured trigger does not fire on no evidence.
+    work_a, work_l are p x p and work_r is p scratch buffers.
     """
     p = bvec.shape[0]
-    a = rmat.copy()
-    rhs = bvec.copy()
     for i in range(p):
-        a[i, i] += mu
-        rhs[i] += mu * prior[i]
-    sol = np.linalg.solve(a, rhs)
+        for j in range(p):
+            work_a[i, j] = rmat[i, j]
+        work_a[i, i] += mu
+        work_r[i] = bvec[i] + mu * prior[i]
+    spd_solve_into(work_a, work_r, work_l, out)
     for i in range(p):
-        out[i] = min(hi[i], max(lo[i], sol[i]))
+        out[i] = min(hi[i], max(lo[i], out[i]))
 
 
 @njit(**_JIT)
@@ -402,3 +429,149 @@ def prerouted_next(index, n_candidates):
     """Algorithm 1: the next candidate in order; from the initial controller (0) to 1,
     after the last back to 1 (the paper is silent on wrap-around)."""
     return 1 if index >= n_candidates else index + 1
+
+
+# --------------------------------------------------------------------------------------
+# The fast path: the whole closed loop of hsmc.simulator for the built-in pieces, in one
+# compiled function.  It calls the kernels above in the same order as the readable path
+# (controllers.HybridSMC.step, AdaptiveSMC.step, ComputedTorque.step, simulator.simulate).
+# --------------------------------------------------------------------------------------
+
+CTRL_COMPUTED_TORQUE = 0
+CTRL_ADAPTIVE = 1
+CTRL_HYBRID = 2
+CRIT_ORACLE = 0
+CRIT_MEASURED = 1
+JUDGE_ESTIMATE = 0
+JUDGE_CANDIDATE = 1
+
+
+@njit(**_JIT)
+def _lyapunov_pair(crit, q, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi, weight_a,
+                   weight_l, weight_r, th_est, mwork):
+    # criteria.OracleCriterion.lyapunov / MeasuredCriterion.lyapunov
+    if crit == CRIT_ORACLE:
+        twolink_mass_into(q, theta_now, mwork)
+        return lyapunov_rate(s, tau_i, y, theta_now), 0.5 * quad_form(mwork, s)
+    regularized_estimate_into(rmat, bvec, mu, theta_hat, lo, hi, weight_a, weight_l, weight_r, th_est)
+    twolink_mass_into(q, th_est, mwork)
+    return lyapunov_rate(s, tau_i, y, th_est), 0.5 * quad_form(mwork, s)
+
+
+@njit(**_JIT)
+def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddqd,
+                ctrl, lam, kd, boundary, tau_max, thetas, k_table, phi_table,
+                gamma, adapt, lo, hi, delta,
+                sup, judge, dwell_steps, sigma, dead_zone,
+                crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound,
+                log_q, log_dq, log_e, log_s, log_tau, log_th_hat, log_theta, log_cand, log_v,
+                sw_k, sw_from, sw_to, sw_vdot, sw_v, sw_sf, sw_st):
+    """Simulate the two-link closed loop; returns (samples done, diverged flag, resets)."""
+    n_samples = qd.shape[0]
+    period = dt * substeps
+    n, p = 2, theta0.shape[0]
+    q = q0.copy()
+    dq = dq0.copy()
+    theta_now = theta0.copy()
+    theta_hat = thetas[0].copy()
+    e = np.empty(n); de = np.empty(n); s = np.empty(n); dqr = np.empty(n); ddqr = np.empty(n)
+    y = np.empty((n, p)); tau = np.empty(n); tau_i = np.empty(n); tau_prev = np.zeros(n)
+    rate = np.empty(p); mwork = np.empty((n, n)); th_est = np.empty(p)
+    wa = np.empty((p, p)); wl = np.empty((p, p)); wr = np.empty(p)
+    w1 = np.empty((n, p)); w2 = np.empty((n, p)); yf = np.empty((n, p))
+    w1f = np.empty((n, p)); w2f = np.empty((n, p)); tauf = np.empty(n)
+    w1p = np.empty((n, p)); w2p = np.empty((n, p))
+    rmat = np.zeros((p, p)); bvec = np.zeros(p); cval = np.zeros(1)
+    any_gamma = False
+    for i in range(p):
+        if gamma[i] > 0.0:
+            any_gamma = True
+    if ctrl == CTRL_HYBRID and crit == CRIT_MEASURED:
+        twolink_filter_regressors_into(q, dq, w1, w2)
+        monitor_init(w1, w1f, w2f, tauf, w1p, w2p, w2, rmat, bvec, cval)
+    index = 0
+    last = 0
+    n_sw = 0
+    next_ev = 0
+    n_ev = ev_steps.shape[0]
+    for k in range(n_samples):
+        step0 = k * substeps
+        while next_ev < n_ev and ev_steps[next_ev] <= step0:
+            theta_now[:] = ev_thetas[next_ev]
+            next_ev += 1
+        sliding_into(q, dq, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
+        twolink_regressor_into(q, dq, dqr, ddqr, y)
+        if ctrl == CTRL_COMPUTED_TORQUE:
+            theta_hat[:] = theta_now
+            smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
+        elif ctrl == CTRL_ADAPTIVE:
+            smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
+        else:
+            if crit == CRIT_MEASURED and k > 0:
+                twolink_filter_regressors_into(q, dq, w1, w2)
+                monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
+                               w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
+            smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
+            if k - last >= dwell_steps:
+                if index > 0 and judge == JUDGE_CANDIDATE:
+                    smc_law_into(y, thetas[index], s, kd, k_table[index], phi_table[index], boundary, tau_max, tau_i)
+                else:
+                    tau_i[:] = tau
+                vdot, v = _lyapunov_pair(crit, q, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi,
+                                         wa, wl, wr, th_est, mwork)
+                if resetting_violated(s, vdot, v, sigma, dead_zone):
+                    last = k
+                    target = -1
+                    sc_from = np.nan
+                    sc_to = np.nan
+                    if sup == 1:
+                        target = prerouted_next(index, thetas.shape[0] - 1)
+                    else:
+                        if crit == CRIT_ORACLE:
+                            best, sc_to = best_candidate_distance(thetas, theta_now, weight)
+                            sc_from = weighted_distance(theta_hat, theta_now, weight)
+                        else:
+                            best, sc_to = best_candidate_quadratic(thetas, rmat, bvec)
+                            sc_from = quadratic_cost(theta_hat, rmat, bvec)
+                        if sc_to < sc_from:
+                            target = best
+                    if target >= 0:
+                        sw_k[n_sw] = k
+                        sw_from[n_sw] = index
+                        sw_to[n_sw] = target
+                        sw_vdot[n_sw] = vdot
+                        sw_v[n_sw] = v
+                        sw_sf[n_sw] = sc_from
+                        sw_st[n_sw] = sc_to
+                        n_sw += 1
+                        index = target
+                        theta_hat[:] = thetas[target]
+                        smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
+        # log sample k (simulator._record)
+        log_q[k] = q
+        log_dq[k] = dq
+        log_e[k] = e
+        log_s[k] = s
+        log_tau[k] = tau
+        log_th_hat[k] = theta_hat
+        log_theta[k] = theta_now
+        log_cand[k] = index
+        twolink_mass_into(q, theta_now, mwork)
+        log_v[k] = 0.5 * quad_form(mwork, s)
+        # adapt over [t_k, t_k + T) (AdaptiveSMC.adapt; HybridSMC adapts when adapt or index 0)
+        if ctrl != CTRL_COMPUTED_TORQUE and any_gamma and (ctrl == CTRL_ADAPTIVE or adapt or index == 0):
+            adaptation_rate_into(y, s, gamma, rate)
+            projection_flow_inplace(theta_hat, rate, lo, hi, delta, period)
+        tau_prev[:] = tau
+        for j in range(substeps):
+            while next_ev < n_ev and ev_steps[next_ev] <= step0 + j:
+                theta_now[:] = ev_thetas[next_ev]
+                next_ev += 1
+            twolink_rk4_inplace(q, dq, tau, theta_now, dt)
+        bad = False
+        for j in range(n):
+            if not (np.isfinite(q[j]) and np.isfinite(dq[j])) or abs(q[j]) > state_bound or abs(dq[j]) > state_bound:
+                bad = True
+        if bad:
+            return k + 1, True, n_sw, q, dq
+    return n_samples, False, n_sw, q, dq

@@ -123,9 +123,11 @@ class MeasuredCriterion:
         return new
 
     def estimate(self, state, theta_hat):
-        out = np.empty(state.bvec.size)
+        p = state.bvec.size
+        out = np.empty(p)
         K.regularized_estimate_into(state.rmat, state.bvec, self.regularization, np.asarray(theta_hat, float),
-                                    np.asarray(self.lower, float), np.asarray(self.upper, float), out)
+                                    np.asarray(self.lower, float), np.asarray(self.upper, float),
+                                    np.empty((p, p)), np.empty((p, p)), np.empty(p), out)
         return out
 
     def lyapunov(self, state, model, q, s, tau, y, theta_hat, theta_true):

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _kernels as K
 from .controllers import Observation
 from .results import Trajectory
 from .robots import Robot, rk4_step
@@ -147,4 +148,4 @@ def _record(log, k, obs, out, theta_now, plant):
     log["e"][k], log["s"][k], log["tau"][k] = out.e, out.s, out.tau
     log["theta_hat"][k], log["theta"][k] = out.theta_hat, theta_now
     log["candidate"][k] = out.candidate
-    log["V"][k] = 0.5 * out.s @ plant.mass_matrix(obs.q, theta_now) @ out.s
+    log["V"][k] = 0.5 * K.quad_form(plant.mass_matrix(obs.q, theta_now), out.s)

@@ -1,0 +1,317 @@
+"""Scenario configuration: the TOML schema, validated whole before anything runs.
+
+Two stages, each error naming the field (``ConfigError.field``) and what is wrong:
+
+1. pydantic parses types, unknown keys and single-field bounds (dt > 0, phi > 0, ...);
+2. :func:`check_consistency` checks what spans fields: vector lengths against the
+   robot's n joints and p parameters, Omega (lower <= upper), the control period a whole
+   number of integration steps, a positive-definite plant at t = 0 and after each event.
+
+The format is documented in README.md ("Config format") and configs/*.toml.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+__all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config", "ROBOTS"]
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Vector = Union[float, list[float]]
+
+
+class ConfigError(ValueError):
+    """A bad scenario: ``field`` is the dotted path of the offending key."""
+
+    def __init__(self, field: str, problem: str, source: str | None = None):
+        self.field, self.problem, self.source = field, problem, source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {problem}")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class PlantConfig(_Strict):
+    robot: Literal["two_link_planar"] = "two_link_planar"
+    theta: list[float] = [8.0, 8.0]
+    q0: list[float] = [2.0, 2.0]
+    dq0: list[float] = [0.0, 0.0]
+
+
+class SquareReference(_Strict):
+    kind: Literal["square_prefilter"] = "square_prefilter"
+    amplitude: float = 1.0
+    period: PositiveFloat = 8.0
+    wn: PositiveFloat = 2.0
+    initial: float = 0.0
+
+
+class SinusoidReference(_Strict):
+    kind: Literal["sinusoid"]
+    amplitude: Vector = 1.0
+    omega: Vector = 1.0
+    phase: Vector = 0.0
+    offset: Vector = 0.0
+
+
+class SampledReference(_Strict):
+    kind: Literal["sampled"]
+    file: str  # CSV with a header: t, q1, ..., qn; relative to the config file
+
+
+ReferenceConfig = Annotated[Union[SquareReference, SinusoidReference, SampledReference],
+                            Field(discriminator="kind")]
+
+
+class CandidatesConfig(_Strict):
+    kind: Literal["diagonal", "grid", "list"] = "diagonal"
+    lower: Vector = -10.0
+    upper: Vector = 10.0
+    step: Vector = 0.5
+    thetas: list[list[float]] | None = None
+    k: Vector = 15.0
+    phi: Vector = 0.7
+
+
+class SupervisorConfig(_Strict):
+    algorithm: Literal["alg1", "alg2"] = "alg2"
+    dwell: PositiveFloat = 0.03
+    sigma: NonNegFloat = 0.0
+    dead_zone: NonNegFloat = 0.02
+    judge: Literal["candidate", "estimate"] | None = None  # None: alg1 candidate, alg2 estimate
+
+
+class CriterionConfig(_Strict):
+    kind: Literal["measured", "oracle"] = "measured"
+    filter_bandwidth: PositiveFloat = 20.0
+    forgetting: NonNegFloat = 1.0
+    regularization: PositiveFloat = 1e-2
+
+
+class _Gains(_Strict):
+    lam: Vector = 2.0
+    kd: Vector = 15.0
+    k: Vector = 15.0
+    phi: Vector = 0.7
+    tau_max: Vector | None = None
+
+
+class ComputedTorqueConfig(_Gains):
+    kind: Literal["computed_torque"]
+
+
+class SMCConfig(_Gains):
+    kind: Literal["smc"]
+    boundary: Literal["sat", "sign"] = "sat"
+    theta_hat: Vector = 0.0
+
+
+class AdaptiveConfig(_Gains):
+    kind: Literal["adaptive_smc"]
+    boundary: Literal["sat", "sign"] = "sat"
+    gamma: Vector = 10.0
+    theta_hat0: Vector = 0.0
+    lower: Vector = -10.0
+    upper: Vector = 10.0
+    delta: Vector = 0.5
+
+
+class HybridConfig(AdaptiveConfig):
+    kind: Literal["hybrid"]  # type: ignore[assignment]
+    adapt: bool = True
+    candidates: CandidatesConfig = CandidatesConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
+    criterion: CriterionConfig = CriterionConfig()
+
+
+ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConfig, HybridConfig],
+                             Field(discriminator="kind")]
+
+
+class SimulationConfig(_Strict):
+    duration: PositiveFloat = 40.0
+    dt: PositiveFloat = 0.001
+    control_period: PositiveFloat = 0.001
+    state_bound: PositiveFloat = 1000.0
+    path: Literal["auto", "fast", "general"] = "auto"
+
+
+class EventConfig(_Strict):
+    time: NonNegFloat
+    theta: list[float]
+
+
+class MetricsConfig(_Strict):
+    transient: NonNegFloat = 2.0
+    windows: dict[str, tuple[float, float]] = {}
+
+
+class ScenarioConfig(_Strict):
+    name: str = "scenario"
+    description: str = ""
+    plant: PlantConfig = PlantConfig()
+    reference: ReferenceConfig = SquareReference()
+    controller: ControllerConfig
+    simulation: SimulationConfig = SimulationConfig()
+    events: list[EventConfig] = []
+    metrics: MetricsConfig = MetricsConfig()
+
+
+ROBOTS = {"two_link_planar": "hsmc.robots:TwoLinkPlanar"}
+
+
+def _robot_dims(name: str) -> tuple[int, int]:
+    from .robots import TwoLinkPlanar
+    return {"two_link_planar": (TwoLinkPlanar.n, TwoLinkPlanar.p)}[name]
+
+
+def _loc(loc) -> str:
+    parts = []
+    for item in loc:
+        if isinstance(item, int):
+            parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
+        elif item in ("square_prefilter", "sinusoid", "sampled", "computed_torque", "smc",
+                      "adaptive_smc", "hybrid") and parts and parts[-1] in ("reference", "controller"):
+            continue  # discriminator tags are not user-visible keys
+        else:
+            parts.append(str(item))
+    return ".".join(parts) or "(top level)"
+
+
+def parse_config(data: dict, source: str | None = None, base_dir: Path | None = None) -> ScenarioConfig:
+    """Validate a config dict (as read from TOML); raise :class:`ConfigError`."""
+    try:
+        cfg = ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        elif "input" in err and err["type"] not in ("union_tag_invalid",):
+            msg = f"{msg} (got {err['input']!r})"
+        raise ConfigError(_loc(err["loc"]), msg, source) from None
+    check_consistency(cfg, source, base_dir)
+    return cfg
+
+
+def load_config(path) -> ScenarioConfig:
+    """Read and validate a TOML scenario file; raise :class:`ConfigError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError("(file)", f"no such config file: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("(syntax)", f"not valid TOML: {exc}", str(path)) from None
+    return parse_config(data, str(path), path.parent)
+
+
+def _length(field, value, size, source, what):
+    if isinstance(value, list) and len(value) != size:
+        raise ConfigError(field, f"must be a scalar or {size} values, one per {what} (got {len(value)})", source)
+
+
+def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
+    """Cross-field checks of the module docstring (stage 2)."""
+    n, p = _robot_dims(cfg.plant.robot)
+    pl = cfg.plant
+    for name, size, what in (("theta", p, "parameter"), ("q0", n, "joint"), ("dq0", n, "joint")):
+        if len(getattr(pl, name)) != size:
+            raise ConfigError(f"plant.{name}", f"must have {size} values for {pl.robot} (got {len(getattr(pl, name))})", source)
+    from .robots import TwoLinkPlanar
+    robot = TwoLinkPlanar()
+    try:
+        robot.validate_theta(np.asarray(pl.theta))
+    except ValueError as exc:
+        raise ConfigError("plant.theta", f"not a physical plant: {exc}", source) from None
+    sim = cfg.simulation
+    ratio = sim.control_period / sim.dt
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        raise ConfigError("simulation.control_period",
+                          f"must be a whole number of integration steps dt = {sim.dt:g} (got {sim.control_period:g})", source)
+    if sim.duration < sim.control_period:
+        raise ConfigError("simulation.duration", "must be at least one control period", source)
+    for i, ev in enumerate(cfg.events):
+        if len(ev.theta) != p:
+            raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)
+        if ev.time > sim.duration:
+            raise ConfigError(f"events[{i}].time", f"{ev.time:g} s is after the end of the run ({sim.duration:g} s)", source)
+        try:
+            robot.validate_theta(np.asarray(ev.theta))
+        except ValueError as exc:
+            raise ConfigError(f"events[{i}].theta", f"not a physical plant: {exc}", source) from None
+    ref = cfg.reference
+    if ref.kind == "sinusoid":
+        for name in ("amplitude", "omega", "phase", "offset"):
+            _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
+    if ref.kind == "sampled":
+        f = Path(ref.file) if base_dir is None or Path(ref.file).is_absolute() else Path(base_dir) / ref.file
+        if not f.is_file():
+            raise ConfigError("reference.file", f"no such file: {f}", source)
+    c = cfg.controller
+    for name in ("lam", "kd", "k", "phi", "tau_max"):
+        v = getattr(c, name)
+        if v is not None:
+            _length(f"controller.{name}", v, n, source, "joint")
+            if name != "kd" and np.any(np.asarray(v) <= 0):
+                raise ConfigError(f"controller.{name}", f"must be > 0 (got {v})", source)
+            if name == "kd" and np.any(np.asarray(v) < 0):
+                raise ConfigError(f"controller.{name}", f"must be >= 0 (got {v})", source)
+    if c.kind == "smc":
+        _length("controller.theta_hat", c.theta_hat, p, source, "parameter")
+    if c.kind in ("adaptive_smc", "hybrid"):
+        for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
+            _length(f"controller.{name}", getattr(c, name), p, source, "parameter")
+        lo, hi = np.broadcast_to(c.lower, (p,)), np.broadcast_to(c.upper, (p,))
+        if np.any(lo > hi):
+            raise ConfigError("controller.lower", f"Omega = [lower, upper] needs lower <= upper (got lower {c.lower}, upper {c.upper})", source)
+        if np.any(np.asarray(c.delta) <= 0):
+            raise ConfigError("controller.delta", f"must be > 0 (got {c.delta})", source)
+        if np.any(np.asarray(c.gamma) < 0):
+            raise ConfigError("controller.gamma", f"must be >= 0 (got {c.gamma})", source)
+        th0, d = np.broadcast_to(c.theta_hat0, (p,)), np.broadcast_to(c.delta, (p,))
+        if np.any(th0 < lo - d) or np.any(th0 > hi + d):
+            raise ConfigError("controller.theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]", source)
+    if c.kind == "hybrid":
+        cc = c.candidates
+        for name in ("k", "phi"):
+            _length(f"controller.candidates.{name}", getattr(cc, name), n, source, "joint")
+            if np.any(np.asarray(getattr(cc, name)) <= 0):
+                raise ConfigError(f"controller.candidates.{name}", f"must be > 0 (got {getattr(cc, name)})", source)
+        if cc.kind == "list":
+            if not cc.thetas:
+                raise ConfigError("controller.candidates.thetas", "a 'list' family needs at least one theta", source)
+            for i, th in enumerate(cc.thetas):
+                if len(th) != p:
+                    raise ConfigError(f"controller.candidates.thetas[{i}]", f"must have {p} values (got {len(th)})", source)
+        else:
+            if cc.kind == "diagonal":
+                for name in ("lower", "upper", "step"):
+                    if isinstance(getattr(cc, name), list):
+                        raise ConfigError(f"controller.candidates.{name}", "a 'diagonal' family takes a scalar", source)
+            else:
+                for name in ("lower", "upper", "step"):
+                    _length(f"controller.candidates.{name}", getattr(cc, name), p, source, "parameter")
+            clo, chi, st = (np.broadcast_to(getattr(cc, x), (p,)) for x in ("lower", "upper", "step"))
+            if np.any(st <= 0):
+                raise ConfigError("controller.candidates.step", f"must be > 0 (got {cc.step})", source)
+            if np.any(clo > chi):
+                raise ConfigError("controller.candidates.lower", "needs lower <= upper", source)
+            cnt = (chi - clo) / st
+            if np.any(np.abs(cnt - np.round(cnt)) > 1e-9 * np.maximum(1, cnt)):
+                raise ConfigError("controller.candidates.step", "(upper - lower) must be a whole multiple of step", source)
+        if c.supervisor.dwell < sim.control_period - 1e-15:
+            raise ConfigError("controller.supervisor.dwell", f"must be at least one control period ({sim.control_period:g} s)", source)
+    for name, (a, b) in cfg.metrics.windows.items():
+        if not a < b:
+            raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)

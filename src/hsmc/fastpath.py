@@ -1,0 +1,120 @@
+"""The compiled fast path: flattens built-in components into arrays for
+``_kernels.run_twolink`` and wraps its output in a :class:`Trajectory`.
+
+It runs the same kernels in the same order as :func:`hsmc.simulator.simulate`, so both
+paths give the same trajectory (tests/test_equivalence.py checks 1e-9).  A scenario takes
+this path when :func:`unsupported_reason` returns None: the robot is
+:class:`TwoLinkPlanar` and every controller piece is a built-in one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _kernels as K
+from .controllers import BOUNDARIES, AdaptiveSMC, ComputedTorque, HybridSMC, SwitchRecord
+from .criteria import MeasuredCriterion, OracleCriterion
+from .results import Trajectory
+from .robots import TwoLinkPlanar
+from .simulator import DivergenceError, divergence_message, event_schedule
+from .supervisors import Instantaneous, PreRouted
+
+__all__ = ["unsupported_reason", "simulate_fast", "flatten"]
+
+
+def unsupported_reason(comp) -> str | None:
+    """None when the fast path can run these components, else why not."""
+    if type(comp.robot) is not TwoLinkPlanar:
+        return f"robot {type(comp.robot).__name__} has no compiled form (only TwoLinkPlanar)"
+    c = comp.controller
+    if type(c) in (ComputedTorque, AdaptiveSMC):
+        model = c.model
+    elif type(c) is HybridSMC:
+        model = c.model
+        if type(c.supervisor) not in (PreRouted, Instantaneous):
+            return f"supervisor {type(c.supervisor).__name__} is not built in"
+        if type(c.criterion) not in (OracleCriterion, MeasuredCriterion):
+            return f"criterion {type(c.criterion).__name__} is not built in"
+        if type(c.base) is not AdaptiveSMC:
+            return "the hybrid controller's base is not the built-in AdaptiveSMC"
+    else:
+        return f"controller {type(c).__name__} is not built in"
+    if type(model) is not TwoLinkPlanar:
+        return f"controller model {type(model).__name__} has no compiled form"
+    return None
+
+
+def flatten(comp) -> dict:
+    """The keyword arguments of ``_kernels.run_twolink`` (without the output buffers)."""
+    c = comp.controller
+    timing = comp.timing
+    T = timing.control_period
+    qd, dqd, ddqd = comp.reference.sample(timing.grid())
+    ev_steps, ev_thetas = event_schedule(comp.theta, comp.events, timing)
+    p = comp.robot.p
+    f = lambda x: np.ascontiguousarray(x, dtype=np.float64)  # noqa: E731
+    args = dict(theta0=f(comp.theta), ev_steps=ev_steps, ev_thetas=f(ev_thetas), q0=f(comp.q0), dq0=f(comp.dq0),
+                dt=float(timing.dt), substeps=timing.substeps, qd=f(qd), dqd=f(dqd), ddqd=f(ddqd),
+                state_bound=float(comp.state_bound))
+    # neutral settings for the pieces a controller does not have
+    args.update(gamma=np.zeros(p), adapt=False, lo=np.full(p, -np.inf), hi=np.full(p, np.inf), delta=np.ones(p),
+                sup=0, judge=0, dwell_steps=1, sigma=0.0, dead_zone=0.0, crit=0, a_f=1.0, alpha=0.0, g0=0.0,
+                g1=0.0, beta=0.0, mu=1.0, weight=np.ones(p))
+    base = c.base if isinstance(c, HybridSMC) else c
+    args.update(lam=f(base.lam), kd=f(base.kd), boundary=BOUNDARIES[base.boundary], tau_max=f(base.tau_max))
+    if isinstance(c, ComputedTorque):
+        args.update(ctrl=K.CTRL_COMPUTED_TORQUE, thetas=f(comp.theta[None, :]), k_table=f(c.k[None, :]),
+                    phi_table=f(c.phi[None, :]))
+        return args
+    args.update(gamma=f(base.gamma), lo=f(base.lower), hi=f(base.upper), delta=f(base.delta))
+    if isinstance(c, AdaptiveSMC):
+        args.update(ctrl=K.CTRL_ADAPTIVE, thetas=f(c.theta_hat0[None, :]), k_table=f(c.k[None, :]),
+                    phi_table=f(c.phi[None, :]))
+        return args
+    sup, crit = c.supervisor, c.criterion
+    args.update(ctrl=K.CTRL_HYBRID, thetas=f(c.thetas), k_table=f(c.k_table), phi_table=f(c.phi_table),
+                adapt=bool(c.adapt), sup=1 if isinstance(sup, PreRouted) else 2,
+                judge=K.JUDGE_CANDIDATE if sup.judge == "candidate" else K.JUDGE_ESTIMATE,
+                dwell_steps=sup.dwell_steps(T), sigma=float(sup.sigma), dead_zone=float(sup.dead_zone))
+    if isinstance(crit, OracleCriterion):
+        args.update(crit=K.CRIT_ORACLE, weight=f(crit._w(p)))
+    else:
+        alpha, g0, g1, beta = crit.coefficients(T)
+        args.update(crit=K.CRIT_MEASURED, a_f=float(crit.filter_bandwidth), alpha=alpha, g0=g0, g1=g1, beta=beta,
+                    mu=float(crit.regularization), lo=f(crit.lower), hi=f(crit.upper))
+        # the measured estimate is clipped to the criterion's Omega; the projection uses the
+        # controller's Omega: they are the same in every config, but keep them apart here
+        args["lo_proj"], args["hi_proj"] = f(base.lower), f(base.upper)
+    return args
+
+
+def simulate_fast(comp, raise_on_divergence: bool = True) -> Trajectory:
+    """Run ``comp`` (see :class:`hsmc.scenario.Components`) on the compiled path."""
+    args = flatten(comp)
+    N, n, p = comp.timing.n_samples, comp.robot.n, comp.robot.p
+    buf = dict(log_q=np.empty((N, n)), log_dq=np.empty((N, n)), log_e=np.empty((N, n)), log_s=np.empty((N, n)),
+               log_tau=np.empty((N, n)), log_th_hat=np.empty((N, p)), log_theta=np.empty((N, p)),
+               log_cand=np.zeros(N, np.int64), log_v=np.empty(N))
+    max_sw = N + 1
+    sw = dict(sw_k=np.zeros(max_sw, np.int64), sw_from=np.zeros(max_sw, np.int64), sw_to=np.zeros(max_sw, np.int64),
+              sw_vdot=np.empty(max_sw), sw_v=np.empty(max_sw), sw_sf=np.empty(max_sw), sw_st=np.empty(max_sw))
+    lo_proj, hi_proj = args.pop("lo_proj", None), args.pop("hi_proj", None)
+    if lo_proj is not None and not (np.array_equal(lo_proj, args["lo"]) and np.array_equal(hi_proj, args["hi"])):
+        raise ValueError("the fast path needs the measured criterion's Omega equal to the controller's Omega")
+    done, diverged, n_sw, q_end, dq_end = K.run_twolink(**args, **buf, **sw)
+    T = comp.timing.control_period
+    t = np.arange(N) * T
+    switches = [SwitchRecord(float(t[sw["sw_k"][i]]), int(sw["sw_from"][i]), int(sw["sw_to"][i]),
+                             float(sw["sw_vdot"][i]), float(sw["sw_v"][i]), float(sw["sw_sf"][i]),
+                             float(sw["sw_st"][i])) for i in range(n_sw)]
+    d = slice(0, done)
+    traj = Trajectory(t=t[d], q=buf["log_q"][d], dq=buf["log_dq"][d], q_des=args["qd"][d], dq_des=args["dqd"][d],
+                      ddq_des=args["ddqd"][d], e=buf["log_e"][d], s=buf["log_s"][d], tau=buf["log_tau"][d],
+                      theta_hat=buf["log_th_hat"][d], theta=buf["log_theta"][d], candidate=buf["log_cand"][d],
+                      V=buf["log_v"][d], switches=switches, status="diverged" if diverged else "ok", path="fast",
+                      period=T)
+    if diverged:
+        traj.message = divergence_message(t[done - 1] + T, q_end, dq_end, comp.state_bound)
+        if raise_on_divergence:
+            raise DivergenceError(traj.message, traj)
+    return traj
