@@ -24,8 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# nogil: batches run scenarios on threads, one per core (hsmc.batch).
-_JIT = dict(cache=True, nogil=True)
+# nogil: batches run scenarios on threads, one per core (hsmc.batch).  error_model="numpy":
+# IEEE semantics for x / 0 (inf, nan; the simulator detects them) and no per-division check.
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 BOUNDARY_SIGN = 0  # K sgn(S), eq. (2)
 BOUNDARY_SAT = 1  # K sat(S/phi), the boundary-layer version (Section II)
@@ -133,6 +134,21 @@ def twolink_rk4_inplace(q, dq, tau, theta, h):
     q[1] = x2 + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
     dq[0] = v1 + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
     dq[1] = v2 + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+
+
+@njit(**_JIT)
+def prefilter_into(phi, gam, r, x0, wn, out):
+    """The critically damped prefilter on a uniform grid: x_{k+1} = phi x_k + gam r_k
+    (exact for r held between samples), out[k] = (q_d, q̇_d, q̈_d) with
+    q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
+    x0_, x1_ = x0[0], x0[1]
+    for k in range(r.shape[0]):
+        out[k, 0] = x0_
+        out[k, 1] = x1_
+        out[k, 2] = wn * wn * (r[k] - x0_) - 2.0 * wn * x1_
+        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r[k]
+        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r[k]
+        x0_, x1_ = a, b
 
 
 # --------------------------------------------------------------------------------------

@@ -310,6 +310,15 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             cnt = (chi - clo) / st
             if np.any(np.abs(cnt - np.round(cnt)) > 1e-9 * np.maximum(1, cnt)):
                 raise ConfigError("controller.candidates.step", "(upper - lower) must be a whole multiple of step", source)
+        # a reset puts theta_hat at theta_i, so every candidate must lie in Omega_delta
+        d = np.broadcast_to(np.asarray(c.delta, float), (p,))
+        if cc.kind == "list":
+            pts = np.asarray(cc.thetas, float)
+        else:
+            pts = np.vstack([np.broadcast_to(cc.lower, (p,)), np.broadcast_to(cc.upper, (p,))]).astype(float)
+        if np.any(pts < lo - d - 1e-12) or np.any(pts > hi + d + 1e-12):
+            raise ConfigError("controller.candidates", "every candidate must lie in Omega_delta = "
+                              "[controller.lower - delta, controller.upper + delta]", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:
             raise ConfigError("controller.supervisor.dwell", f"must be at least one control period ({sim.control_period:g} s)", source)
     for name, (a, b) in cfg.metrics.windows.items():

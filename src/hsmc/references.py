@@ -22,6 +22,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.linalg import expm
 
+from . import _kernels
+
 __all__ = ["Reference", "PrefilteredSquareWave", "Sinusoid", "SampledTrajectory"]
 
 
@@ -65,19 +67,13 @@ class PrefilteredSquareWave(Reference):
         x = np.array([self.initial, 0.0])
         r = self.square(t)
         out = np.empty((t.size, 3))
-        if t.size > 1:
-            h = t[1] - t[0]
-            aug = np.zeros((3, 3))
-            aug[:2, :2] = a * h
-            aug[:2, 2] = b * h
-            e = expm(aug)
-            phi, gam = e[:2, :2], e[:2, 2]
-        for k in range(t.size):
-            out[k, 0] = x[0]
-            out[k, 1] = x[1]
-            out[k, 2] = w * w * (r[k] - x[0]) - 2.0 * w * x[1]
-            if k + 1 < t.size:
-                x = phi @ x + gam * r[k]
+        h = t[1] - t[0] if t.size > 1 else 0.0
+        aug = np.zeros((3, 3))
+        aug[:2, :2] = a * h
+        aug[:2, 2] = b * h
+        e = expm(aug)  # exact ZOH discretisation: [phi, gam] = expm([[A, B], [0, 0]] h)
+        _kernels.prefilter_into(np.ascontiguousarray(e[:2, :2]), np.ascontiguousarray(e[:2, 2]),
+                                np.ascontiguousarray(r, dtype=float), x, w, out)
         cols = [np.repeat(out[:, i:i + 1], self.n, axis=1) for i in range(3)]
         return cols[0], cols[1], cols[2]
 

@@ -100,6 +100,7 @@ class Trajectory:
         try:
             with os.fdopen(fd, "w") as fh:
                 np.savetxt(fh, self.table(), delimiter=",", header=",".join(cols), comments="", fmt=fmt)
+            os.chmod(tmp, 0o644)  # mkstemp makes it private; the CSV is an ordinary output file
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):

@@ -1,0 +1,151 @@
+"""Command-line interface: ``hsmc run``, ``hsmc reproduce``, ``hsmc validate``, ``hsmc bench``.
+
+Exit codes: 0 success; 1 the simulation diverged (its partial outputs are written and
+marked); 2 bad input (a one-line message naming the field, no traceback, nothing written).
+"""
+
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Multi-model hybrid sliding mode control for robot manipulators.")
+out_console = Console()
+err_console = Console(stderr=True)
+
+
+def _fail(message: str, code: int = 2):
+    err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+class Path_(str, Enum):
+    auto = "auto"
+    fast = "fast"
+    general = "general"
+
+
+@app.command()
+def run(config: Path = typer.Argument(..., help="scenario TOML file"),
+        out: Path = typer.Option(..., "--out", help="output folder (created)"),
+        path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
+    """Run one scenario: writes trajectory.csv, metrics.json and trajectory.png into OUT."""
+    from .config import ConfigError
+    from .experiments import write_json
+    from .scenario import Scenario
+
+    try:
+        sc = Scenario.from_toml(config)
+    except ConfigError as exc:
+        _fail(str(exc))
+    if out.exists() and not out.is_dir():
+        _fail(f"--out: {out} exists and is not a folder")
+    from .simulator import DivergenceError
+    try:
+        traj = sc.run(path=path.value if path else None)
+    except DivergenceError as exc:
+        traj = exc.trajectory
+    except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
+        _fail(str(exc))
+    from .plots import plot_run, save_figure
+    out.mkdir(parents=True, exist_ok=True)
+    traj.write_csv(out / "trajectory.csv")
+    m = sc.metrics(traj)
+    m["switch_log"] = traj.switch_table()
+    write_json(out / "metrics.json", m)
+    save_figure(plot_run(traj, title=f"{sc.name} ({traj.path} path)"), out / "trajectory.png")
+    table = Table(title=f"{sc.name}: {traj.status}, {traj.path} path")
+    for col in ("RMS error [rad]", "peak error", "IAE", "peak |tau| [N m]", "switches", "final candidate"):
+        table.add_column(col, justify="right")
+    table.add_row(f"{m['rms_error']:.4g}", f"{m['peak_error']:.4g}", f"{m['iae']:.4g}", f"{m['peak_torque']:.4g}",
+                  str(m["switches"]), str(m["final_candidate"]))
+    out_console.print(table)
+    for name, w in m["windows"].items():
+        out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {w['rms_error']:.4g} rad")
+    out_console.print(f"outputs: {out / 'trajectory.csv'}, {out / 'metrics.json'}, {out / 'trajectory.png'}")
+    if traj.diverged:
+        _fail(traj.message, 1)
+
+
+class Figure_(str, Enum):
+    fig1 = "fig1"
+    fig2 = "fig2"
+    fig3 = "fig3"
+    all = "all"
+
+
+@app.command()
+def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fig3 or all"),
+              out: Path = typer.Option(Path("out/reproduction"), "--out", help="output folder")):
+    """Reproduce the paper's Section IV: CSV per run, metrics.json, one PNG per figure."""
+    from .experiments import FIGURES, reproduce as _reproduce
+
+    if out.exists() and not out.is_dir():
+        _fail(f"--out: {out} exists and is not a folder")
+    figures = list(FIGURES) if figure is Figure_.all else [figure.value]
+
+    def progress(fig, run, m):
+        out_console.print(f"  {fig}/{run}: {m['status']}, RMS error {m['rms_error']:.4g} rad, "
+                          f"{m['switches']} switches, {m['path']} path")
+
+    res = _reproduce(figures, out, progress)
+    table = Table(title="Headline numbers (windows in seconds)")
+    for col in ("run", "RMS [0,40)", "RMS window", "IAE [0,8)", "switches", "final cand."):
+        table.add_column(col, justify="right")
+    for fig, runs in res["metrics"].items():
+        for run, m in runs.items():
+            win = next(iter(m["windows"].items()), None)
+            wtxt = f"{win[1]['rms_error']:.3g} {win[0]}" if win else ""
+            if fig == "fig1":
+                wtxt = f"{m['windows']['after_10s']['rms_error']:.3g} after_10s"
+            if fig == "fig3":
+                wtxt = f"{m['windows']['between_jumps']['rms_error']:.3g} between_jumps"
+            i8 = m["windows"].get("first_8s", {}).get("iae")
+            table.add_row(f"{fig}/{run}", f"{m['rms_error']:.3g}", wtxt, "" if i8 is None else f"{i8:.3g}",
+                          str(m["switches"]), str(m["final_candidate"]))
+    out_console.print(table)
+    ct = Table(title="The paper's claims")
+    for col in ("figure", "claim", "value", "needs", "holds"):
+        ct.add_column(col)
+    for c in res["claims"]:
+        ct.add_row(c["figure"], c["claim"], f"{c['value']:.4g}", f"{c['relation']} {c['threshold']:g}",
+                   "yes" if c["holds"] else "NO")
+    out_console.print(ct)
+    out_console.print(f"outputs in {out}/: metrics.json, claims.json, " + ", ".join(f"{f}.png, {f}/*.csv" for f in figures))
+
+
+@app.command()
+def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
+    """Check a scenario file without running it."""
+    from .config import ConfigError, load_config
+    try:
+        cfg = load_config(config)
+    except ConfigError as exc:
+        _fail(str(exc))
+    out_console.print(f"{config}: valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)")
+
+
+@app.command()
+def bench(json_out: bool = typer.Option(False, "--json", help="print the results as JSON"),
+          quick: bool = typer.Option(False, "--quick", help="fewer repetitions (a smoke test)")):
+    """Run the benchmark suite (benchmarks/) and write benchmarks/results.json."""
+    from .bench import main as bench_main
+    bench_main(json_out=json_out, quick=quick)
+
+
+def main():
+    try:
+        app()
+    except KeyboardInterrupt:  # pragma: no cover
+        err_console.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

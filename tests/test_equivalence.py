@@ -1,0 +1,92 @@
+"""The compiled fast path and the general Python path give the same trajectory.
+
+Both call the same kernels in the same order (hsmc._kernels), so the trajectories agree
+to rounding; the test demands 1e-9 on every logged signal and the same switch log, over
+a matrix of every built-in combination, switching runs and parameter jumps included.
+The general path hands the true theta only to components that declare
+requires_plant_truth, so equality also shows the fast path's measured runs use none.
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hsmc import Scenario
+
+BASE = {
+    "plant": {"theta": [8.0, 8.0], "q0": [2.0, 2.0], "dq0": [0.0, 0.0]},
+    "simulation": {"duration": 6.0},
+    "events": [{"time": 2.5, "theta": [4.0, 4.0]}, {"time": 4.5, "theta": [2.0, 2.0]}],
+}
+
+CONTROLLERS = {
+    "computed_torque": {"kind": "computed_torque"},
+    "smc_sat": {"kind": "smc", "theta_hat": [1.0, 2.0]},
+    "smc_sign": {"kind": "smc", "boundary": "sign", "k": 5.0},
+    "asmc": {"kind": "adaptive_smc", "gamma": [10.0, 20.0]},
+    "asmc_limited": {"kind": "adaptive_smc", "tau_max": [60.0, 30.0], "k": 125.0},
+}
+HYBRID = [
+    dict(algorithm=a, criterion=c, judge=j, adapt=ad)
+    for a, c, j, ad in itertools.product(("alg1", "alg2"), ("measured", "oracle"), (None, "estimate", "candidate"),
+                                         (True, False))
+    if not (j is not None and ad is False)
+]
+
+
+def _hybrid(algorithm, criterion, judge, adapt):
+    sup = {"algorithm": algorithm}
+    if judge:
+        sup["judge"] = judge
+    return {"kind": "hybrid", "adapt": adapt, "supervisor": sup, "criterion": {"kind": criterion}}
+
+
+CASES = list(CONTROLLERS.items()) + [
+    (f"hybrid_{h['algorithm']}_{h['criterion']}_{h['judge']}_{'adapt' if h['adapt'] else 'fixed'}", _hybrid(**h))
+    for h in HYBRID
+]
+CASES.append(("hybrid_grid_sigma", {"kind": "hybrid", "candidates": {"kind": "grid", "lower": [0.5, 0.5],
+              "upper": [10.5, 10.5], "step": [1.0, 0.5], "k": [20.0, 10.0]},
+              "supervisor": {"algorithm": "alg2", "sigma": 0.2, "dead_zone": 0.0, "dwell": 0.05}}))
+
+
+@pytest.mark.parametrize("name, controller", CASES, ids=[c[0] for c in CASES])
+def test_fast_equals_general(name, controller):
+    sc = Scenario.from_dict({**BASE, "controller": controller})
+    fast = sc.run(path="fast")
+    general = sc.run(path="general")
+    assert fast.path == "fast" and general.path == "general"
+    assert fast.table().shape == general.table().shape
+    np.testing.assert_allclose(fast.table(), general.table(), rtol=0, atol=1e-9)
+    assert [(s.t, s.source, s.target) for s in fast.switches] == [(s.t, s.source, s.target) for s in general.switches]
+    for a, b in zip(fast.switches, general.switches):
+        np.testing.assert_allclose([a.vdot, a.v, a.score_from, a.score_to], [b.vdot, b.v, b.score_from, b.score_to],
+                                   rtol=1e-9, equal_nan=True)
+
+
+def test_matrix_exercises_switching():
+    """The matrix is not vacuous: hybrid runs do switch, and across the jumps."""
+    sc = Scenario.from_dict({**BASE, "controller": _hybrid("alg2", "measured", None, True)})
+    tr = sc.run(path="fast")
+    assert len(tr.switches) >= 2
+    assert any(s.t > 2.5 for s in tr.switches)
+
+
+def test_divergence_same_on_both_paths():
+    """A run that blows up stops at the same sample on both paths, marked diverged."""
+    sc = Scenario.from_dict({**BASE, "controller": {"kind": "smc", "boundary": "sign", "k": 1e6, "phi": 1e-6},
+                             "simulation": {"duration": 2.0, "state_bound": 50.0}, "events": []})
+    fast = sc.run(path="fast", raise_on_divergence=False)
+    general = sc.run(path="general", raise_on_divergence=False)
+    assert fast.diverged and general.diverged
+    assert fast.t.size == general.t.size < 2000
+    np.testing.assert_allclose(fast.table(), general.table(), rtol=0, atol=1e-9)
+    assert "diverged at t =" in fast.message and fast.message == general.message
+
+
+def test_auto_path_choice():
+    sc = Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}})
+    assert sc.run().path == "fast"
+    assert Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"},
+                               "simulation": {"duration": 6.0, "path": "general"}}).run().path == "general"

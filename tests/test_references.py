@@ -1,0 +1,235 @@
+"""Reference trajectories: q_d, q̇_d, q̈_d are the exact, mutually consistent signals.
+
+* PrefilteredSquareWave: the paper's square wave (period 8 s, +-1 rad) through the
+  critically damped filter q̈d = wn^2 (r - qd) - 2 wn q̇d (Section II.A) equals the
+  analytic step response y1(t) = 1 - (1 + wn t) e^{-wn t} on the first half-period and
+  the superposition of steps (+1 at 0, -2 at 4, +2 at 8, ...) afterwards.
+* Sinusoid: analytic derivatives.
+* SampledTrajectory: a not-a-knot cubic spline reproduces a cubic exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hsmc
+
+WN = 2.0
+DT = 1e-3
+
+
+def step_response(t, wn=WN):
+    """Unit step response of wn^2 / (s + wn)^2 from rest, and its two derivatives (0 for t < 0)."""
+    t = np.asarray(t, float)
+    tp = np.maximum(t, 0.0)
+    ex = np.exp(-wn * tp)
+    on = t >= 0
+    y = np.where(on, 1.0 - (1.0 + wn * tp) * ex, 0.0)
+    dy = np.where(on, wn * wn * tp * ex, 0.0)
+    ddy = np.where(on, wn * wn * (1.0 - wn * tp) * ex, 0.0)
+    return y, dy, ddy
+
+
+def superposed(t, period=8.0, amplitude=1.0, wn=WN):
+    """Response to the square wave as steps: +A at 0, then -2A, +2A, ... every half period."""
+    half = period / 2
+    y = np.zeros_like(t)
+    dy = np.zeros_like(t)
+    ddy = np.zeros_like(t)
+    n_edges = int(np.ceil(t[-1] / half)) + 1
+    for i in range(n_edges):
+        c = amplitude if i == 0 else 2 * amplitude * (-1) ** i
+        a, b, cc = step_response(t - i * half, wn)
+        y += c * a
+        dy += c * b
+        ddy += c * cc
+    return y, dy, ddy
+
+
+def square_ref(t, period=8.0, amplitude=1.0):
+    """r(t) = +A on [0, T/2), -A on [T/2, T), ... computed with integers (exact on the grid)."""
+    k = np.rint(t / DT).astype(np.int64)
+    half_steps = int(round(period / 2 / DT))
+    return np.where((k // half_steps) % 2 == 0, amplitude, -amplitude)
+
+
+@pytest.fixture(scope="module")
+def square():
+    ref = hsmc.PrefilteredSquareWave(n=2, amplitude=1.0, period=8.0, wn=WN, initial=0.0)
+    t = np.arange(24000) * DT  # [0, 24): three periods
+    qd, dqd, ddqd = ref.sample(t)
+    return t, qd, dqd, ddqd
+
+
+def test_square_wave_first_half_period_is_step_response(square):
+    """On [0, 4): qd = 1 - (1 + wn t) e^{-wn t}, q̇d = wn^2 t e^{-wn t},
+    q̈d = wn^2 (1 - wn t) e^{-wn t}, for both joints, to ~1e-12."""
+    t, qd, dqd, ddqd = square
+    m = t < 4.0
+    y, dy, ddy = step_response(t[m])
+    for j in range(2):
+        np.testing.assert_allclose(qd[m, j], y, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dqd[m, j], dy, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ddqd[m, j], ddy, rtol=0, atol=1e-12)
+    assert qd[0, 0] == 0.0 and dqd[0, 0] == 0.0 and ddqd[0, 0] == pytest.approx(WN ** 2)
+
+
+def test_square_wave_second_half_period_is_superposition(square):
+    """On [4, 8): the response to +1 at t = 0 plus -2 at t = 4 (linearity), to ~1e-12."""
+    t, qd, dqd, ddqd = square
+    m = (t >= 4.0) & (t < 8.0)
+    y1, dy1, ddy1 = step_response(t[m])
+    y2, dy2, ddy2 = step_response(t[m] - 4.0)
+    np.testing.assert_allclose(qd[m, 0], y1 - 2 * y2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dqd[m, 0], dy1 - 2 * dy2, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ddqd[m, 0], ddy1 - 2 * ddy2, rtol=0, atol=1e-12)
+    # the edge: q̈d jumps by -2 wn^2 at t = 4, qd and q̇d are continuous
+    k = int(round(4.0 / DT))
+    assert ddqd[k, 0] - ddqd[k - 1, 0] == pytest.approx(-2 * WN ** 2, abs=0.05)
+
+
+def test_square_wave_three_periods_superposition(square):
+    """Over [0, 24) (six edges) the exact discretisation does not drift: it equals the
+    superposition of all steps to ~1e-11."""
+    t, qd, dqd, ddqd = square
+    y, dy, ddy = superposed(t)
+    np.testing.assert_allclose(qd[:, 1], y, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(dqd[:, 1], dy, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(ddqd[:, 1], ddy, rtol=0, atol=1e-11)
+
+
+def test_square_wave_satisfies_prefilter_ode(square):
+    """q̈d = wn^2 (r - qd) - 2 wn q̇d at every sample, r the square wave."""
+    t, qd, dqd, ddqd = square
+    r = square_ref(t)[:, None]
+    np.testing.assert_allclose(ddqd, WN ** 2 * (r - qd) - 2 * WN * dqd, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(hsmc.PrefilteredSquareWave().square(t), r[:, 0])
+
+
+def _fd_errors(dt):
+    """Max errors of central differences of qd (vs q̇d) and of q̇d (vs q̈d), off the edges,
+    and the velocity error at the edge samples."""
+    ref = hsmc.PrefilteredSquareWave(n=1, wn=WN)
+    t = np.arange(int(round(24.0 / dt))) * dt
+    qd, dqd, ddqd = (x[:, 0] for x in ref.sample(t))
+    # q̈d jumps at the edges (t = 4, 8, ...): leave out the samples whose stencil straddles one
+    k = np.arange(1, t.size - 1)
+    edge = k % int(round(4.0 / dt)) == 0
+    dv = (qd[2:] - qd[:-2]) / (2 * dt) - dqd[1:-1]
+    da = (dqd[2:] - dqd[:-2]) / (2 * dt) - ddqd[1:-1]
+    return np.abs(dv[~edge]).max(), np.abs(da[~edge]).max(), np.abs(dv[edge])
+
+
+def test_square_wave_derivatives_consistent_with_samples():
+    """Central differences of the samples agree with q̇d and q̈d to O(dt^2) away from the
+    edges: the errors are h^2/6 times the sup of d^3 qd and d^4 qd, which are reached just
+    after an edge of height 2: |d^3 qd| <= 4 wn^3 = 32, |d^4 qd| <= 6 wn^4 = 96 (5% slack
+    for the not quite settled state at the edge); they quarter when dt halves.  At an edge,
+    where q̈d jumps by 2 wn^2 = 8, the central difference of qd is off by exactly
+    dt * 8 / 4 (first order), as it must be."""
+    ev1, ea1, edge1 = _fd_errors(1e-3)
+    ev2, ea2, _ = _fd_errors(5e-4)
+    h2 = 1e-3 ** 2
+    assert ev1 < 1.05 * 4 * WN ** 3 / 6 * h2
+    assert ea1 < 1.05 * 6 * WN ** 4 / 6 * h2
+    assert 3.5 < ev1 / ev2 < 4.5
+    assert 3.5 < ea1 / ea2 < 4.5
+    np.testing.assert_allclose(edge1, 1e-3 * 2 * WN ** 2 / 4, rtol=1e-2)
+
+
+def test_square_wave_initial_and_amplitude():
+    """``initial`` is the filter's resting output; the response scales with the amplitude."""
+    t = np.arange(4000) * DT
+    qd, dqd, _ = hsmc.PrefilteredSquareWave(n=1, amplitude=0.5, initial=0.3).sample(t)
+    y, dy, _ = step_response(t)
+    # from rest at 0.3 towards 0.5: qd = 0.3 + (0.5 - 0.3) y1
+    np.testing.assert_allclose(qd[:, 0], 0.3 + 0.2 * y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dqd[:, 0], 0.2 * dy, rtol=0, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------------------
+
+
+@settings(deadline=None, max_examples=100)
+@given(amp=st.floats(-3, 3), omega=st.floats(0.1, 10), phase=st.floats(-np.pi, np.pi), offset=st.floats(-2, 2))
+def test_sinusoid_analytic_derivatives(amp, omega, phase, offset):
+    """Sinusoid: qd = offset + A sin(w t + phi), q̇d = A w cos(.), q̈d = -A w^2 sin(.), per
+    joint (joint 2 has other constants), and q̇d matches central differences of qd."""
+    ref = hsmc.Sinusoid(amplitude=(amp, 1.0), omega=(omega, 2.0), phase=(phase, 0.5), offset=(offset, -1.0))
+    assert ref.n == 2
+    t = np.linspace(0.0, 10.0, 1001)
+    qd, dqd, ddqd = ref.sample(t)
+    assert qd.shape == dqd.shape == ddqd.shape == (t.size, 2)
+    arg = omega * t + phase
+    np.testing.assert_allclose(qd[:, 0], offset + amp * np.sin(arg), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dqd[:, 0], amp * omega * np.cos(arg), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ddqd[:, 0], -amp * omega ** 2 * np.sin(arg), rtol=0, atol=1e-11)
+    np.testing.assert_allclose(qd[:, 1], -1.0 + np.sin(2 * t + 0.5), rtol=0, atol=1e-12)
+    h = 1e-5
+    qp, _, _ = ref.sample(t + h)
+    qm, _, _ = ref.sample(t - h)
+    np.testing.assert_allclose((qp - qm) / (2 * h), dqd, rtol=0, atol=1e-6 * (1 + abs(amp) * omega ** 3))
+
+
+def test_sinusoid_constant_reference():
+    """Amplitude 0 gives a constant reference with zero derivatives (used by the
+    computed-torque regulation test)."""
+    qd, dqd, ddqd = hsmc.Sinusoid(amplitude=(0, 0), offset=(0.5, -0.3)).sample(np.arange(10) * 0.1)
+    np.testing.assert_array_equal(qd, np.tile([0.5, -0.3], (10, 1)))
+    assert not dqd.any() and not ddqd.any()
+
+
+# ----------------------------------------------------------------------------------------
+
+
+def test_sampled_trajectory_reproduces_cubic():
+    """A not-a-knot cubic spline through samples of a cubic is that cubic: q, q̇, q̈ exact
+    (to rounding) between and at irregular sample times, for each of two joints."""
+    rng = np.random.default_rng(3)
+    times = np.sort(np.r_[0.0, rng.uniform(0.0, 5.0, 10), 5.0])
+    coef = np.array([[0.3, -1.0], [1.2, 0.4], [-0.7, 0.25], [0.11, -0.05]])  # c0..c3 per joint
+
+    def cubic(t):
+        t = t[:, None]
+        q = coef[0] + coef[1] * t + coef[2] * t ** 2 + coef[3] * t ** 3
+        dq = coef[1] + 2 * coef[2] * t + 3 * coef[3] * t ** 2
+        ddq = 2 * coef[2] + 6 * coef[3] * t
+        return q, dq, ddq
+
+    ref = hsmc.SampledTrajectory(times, cubic(times)[0])
+    assert ref.n == 2
+    tt = np.linspace(0.0, 5.0, 777)
+    got, want = ref.sample(tt), cubic(tt)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=0, atol=1e-10)
+
+
+def test_sampled_trajectory_one_joint_from_1d():
+    """A 1-D q is one joint."""
+    t = np.arange(6.0)
+    ref = hsmc.SampledTrajectory(t, 2.0 * t)
+    assert ref.n == 1
+    qd, dqd, ddqd = ref.sample(np.array([0.5, 2.5]))
+    np.testing.assert_allclose(qd[:, 0], [1.0, 5.0], atol=1e-12)
+    np.testing.assert_allclose(dqd[:, 0], [2.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(ddqd[:, 0], [0.0, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("times", [[0.0, 1.0, 1.0, 2.0, 3.0],  # repeated time
+                                   [0.0, 1.0, 3.0, 2.0, 4.0],  # decreasing step
+                                   [4.0, 3.0, 2.0, 1.0, 0.0]])  # reversed
+def test_sampled_trajectory_rejects_non_increasing_times(times):
+    """Times must be strictly increasing."""
+    with pytest.raises(ValueError, match="strictly increasing"):
+        hsmc.SampledTrajectory(np.array(times), np.zeros((5, 2)))
+
+
+def test_sampled_trajectory_rejects_bad_shapes():
+    """Fewer than 4 samples, or a row count different from the number of times, is an error."""
+    with pytest.raises(ValueError):
+        hsmc.SampledTrajectory(np.arange(3.0), np.zeros((3, 2)))
+    with pytest.raises(ValueError):
+        hsmc.SampledTrajectory(np.arange(5.0), np.zeros((4, 2)))
