@@ -104,11 +104,11 @@ def test_regressor_is_linear_parametrisation(q, dq, v, a, theta):
     c = ROBOT.coriolis_matrix(q, dq, theta)
     lhs = ROBOT.regressor(q, dq, v, a) @ theta
     rhs = m @ a + c @ v
-    scale = np.linalg.norm(m) * np.linalg.norm(a) + np.linalg.norm(c) * np.linalg.norm(v) + 1e-300
-    assert np.linalg.norm(lhs - rhs) <= 1e-10 * scale
+    scale = np.linalg.norm(m) * np.linalg.norm(a) + np.linalg.norm(c) * np.linalg.norm(v)
+    assert np.linalg.norm(lhs - rhs) <= 1e-10 * scale + 1e-300  # (+ tiny: subnormal inputs)
     assert np.array_equal(ROBOT.gravity(q, theta), np.zeros(2))
     # the regressor does not depend on theta, and Y theta is linear in theta
-    np.testing.assert_allclose(ROBOT.regressor(q, dq, v, a) @ (2 * theta), 2 * lhs, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(ROBOT.regressor(q, dq, v, a) @ (2 * theta), 2 * lhs, rtol=1e-15, atol=1e-300)
 
 
 @SETTINGS

@@ -26,7 +26,10 @@ from numba import njit
 
 # nogil: batches run scenarios on threads, one per core (hsmc.batch).  error_model="numpy":
 # IEEE semantics for x / 0 (inf, nan; the simulator detects them) and no per-division check.
-_JIT = dict(cache=True, nogil=True, error_model="numpy")
+# inline="always": the kernels are inlined into the compiled loop, which removes a call
+# and the reference counting of every array argument per call (measured: ~40% of a step).
+_JIT = dict(cache=True, nogil=True, error_model="numpy", inline="always")
+_LOOP = dict(cache=True, nogil=True, error_model="numpy")
 
 BOUNDARY_SIGN = 0  # K sgn(S), eq. (2)
 BOUNDARY_SAT = 1  # K sat(S/phi), the boundary-layer version (Section II)
@@ -271,6 +274,15 @@ def lyapunov_rate(s, tau, y, theta):
 
 
 @njit(**_JIT)
+def outside_dead_zone(s, dead_zone):
+    """max_j |S_j| > dead_zone: only then is the resetting inequality checked."""
+    big = 0.0
+    for j in range(s.shape[0]):
+        big = max(big, abs(s[j]))
+    return big > dead_zone
+
+
+@njit(**_JIT)
 def resetting_violated(s, vdot, v, sigma, dead_zone):
     """The resetting inequality dV/dt + sigma V <= 0 is violated, outside the dead zone.
 
@@ -448,6 +460,59 @@ def prerouted_next(index, n_candidates):
 
 
 # --------------------------------------------------------------------------------------
+# Metrics (hsmc.metrics): one pass over a trajectory's arrays
+# --------------------------------------------------------------------------------------
+
+
+@njit(**_LOOP)
+def trajectory_sums(e, tau, cand, i_after, win, e2_w, abs_w, peak_w):
+    """Sums behind hsmc.metrics in one pass.
+
+    Returns (sum e^2 per joint, sum |e| per joint, max |e| over rows >= i_after,
+    sum tau^T tau, sum |tau_{k+1} - tau_k| per joint, max |tau| per joint, number of
+    candidate changes); fills, per window w = rows [win[w, 0], win[w, 1]), e2_w[w] and
+    abs_w[w] (per joint) and peak_w[w].
+    """
+    n_rows, n = e.shape
+    e2 = np.zeros(n)
+    ab = np.zeros(n)
+    dtau = np.zeros(n)
+    peak_tau = np.zeros(n)
+    peak_after = -np.inf
+    effort = 0.0
+    switches = 0
+    for k in range(n_rows):
+        for j in range(n):
+            x = e[k, j]
+            e2[j] += x * x
+            a = abs(x)
+            ab[j] += a
+            if k >= i_after and a > peak_after:
+                peak_after = a
+            u = tau[k, j]
+            effort += u * u
+            if abs(u) > peak_tau[j]:
+                peak_tau[j] = abs(u)
+            if k > 0:
+                dtau[j] += abs(u - tau[k - 1, j])
+        if k > 0 and cand[k] != cand[k - 1]:
+            switches += 1
+    for w in range(win.shape[0]):
+        peak_w[w] = -np.inf
+        for j in range(n):
+            e2_w[w, j] = 0.0
+            abs_w[w, j] = 0.0
+        for k in range(win[w, 0], win[w, 1]):
+            for j in range(n):
+                x = e[k, j]
+                e2_w[w, j] += x * x
+                abs_w[w, j] += abs(x)
+                if abs(x) > peak_w[w]:
+                    peak_w[w] = abs(x)
+    return e2, ab, peak_after, effort, dtau, peak_tau, switches
+
+
+# --------------------------------------------------------------------------------------
 # The fast path: the whole closed loop of hsmc.simulator for the built-in pieces, in one
 # compiled function.  It calls the kernels above in the same order as the readable path
 # (controllers.HybridSMC.step, AdaptiveSMC.step, ComputedTorque.step, simulator.simulate).
@@ -474,7 +539,7 @@ def _lyapunov_pair(crit, q, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, l
     return lyapunov_rate(s, tau_i, y, th_est), 0.5 * quad_form(mwork, s)
 
 
-@njit(**_JIT)
+@njit(**_LOOP)
 def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddqd,
                 ctrl, lam, kd, boundary, tau_max, thetas, k_table, phi_table,
                 gamma, adapt, lo, hi, delta,
@@ -528,7 +593,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
                                w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
             smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
-            if k - last >= dwell_steps:
+            if k - last >= dwell_steps and outside_dead_zone(s, dead_zone):
                 if index > 0 and judge == JUDGE_CANDIDATE:
                     smc_law_into(y, thetas[index], s, kd, k_table[index], phi_table[index], boundary, tau_max, tau_i)
                 else:
@@ -564,13 +629,15 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                         theta_hat[:] = thetas[target]
                         smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
         # log sample k (simulator._record)
-        log_q[k] = q
-        log_dq[k] = dq
-        log_e[k] = e
-        log_s[k] = s
-        log_tau[k] = tau
-        log_th_hat[k] = theta_hat
-        log_theta[k] = theta_now
+        for j in range(n):  # element loops: row-slice assignment costs ~4x more here
+            log_q[k, j] = q[j]
+            log_dq[k, j] = dq[j]
+            log_e[k, j] = e[j]
+            log_s[k, j] = s[j]
+            log_tau[k, j] = tau[j]
+        for i in range(p):
+            log_th_hat[k, i] = theta_hat[i]
+            log_theta[k, i] = theta_now[i]
         log_cand[k] = index
         twolink_mass_into(q, theta_now, mwork)
         log_v[k] = 0.5 * quad_form(mwork, s)

@@ -257,7 +257,7 @@ class HybridSMC:
         i, theta_hat = state.index, state.theta_hat
         tau = b.law(y, theta_hat, sv.s, self.k_table[i], self.phi_table[i])
         switch, last, n_sw = None, state.last_decision, state.n_switches
-        if obs.k - last >= self.supervisor.dwell_steps(period):
+        if obs.k - last >= self.supervisor.dwell_steps(period) and K.outside_dead_zone(sv.s, self.supervisor.dead_zone):
             # Which law the inequality judges (supervisor.judge, docs/method.md): the
             # torque actually applied ("estimate"), or candidate i's own law tau^i(theta_i)
             # of eq. (5) whatever the estimate has adapted to since ("candidate").  The

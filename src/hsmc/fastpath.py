@@ -44,12 +44,15 @@ def unsupported_reason(comp) -> str | None:
     return None
 
 
-def flatten(comp) -> dict:
-    """The keyword arguments of ``_kernels.run_twolink`` (without the output buffers)."""
+def flatten(comp, reference_samples=None) -> dict:
+    """The keyword arguments of ``_kernels.run_twolink`` (without the output buffers);
+    ``reference_samples`` (qd, dqd, ddqd) on the control grid, if already sampled."""
     c = comp.controller
     timing = comp.timing
     T = timing.control_period
-    qd, dqd, ddqd = comp.reference.sample(timing.grid())
+    if reference_samples is None:
+        reference_samples = comp.reference.sample(timing.grid())
+    qd, dqd, ddqd = reference_samples
     ev_steps, ev_thetas = event_schedule(comp.theta, comp.events, timing)
     p = comp.robot.p
     f = lambda x: np.ascontiguousarray(x, dtype=np.float64)  # noqa: E731
@@ -88,9 +91,9 @@ def flatten(comp) -> dict:
     return args
 
 
-def simulate_fast(comp, raise_on_divergence: bool = True) -> Trajectory:
+def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None) -> Trajectory:
     """Run ``comp`` (see :class:`hsmc.scenario.Components`) on the compiled path."""
-    args = flatten(comp)
+    args = flatten(comp, reference_samples)
     N, n, p = comp.timing.n_samples, comp.robot.n, comp.robot.p
     buf = dict(log_q=np.empty((N, n)), log_dq=np.empty((N, n)), log_e=np.empty((N, n)), log_s=np.empty((N, n)),
                log_tau=np.empty((N, n)), log_th_hat=np.empty((N, p)), log_theta=np.empty((N, p)),

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _kernels as K
 from .results import Trajectory
 
 __all__ = ["compute_metrics", "rms", "iae"]
@@ -23,58 +24,61 @@ __all__ = ["compute_metrics", "rms", "iae"]
 
 def rms(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
     """RMS tracking error over start <= t < stop, all joints."""
-    m = traj.window(start, stop)
-    return float(np.sqrt(np.mean(traj.e[m] ** 2))) if m.any() else float("nan")
+    e = traj.e[traj.window_slice(start, stop)]
+    return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
 
 
 def iae(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
     """Integral of |e| over start <= t < stop, summed over joints."""
-    m = traj.window(start, stop)
-    return float(np.sum(np.abs(traj.e[m])) * traj.period)
-
-
-def _window(traj, start, stop):
-    m = traj.window(start, stop)
-    e = traj.e[m]
-    return {
-        "start": float(start), "stop": float(stop),
-        "rms_error": rms(traj, start, stop),
-        "rms_error_per_joint": (np.sqrt(np.mean(e ** 2, axis=0)).tolist() if m.any() else []),
-        "iae": iae(traj, start, stop),
-        "peak_error": float(np.max(np.abs(e))) if m.any() else float("nan"),
-    }
+    return float(np.abs(traj.e[traj.window_slice(start, stop)]).sum() * traj.period)
 
 
 def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | None = None) -> dict:
     """All metrics of the module docstring as a JSON-ready dict; ``windows`` maps a name
     to (start, stop) in seconds."""
     T = traj.period
-    duration = traj.t.size * T
-    e, tau = traj.e, traj.tau
-    after = traj.t >= transient - 1e-12
-    cand = traj.candidate
+    rows, n = traj.e.shape
+    duration = rows * T
+    windows = dict(windows or {})
+    slices = [traj.window_slice(a, b) for a, b in windows.values()]
+    win = np.array([[sl.start, sl.stop] for sl in slices], dtype=np.int64).reshape(len(slices), 2)
+    e2_w, abs_w, peak_w = np.empty((len(slices), n)), np.empty((len(slices), n)), np.empty(len(slices))
+    i_after = traj.window_slice(transient, np.inf).start
+    e2, ab, peak_after, effort, dtau, peak_tau, switches = K.trajectory_sums(
+        np.ascontiguousarray(traj.e), np.ascontiguousarray(traj.tau), np.ascontiguousarray(traj.candidate),
+        i_after, win, e2_w, abs_w, peak_w)
+    nan = float("nan")
     out = {
         "status": traj.status,
         "diverged": traj.diverged,
         "path": traj.path,
         "duration": float(duration),
-        "rms_error": rms(traj),
-        "rms_error_per_joint": np.sqrt(np.mean(e ** 2, axis=0)).tolist(),
-        "peak_error": float(np.max(np.abs(e[after]))) if after.any() else float("nan"),
+        "rms_error": float(np.sqrt(e2.sum() / (rows * n))) if rows else nan,
+        "rms_error_per_joint": np.sqrt(e2 / rows).tolist() if rows else [],
+        "peak_error": float(peak_after) if i_after < rows else nan,
         "transient": float(transient),
-        "iae": iae(traj),
-        "iae_per_joint": (np.sum(np.abs(e), axis=0) * T).tolist(),
-        "control_effort": float(np.mean(np.sum(tau ** 2, axis=1))),
-        "chattering": float(np.sum(np.abs(np.diff(tau, axis=0))) / duration),
-        "chattering_per_joint": (np.sum(np.abs(np.diff(tau, axis=0)), axis=0) / duration).tolist(),
-        "peak_torque": float(np.max(np.abs(tau))),
-        "peak_torque_per_joint": np.max(np.abs(tau), axis=0).tolist(),
-        "switches": int(np.count_nonzero(np.diff(cand))),
+        "iae": float(ab.sum() * T),
+        "iae_per_joint": (ab * T).tolist(),
+        "control_effort": float(effort / rows) if rows else nan,
+        "chattering": float(dtau.sum() / duration),
+        "chattering_per_joint": (dtau / duration).tolist(),
+        "peak_torque": float(peak_tau.max()),
+        "peak_torque_per_joint": peak_tau.tolist(),
+        "switches": int(switches),
         "resets": len(traj.switches),
-        "final_candidate": int(cand[-1]) if cand.size else 0,
-        "final_theta_hat": traj.theta_hat[-1].tolist() if cand.size else [],
-        "windows": {name: _window(traj, a, b) for name, (a, b) in (windows or {}).items()},
+        "final_candidate": int(traj.candidate[-1]) if rows else 0,
+        "final_theta_hat": traj.theta_hat[-1].tolist() if rows else [],
+        "windows": {},
     }
+    for w, (name, (a, b)) in enumerate(windows.items()):
+        m = win[w, 1] - win[w, 0]
+        out["windows"][name] = {
+            "start": float(a), "stop": float(b),
+            "rms_error": float(np.sqrt(e2_w[w].sum() / (m * n))) if m else nan,
+            "rms_error_per_joint": np.sqrt(e2_w[w] / m).tolist() if m else [],
+            "iae": float(abs_w[w].sum() * T),
+            "peak_error": float(peak_w[w]) if m else nan,
+        }
     if traj.diverged:
         out["message"] = traj.message
     return out

@@ -60,6 +60,9 @@ class PrefilteredSquareWave(Reference):
 
     def sample(self, t):
         t = np.asarray(t, float)
+        if t.size and (abs(t[0]) > 1e-12 or (t.size > 2 and np.ptp(np.diff(t)) > 1e-9 * abs(t[1] - t[0]))):
+            raise ValueError("PrefilteredSquareWave.sample needs a uniform grid starting at t = 0 "
+                             "(the filter starts at rest at t = 0)")
         w = self.wn
         # state x = (qd, dqd): x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
         a = np.array([[0.0, 1.0], [-w * w, -2.0 * w]])
@@ -123,6 +126,10 @@ class SampledTrajectory(Reference):
         return self.q.shape[1]
 
     def sample(self, t):
+        """Outside [t[0], t[-1]] the end points are held at rest (zero velocity and
+        acceleration), so q_d stays consistent with its derivatives."""
         spline = CubicSpline(self.t, self.q, axis=0)
-        t = np.clip(np.asarray(t, float), self.t[0], self.t[-1])
-        return spline(t), spline(t, 1), spline(t, 2)
+        t = np.asarray(t, float)
+        tc = np.clip(t, self.t[0], self.t[-1])
+        outside = ((t < self.t[0]) | (t > self.t[-1]))[:, None]
+        return spline(tc), np.where(outside, 0.0, spline(tc, 1)), np.where(outside, 0.0, spline(tc, 2))

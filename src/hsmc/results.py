@@ -114,3 +114,10 @@ class Trajectory:
     def window(self, start: float, stop: float) -> np.ndarray:
         """Boolean mask of the samples with start <= t < stop."""
         return (self.t >= start - 1e-12) & (self.t < stop - 1e-12)
+
+    def window_slice(self, start: float, stop: float) -> slice:
+        """The samples with start <= t < stop as a slice (t_k = k T is uniform)."""
+        n = self.t.size
+        i0 = int(np.clip(np.ceil(start / self.period - 1e-9), 0, n)) if np.isfinite(start) else (0 if start < 0 else n)
+        i1 = int(np.clip(np.ceil(stop / self.period - 1e-9), 0, n)) if np.isfinite(stop) else (n if stop > 0 else 0)
+        return slice(i0, max(i0, i1))
