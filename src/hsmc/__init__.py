@@ -9,6 +9,7 @@ Entry points: :class:`Scenario` (configs, CLI, notebooks) and :func:`simulate` (
 components, the general path).  See README.md and docs/.
 """
 
+from .batch import BatchResult, run_batch
 from .candidates import CandidateFamily
 from .config import ConfigError, ScenarioConfig, load_config
 from .controllers import (AdaptiveSMC, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC, Observation,
@@ -25,9 +26,9 @@ from .supervisors import Instantaneous, PreRouted
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveSMC", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ConfigError", "ControlOutput",
+    "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ConfigError", "ControlOutput",
     "DivergenceError", "HybridSMC", "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion",
     "ParameterJump", "PreRouted", "PrefilteredSquareWave", "Reference", "Robot", "SampledTrajectory",
     "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing", "Trajectory", "TwoLinkPlanar",
-    "compute_metrics", "csv_columns", "iae", "load_config", "rms", "simulate",
+    "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch", "simulate",
 ]

@@ -7,8 +7,9 @@ paths call these functions:
 * the readable path (``hsmc.simulator``) calls them one by one from Python objects
   (robots, controllers, criteria, supervisors), so every piece can be inspected,
   replaced or branched;
-* the fast path (``hsmc._fastloop``) calls the very same functions from one compiled
-  loop, so the two paths agree to rounding (the equivalence tests check 1e-9).
+* the fast path (``run_twolink`` at the end of this module, driven by
+  ``hsmc.fastpath``) calls the very same functions from one compiled loop, so the two
+  paths agree to rounding (the equivalence tests check 1e-9; they agree bit for bit).
 
 Why one file: numba's on-disk cache is keyed on the source file of each function, and
 a cached caller is *not* invalidated when a callee in another file changes.  Keeping
@@ -288,8 +289,9 @@ def resetting_violated(s, vdot, v, sigma, dead_zone):
 
     It is checked only while max |S_j| > dead_zone: inside a small neighbourhood of the
     sliding surface the sign of dV/dt is decided by terms of the size of the
-    discretisation and the adaptation drift, and checking there makes Algorithm 1 cycle
-    (NOTES.md, measured).
+    discretisation and the adaptation drift; checking there makes Algorithm 1 judged by
+    its estimate cycle (Fig. 1 with judge="estimate", dead_zone=0: 273 resets, ending on
+    candidate 27; NOTES.md saw the same).
     """
     big = 0.0
     for j in range(s.shape[0]):

@@ -8,7 +8,8 @@ Contract of a controller (the simulator relies on nothing else):
 3. ``step(state, obs, period) -> (ControlOutput, state)``: pure; called once per control
    sample with the plant measured at t_k; the returned torque is held over
    [t_k, t_k + period) (zero-order hold).  Continuous controller states (theta_hat) are
-   advanced over that period exactly for the held inputs (``_kernels.projection_flow``).
+   advanced over that period exactly for the held inputs
+   (``_kernels.projection_flow_inplace``).
 
 All laws share eq. (2)/(5): tau = Sat[Y(q, q̇, q̇r, q̈r) theta_hat - Kd S - K sw(S/phi)] with
 S = ė + λe, q̇r = q̇d - λe, q̈r = q̈d - λė; they differ in where theta_hat comes from.
@@ -193,7 +194,10 @@ class AdaptiveSMC(_SMC):
 
 
 def ClassicalSMC(model: Robot, *, theta_hat=0.0, **gains) -> AdaptiveSMC:
-    """Classical SMC of eq. (2) with a fixed estimate theta_hat (boundary 'sat' or 'sign')."""
+    """Classical SMC of eq. (2) with a fixed estimate theta_hat (boundary 'sat' or 'sign');
+    no adaptation, so no Omega constrains theta_hat (as ``kind = "smc"`` in configs)."""
+    gains.setdefault("lower", -np.inf)
+    gains.setdefault("upper", np.inf)
     return AdaptiveSMC(model, gamma=0.0, theta_hat0=theta_hat, **gains)
 
 

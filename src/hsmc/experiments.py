@@ -3,7 +3,8 @@
 ``reproduce(figures, out_dir)`` runs each figure's scenarios (configs/fig*_*.toml),
 writes ``<out>/<figure>/<run>.csv`` as soon as each run ends, ``<out>/metrics.json``
 ({figure: {run: metrics}}, rewritten after every run so finished work is never lost),
-``<out>/<figure>.png`` in the paper's layout and ``<out>/claims.json``.
+``<out>/<figure>.png`` in the paper's layout (and ``<figure>_zoom.png``, the errors
+after the initial transient) and ``<out>/claims.json``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ from .metrics import iae, rms
 from .scenario import Scenario
 
 __all__ = ["FIGURES", "paper_scenario", "reproduce", "check_claims", "Claim", "write_json"]
+
+#: the zoomed figures show errors from this time on (after the initial transient)
+ZOOM_AFTER = 2.0
 
 #: figure -> run names, in the paper's column order (left column first)
 FIGURES = {
@@ -118,8 +122,9 @@ def reproduce(figures, out_dir, progress=None) -> dict:
             runs[run] = traj
             if progress is not None:
                 progress(figure, run, m)
-        fig = plot_paper_figure(runs, title=f"{figure}: " + ", ".join(runs))
-        save_figure(fig, out / f"{figure}.png")
+        save_figure(plot_paper_figure(runs, title=f"{figure}: " + ", ".join(runs)), out / f"{figure}.png")
+        save_figure(plot_paper_figure(runs, title=f"{figure}: errors after the initial transient",
+                                      zoom_after=ZOOM_AFTER), out / f"{figure}_zoom.png")
         claims += [cl.as_dict() for cl in check_claims(figure, runs)]
         write_json(out / "claims.json", claims)
         trajectories[figure] = runs

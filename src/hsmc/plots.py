@@ -110,17 +110,24 @@ def _style(ax) -> None:
 
 # ----------------------------------------------------------------------------- figures
 
-def plot_paper_figure(runs: Mapping[str, Trajectory], title: str | None = None) -> Figure:
+def plot_paper_figure(runs: Mapping[str, Trajectory], title: str | None = None,
+                      zoom_after: float | None = None) -> Figure:
     """The paper's Figs. 1-2: one column per run (in dict order, titled by the key).
 
     Rows, for n joints: tracking error e_j = q_j - q_dj of joints 1..n (red, rad), then
     torques tau_j of joints 1..n (N·m), labelled a, b, ... in the corner.  The columns
     share their time axis; the error rows carry faint dotted lines at the estimator
     resets (``traj.switches``).  Axes are ``fig.axes`` in row-major order; in each, the
-    first line is the plotted signal.
+    first line is the plotted signal.  With ``zoom_after`` the error rows' y-limits fit
+    the errors for t >= zoom_after (the initial transient runs off the axes), so the
+    steady-state differences between columns become visible; all columns share them.
     """
     n = _check_runs(runs)
     ncols, nrows = len(runs), 2 * n
+    zoom = None
+    if zoom_after is not None:
+        peaks = [np.abs(tr.e[tr.window_slice(zoom_after, np.inf)]).max(initial=0.0) for tr in runs.values()]
+        zoom = 1.1 * max(max(peaks), 1e-12)
     fig = Figure(figsize=(COL_WIDTH * ncols, ROW_HEIGHT * nrows), layout="constrained")
     axes = fig.subplots(nrows, ncols, sharex="col", squeeze=False)
     for c, (name, traj) in enumerate(runs.items()):
@@ -129,8 +136,10 @@ def plot_paper_figure(runs: Mapping[str, Trajectory], title: str | None = None) 
             ax.plot(traj.t, traj.e[:, j], color=ERROR_COLOR, linewidth=0.9, label=f"$e_{j + 1}$")
             _switch_lines(ax, traj)
             ax.axhline(0.0, color="0.6", linewidth=0.5, zorder=0.6)
+            if zoom is not None:
+                ax.set_ylim(-zoom, zoom)
             if c == 0:
-                ax.set_ylabel(f"$e_{j + 1}$ (rad)")
+                ax.set_ylabel(f"$e_{j + 1}$ (rad)" + ("" if zoom is None else f", t ≥ {zoom_after:g} s"))
             ax = axes[n + j, c]
             ax.plot(traj.t, traj.tau[:, j], color="black", linewidth=0.7, label=fr"$\tau_{j + 1}$")
             if c == 0:

@@ -6,7 +6,7 @@ len(t) x n) and both simulation paths read the same arrays.
 
 * :class:`PrefilteredSquareWave`: the paper's square wave (period 8 s, +-1 rad) through a
   critically damped 2nd-order filter q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A),
-  discretised exactly (matrix exponential) for the square wave held between samples,
+  discretised exactly (closed-form matrix exponential) for the square wave held between samples,
   which is exact when its edges fall on the grid.
 * :class:`Sinusoid`: q_d = offset + A sin(w t + phase), analytic derivatives.
 * :class:`SampledTrajectory`: user samples of q_d(t), a twice differentiable cubic
@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.linalg import expm
 
 from . import _kernels
 
@@ -54,9 +53,8 @@ class PrefilteredSquareWave(Reference):
 
     def square(self, t: np.ndarray) -> np.ndarray:
         """r(t): +amplitude on [0, T/2), -amplitude on [T/2, T), ...; edges robust to rounding."""
-        half = self.period / 2.0
-        phase = np.floor(np.asarray(t, float) / half + 1e-9).astype(np.int64)
-        return np.where(phase % 2 == 0, self.amplitude, -self.amplitude)
+        phase = np.floor(np.asarray(t, float) * (2.0 / self.period) + 1e-9)
+        return np.where(np.fmod(phase, 2.0) == 0.0, self.amplitude, -self.amplitude)
 
     def sample(self, t):
         t = np.asarray(t, float)
@@ -64,19 +62,16 @@ class PrefilteredSquareWave(Reference):
             raise ValueError("PrefilteredSquareWave.sample needs a uniform grid starting at t = 0 "
                              "(the filter starts at rest at t = 0)")
         w = self.wn
-        # state x = (qd, dqd): x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
-        a = np.array([[0.0, 1.0], [-w * w, -2.0 * w]])
-        b = np.array([0.0, w * w])
         x = np.array([self.initial, 0.0])
         r = self.square(t)
         out = np.empty((t.size, 3))
         h = t[1] - t[0] if t.size > 1 else 0.0
-        aug = np.zeros((3, 3))
-        aug[:2, :2] = a * h
-        aug[:2, 2] = b * h
-        e = expm(aug)  # exact ZOH discretisation: [phi, gam] = expm([[A, B], [0, 0]] h)
-        _kernels.prefilter_into(np.ascontiguousarray(e[:2, :2]), np.ascontiguousarray(e[:2, 2]),
-                                np.ascontiguousarray(r, dtype=float), x, w, out)
+        # exact ZOH discretisation of x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
+        # (critically damped, closed form of expm): phi = e^{Ah}, gam = int_0^h e^{As} B ds
+        ewh = np.exp(-w * h)
+        phi = ewh * np.array([[1.0 + w * h, h], [-w * w * h, 1.0 - w * h]])
+        gam = np.array([1.0 - (1.0 + w * h) * ewh, w * w * h * ewh])
+        _kernels.prefilter_into(phi, gam, np.ascontiguousarray(r, dtype=float), x, w, out)
         cols = [np.repeat(out[:, i:i + 1], self.n, axis=1) for i in range(3)]
         return cols[0], cols[1], cols[2]
 

@@ -57,8 +57,10 @@ class PreRouted(_Supervisor):
     """Algorithm 1: pre-routed switching through the candidates in order.
 
     By default the inequality judges candidate i by its own law tau^i(theta_i) (eq. 5):
-    the search asks "is this model right?", not "has the estimate adapted well enough?"
-    (with ``judge="estimate"`` the search can stall one model short, docs/reproduction.md).
+    the search asks "is this model right?", not "has the estimate adapted well enough?".
+    With ``judge="estimate"`` adaptation hides the model error of near candidates: on
+    Fig. 1 the search passes i* = 37, wraps around after 41 and locks on 37 only at
+    10.4 s after 78 resets (37 resets, locked at 4.2 s, when judged by candidate).
     """
 
     judge: str = "candidate"
