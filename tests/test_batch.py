@@ -1,0 +1,42 @@
+"""Batches: same numbers as single runs, in input order, whatever the thread count."""
+
+import numpy as np
+
+from hsmc import Scenario, run_batch
+from hsmc.experiments import paper_scenario
+
+
+def _sweep(n=6, seed=3):
+    base = paper_scenario("fig3", "alg2").with_overrides({"simulation.duration": 8.0, "events": [
+        {"time": 4.0, "theta": [3.0, 3.0]}]})
+    rng = np.random.default_rng(seed)
+    return [base.with_overrides({"plant.theta": rng.uniform(0.5, 10.0, 2).tolist()}) for _ in range(n)]
+
+
+def test_batch_equals_single_runs_in_order():
+    scs = _sweep()
+    res = run_batch(scs, workers=2, keep_trajectories=True)
+    assert len(res) == len(scs)
+    for sc, m, tr in zip(scs, res.metrics, res.trajectories):
+        single = sc.run()
+        np.testing.assert_array_equal(tr.table(), single.table())
+        assert m["rms_error"] == sc.metrics(single)["rms_error"]
+    assert res.paths == ["fast"] * len(scs)
+    assert len(set(res.column("rms_error"))) == len(scs)  # the runs really differ
+
+
+def test_batch_deterministic_across_worker_counts():
+    scs = _sweep(4, seed=7)
+    a = run_batch(scs, workers=1).column("iae")
+    b = run_batch(scs, workers=2).column("iae")
+    assert a == b
+
+
+def test_batch_reports_divergence_without_losing_the_others():
+    good = paper_scenario("fig2", "asmc").with_overrides({"simulation.duration": 3.0})
+    bad = Scenario.from_dict({"controller": {"kind": "smc", "boundary": "sign", "k": 1e6, "phi": 1e-6},
+                              "simulation": {"duration": 3.0, "state_bound": 50.0}})
+    res = run_batch([good, bad, good])
+    assert [m["diverged"] for m in res.metrics] == [False, True, False]
+    assert "diverged at t =" in res.metrics[1]["message"]
+    assert res.metrics[0]["rms_error"] == res.metrics[2]["rms_error"]
