@@ -16,7 +16,8 @@ from rich.table import Table
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Multi-model hybrid sliding mode control for robot manipulators.")
-out_console = Console()
+# tables need room: 120 columns when the output is not a terminal (pipes, CI logs)
+out_console = Console(width=None if sys.stdout.isatty() else 120)
 err_console = Console(stderr=True)
 
 
@@ -128,7 +129,8 @@ def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
         cfg = load_config(config)
     except ConfigError as exc:
         _fail(str(exc))
-    out_console.print(f"{config}: valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)")
+    out_console.print(f"{config}: valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)",
+                      soft_wrap=True)
 
 
 @app.command()
@@ -140,11 +142,26 @@ def bench(json_out: bool = typer.Option(False, "--json", help="print the results
 
 
 def main():
+    try:  # typer >= 0.20 vendors its own click
+        from typer._click import exceptions as click_exc
+    except ImportError:  # pragma: no cover
+        from click import exceptions as click_exc
     try:
-        app()
-    except KeyboardInterrupt:  # pragma: no cover
+        code = app(standalone_mode=False)
+    except click_exc.NoArgsIsHelpError as exc:
+        out_console.print(exc.ctx.get_help(), markup=False, highlight=False)
+        sys.exit(0)
+    except click_exc.UsageError as exc:  # bad arguments: one line, exit 2, like a bad config
+        where = f"{exc.ctx.command_path}: " if exc.ctx is not None else ""
+        err_console.print(f"error: {where}{exc.format_message()}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except click_exc.ClickException as exc:
+        err_console.print(f"error: {exc.format_message()}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
         err_console.print("interrupted")
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,8 @@ class ConfigError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: no silent "5" -> 5.0 or true -> 1.0 (ints are still floats); no inf or nan
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class PlantConfig(_Strict):
@@ -151,7 +152,7 @@ class EventConfig(_Strict):
 
 class MetricsConfig(_Strict):
     transient: NonNegFloat = 2.0
-    windows: dict[str, tuple[float, float]] = {}
+    windows: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = {}
 
 
 class ScenarioConfig(_Strict):
@@ -173,9 +174,14 @@ def _robot_dims(name: str) -> tuple[int, int]:
     return {"two_link_planar": (TwoLinkPlanar.n, TwoLinkPlanar.p)}[name]
 
 
+_UNION_MEMBERS = {"float", "int", "str", "bool", "list[float]", "list[list[float]]", "function-after[check(), float]"}
+
+
 def _loc(loc) -> str:
     parts = []
     for item in loc:
+        if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-"))):
+            continue  # pydantic names the union member it tried; not a user-visible key
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
         elif item in ("square_prefilter", "sinusoid", "sampled", "computed_torque", "smc",
@@ -191,15 +197,27 @@ def parse_config(data: dict, source: str | None = None, base_dir: Path | None = 
     try:
         cfg = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
+        errors = exc.errors()
+        # in a scalar-or-vector field pydantic reports one error per union member: the
+        # first is the scalar's ("should be a valid number"), the clearest for a user
+        err = errors[0]
+        if isinstance(err.get("input"), list):  # a vector was given: report the vector member's error
+            err = next((x for x in errors if any(str(p).startswith("list[") for p in x["loc"])), err)
         msg = err["msg"]
+        loc = _loc(err["loc"])
+        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            loc = f"{loc}.kind"
+            tag = err.get("ctx", {}).get("tag")
+            msg = (f"unknown kind {tag!r}; expected one of {err['ctx']['expected_tags']}" if tag is not None
+                   else "required key is missing")
+            raise ConfigError(loc, msg, source) from None
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
         elif err["type"] == "missing":
             msg = "required key is missing"
-        elif "input" in err and err["type"] not in ("union_tag_invalid",):
+        elif "input" in err:
             msg = f"{msg} (got {err['input']!r})"
-        raise ConfigError(_loc(err["loc"]), msg, source) from None
+        raise ConfigError(loc, msg, source) from None
     check_consistency(cfg, source, base_dir)
     return cfg
 
@@ -210,7 +228,9 @@ def load_config(path) -> ScenarioConfig:
     if not path.is_file():
         raise ConfigError("(file)", f"no such config file: {path}")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError("(file)", "not a UTF-8 text file", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("(syntax)", f"not valid TOML: {exc}", str(path)) from None
     return parse_config(data, str(path), path.parent)
@@ -324,3 +344,6 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     for name, (a, b) in cfg.metrics.windows.items():
         if not a < b:
             raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)
+        if a < 0:
+            raise ConfigError(f"metrics.windows.{name}", f"starts before t = 0 (got {a:g})", source)
+        # a window beyond the end of a (shortened) run is allowed: its metrics are null

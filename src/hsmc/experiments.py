@@ -10,6 +10,7 @@ after the initial transient) and ``<out>/claims.json``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -44,12 +45,24 @@ def paper_scenario(figure: str, run: str) -> Scenario:
     return Scenario.from_toml(config_path(figure, run))
 
 
+def _strict_json(x):
+    """NaN and inf are not JSON: they become null (e.g. a peak error after a transient
+    that a diverged run never reached)."""
+    if isinstance(x, dict):
+        return {k: _strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_strict_json(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def write_json(path, data) -> None:
-    """Write JSON atomically (a temporary file in the same folder, then rename)."""
+    """Write strict JSON atomically (a temporary file in the same folder, then rename)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
     with os.fdopen(fd, "w") as fh:
-        json.dump(data, fh, indent=2, default=float)
+        json.dump(_strict_json(data), fh, indent=2, allow_nan=False)
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 

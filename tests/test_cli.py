@@ -1,0 +1,344 @@
+"""The command-line interface, run as a subprocess (the installed console script).
+
+* ``hsmc run CONFIG --out DIR`` writes trajectory.csv, metrics.json and trajectory.png;
+  the CSV has the documented columns, one row per control step, and the metrics agree
+  with the CSV (RMS error, IAE, V = S^T M(q) S / 2 with M of eq. (4), ...);
+* a bad config exits with code 2 and ONE line on stderr naming the field, no traceback,
+  and leaves no output folder behind;
+* ``hsmc validate`` accepts every bundled config; ``--path fast`` runs the compiled path;
+* a diverging run exits with code 1 and writes its (shorter) outputs marked diverged.
+
+The same validation through the Python API is in tests/test_config.py; here only a
+representative subset of bad configs goes through the CLI (each subprocess costs ~1 s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hsmc
+
+CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
+BUNDLED = sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
+ASMC_TEXT = (CONFIG_DIR / "asmc_theta8.toml").read_text()
+
+# the console script next to the interpreter (the venv's bin/); `python -m hsmc.cli` is
+# the same entry point and is used for one call below
+SCRIPT = Path(sys.executable).parent / "hsmc"
+CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
+MODULE_CLI = [sys.executable, "-m", "hsmc.cli"]
+
+COLUMNS = ("t,q1,q2,dq1,dq2,q_des1,q_des2,dq_des1,dq_des2,ddq_des1,ddq_des2,e1,e2,s1,s2,tau1,tau2,"
+           "theta_hat1,theta_hat2,theta1,theta2,candidate,V").split(",")
+METRIC_KEYS = {"rms_error", "peak_error", "iae", "control_effort", "chattering", "peak_torque", "switches", "windows"}
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+RTOL = 1e-8  # the CSV keeps 10 significant digits
+
+
+def cli(*args, cmd=None, cwd=None) -> subprocess.CompletedProcess:
+    # a narrow terminal: a long message must still be one line (no wrapping)
+    env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
+    return subprocess.run((cmd or CLI) + [str(a) for a in args], capture_output=True, text=True, timeout=300,
+                          cwd=cwd, env=env)
+
+
+def set_toml(text: str, section: str, key: str, value: str | None) -> str:
+    """Set ``key = value`` (a TOML literal) in ``[section]`` ("" = top level) of a TOML
+    text, replacing the existing line or inserting it after the header; None deletes."""
+    lines = text.splitlines()
+    header = re.compile(r"^\s*\[")
+    if section:
+        starts = [i for i, ln in enumerate(lines) if re.match(rf"^\s*\[{re.escape(section)}\]", ln)]
+        if not starts:
+            return text + f"\n[{section}]\n{key} = {value}\n"
+        start = starts[0] + 1
+    else:
+        start = 0
+    stop = next((i for i in range(start, len(lines)) if header.match(lines[i])), len(lines))
+    for i in range(start, stop):
+        if re.match(rf"^\s*{re.escape(key)}\s*=", lines[i]):
+            if value is None:
+                del lines[i]
+            else:
+                lines[i] = f"{key} = {value}"
+            return "\n".join(lines) + "\n"
+    assert value is not None, f"{section}.{key} not found to delete"
+    lines.insert(start, f"{key} = {value}")
+    return "\n".join(lines) + "\n"
+
+
+def edit(*changes):
+    """A function text -> text applying (section, key, value) changes with set_toml."""
+    def apply(text):
+        for section, key, value in changes:
+            new = set_toml(text, section, key, value)
+            assert new != text, (section, key, value)
+            text = new
+        return text
+    return apply
+
+
+def read_csv(path: Path):
+    with open(path) as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return header, {name: data[:, j] for j, name in enumerate(header)}
+
+
+def mass_matrix_energy(q2, s1, s2, th1, th2):
+    """V = 0.5 S^T M(q) S with M of eq. (4)."""
+    m11 = th1 + 2 * th2 + 2 * th2 * np.cos(q2)
+    m12 = th2 * (1 + np.cos(q2))
+    m22 = th2
+    return 0.5 * (m11 * s1 * s1 + 2 * m12 * s1 * s2 + m22 * s2 * s2)
+
+
+def assert_one_line_error(proc, *fragments):
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, f"stderr is not one line:\n{proc.stderr}"
+    assert "Traceback" not in proc.stderr
+    for frag in fragments:
+        assert frag in lines[0], f"{frag!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------- bad configs: exit 2
+
+def _append(extra):
+    return lambda text: text + extra
+
+
+BAD_CLI = [
+    ("wrong-type", edit(("controller", "phi", '"abc"')), "controller.phi"),
+    ("unknown-key", edit(("controller", "foo", "1.0")), "controller.foo"),
+    ("vector-length", edit(("plant", "theta", "[8.0]")), "plant.theta"),
+    ("dt-zero", edit(("simulation", "dt", "0.0")), "simulation.dt"),
+    ("omega-lower-above-upper", edit(("controller", "lower", "[11.0, -10.0]")), "controller.lower"),
+    ("control-period-not-whole", edit(("simulation", "control_period", "0.0015")), "simulation.control_period"),
+    ("non-pd-plant", edit(("plant", "theta", "[0.0, 8.0]")), "plant.theta"),
+    ("event-after-end", _append("\n[[events]]\ntime = 50.0\ntheta = [4.0, 4.0]\n"), "events[0].time"),
+    ("toml-syntax", lambda text: text.replace("[controller]", "[controller", 1), "not valid TOML"),
+    ("missing-file", None, "no such config file"),
+]
+
+
+@pytest.mark.parametrize("make, fragment", [c[1:] for c in BAD_CLI], ids=[c[0] for c in BAD_CLI])
+def test_run_rejects_bad_config(tmp_path, make, fragment):
+    config = tmp_path / "bad.toml"
+    if make is not None:
+        text = make(ASMC_TEXT)
+        assert text != ASMC_TEXT
+        config.write_text(text)
+    out = tmp_path / "out"
+    proc = cli("run", config, "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    line = assert_one_line_error(proc, fragment, "error:")
+    if make is not None:
+        assert str(config) in line  # the message names the file too
+    assert proc.stdout.strip() == ""  # nothing ran
+    assert not out.exists()
+
+
+def test_validate_rejects_bad_config_via_python_m(tmp_path):
+    config = tmp_path / "bad.toml"
+    config.write_text(edit(("controller", "phi", "0.0"))(ASMC_TEXT))
+    proc = cli("validate", config, cmd=MODULE_CLI)
+    assert proc.returncode == 2
+    assert_one_line_error(proc, "controller.phi", "> 0")
+    assert "valid (" not in proc.stdout
+
+
+def test_run_rejects_infinite_duration(tmp_path):
+    config = tmp_path / "inf.toml"
+    config.write_text(edit(("simulation", "duration", "inf"))(ASMC_TEXT))
+    out = tmp_path / "out"
+    proc = cli("run", config, "--out", out)
+    assert not out.exists()
+    assert proc.returncode == 2
+    assert_one_line_error(proc, "simulation.duration")
+
+
+# ----------------------------------------------------------------------------- validate
+
+@pytest.mark.parametrize("name", BUNDLED)
+def test_validate_accepts_bundled_config(name):
+    cfg = hsmc.load_config(CONFIG_DIR / f"{name}.toml")
+    proc = cli("validate", CONFIG_DIR / f"{name}.toml")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip() == ""
+    said = " ".join(proc.stdout.split())  # rich wraps stdout at the terminal width
+    assert f"valid ({cfg.controller.kind} controller, 40 s)" in said
+
+
+# ----------------------------------------------------------------------------- a good run
+
+GOOD_DURATION, PERIOD = 5.0, 0.001
+GOOD_WINDOWS = {"first_1s": (0.0, 1.0), "after_2s": (2.0, 5.0)}
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("good")
+    text = edit(("simulation", "duration", str(GOOD_DURATION)),
+                ("metrics", "windows", "{ first_1s = [0.0, 1.0], after_2s = [2.0, 5.0] }"))(ASMC_TEXT)
+    config = tmp / "asmc_short.toml"
+    config.write_text(text)
+    out = tmp / "results" / "run1"  # created with its parents
+    proc = cli("run", config, "--out", out)
+    return proc, out
+
+
+def test_run_writes_the_three_outputs(good_run):
+    proc, out = good_run
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stderr.strip() == ""
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv", "trajectory.png"]
+    png = (out / "trajectory.png").read_bytes()
+    assert png.startswith(PNG_SIGNATURE) and len(png) > 10_000
+    assert "trajectory.csv" in proc.stdout and "asmc_theta8" in proc.stdout
+
+
+def test_run_csv_header_rows_and_signals(good_run):
+    _, out = good_run
+    header, c = read_csv(out / "trajectory.csv")
+    assert header == COLUMNS
+    n_rows = round(GOOD_DURATION / PERIOD)
+    assert c["t"].size == n_rows == 5000
+    np.testing.assert_allclose(c["t"], np.arange(n_rows) * PERIOD, rtol=1e-9, atol=1e-12)
+    # initial state of the config: q(0) = (2, 2), dq(0) = 0, theta_hat(0) = 0, plant (8, 8)
+    np.testing.assert_array_equal([c["q1"][0], c["q2"][0], c["dq1"][0], c["dq2"][0]], [2.0, 2.0, 0.0, 0.0])
+    np.testing.assert_array_equal([c["theta_hat1"][0], c["theta_hat2"][0]], [0.0, 0.0])
+    assert np.all(c["theta1"] == 8.0) and np.all(c["theta2"] == 8.0)
+    assert np.all(c["candidate"] == 0)  # adaptive SMC: no candidates
+    assert np.ptp(c["theta_hat1"]) > 0.1  # the estimate adapts
+    # e = q - q_des, S = de + lambda e (lambda = 2)
+    for j in (1, 2):
+        e = c[f"q{j}"] - c[f"q_des{j}"]
+        np.testing.assert_allclose(c[f"e{j}"], e, rtol=0, atol=1e-8)
+        s = (c[f"dq{j}"] - c[f"dq_des{j}"]) + 2.0 * c[f"e{j}"]
+        np.testing.assert_allclose(c[f"s{j}"], s, rtol=0, atol=1e-7)
+    # the tracking error shrinks: last second much better than the initial 2 rad
+    assert np.max(np.abs(c["e1"][-1000:])) < 0.5
+
+
+def test_run_csv_V_is_the_energy_of_eq3(good_run):
+    _, out = good_run
+    _, c = read_csv(out / "trajectory.csv")
+    v = mass_matrix_energy(c["q2"], c["s1"], c["s2"], c["theta1"], c["theta2"])
+    np.testing.assert_allclose(c["V"], v, rtol=1e-7, atol=1e-12)
+    # at t = 0: S = de + 2e = (4, 4) with dq_des(0) = 0, q2 = 2
+    assert c["V"][0] == pytest.approx(mass_matrix_energy(2.0, 4.0, 4.0, 8.0, 8.0), rel=RTOL)
+
+
+def test_run_metrics_agree_with_the_csv(good_run):
+    _, out = good_run
+    m = json.loads((out / "metrics.json").read_text())
+    _, c = read_csv(out / "trajectory.csv")
+    assert METRIC_KEYS <= set(m)
+    assert isinstance(m["windows"], dict) and set(m["windows"]) == set(GOOD_WINDOWS)
+    assert m["diverged"] is False and m["status"] == "ok"
+    assert m["path"] == "fast"  # "auto" picks the compiled path for built-in components
+    assert m["duration"] == pytest.approx(GOOD_DURATION)
+    assert m["scenario"] == "asmc_theta8"
+    e = np.column_stack([c["e1"], c["e2"]])
+    tau = np.column_stack([c["tau1"], c["tau2"]])
+    assert m["rms_error"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=RTOL)
+    assert m["iae"] == pytest.approx(np.sum(np.abs(e)) * PERIOD, rel=RTOL)
+    after = c["t"] >= 2.0 - 1e-12  # transient = 2 s
+    assert m["peak_error"] == pytest.approx(np.max(np.abs(e[after])), rel=RTOL)
+    assert m["peak_torque"] == pytest.approx(np.max(np.abs(tau)), rel=RTOL)
+    assert m["control_effort"] == pytest.approx(np.mean(np.sum(tau ** 2, axis=1)), rel=1e-7)
+    assert m["chattering"] == pytest.approx(np.sum(np.abs(np.diff(tau, axis=0))) / GOOD_DURATION, rel=1e-6)
+    assert m["switches"] == 0
+    for name, (a, b) in GOOD_WINDOWS.items():
+        w = m["windows"][name]
+        assert (w["start"], w["stop"]) == (a, b)
+        sel = (c["t"] >= a - 1e-12) & (c["t"] < b - 1e-12)
+        assert w["rms_error"] == pytest.approx(np.sqrt(np.mean(e[sel] ** 2)), rel=RTOL)
+    # the error decays: the late window is far better than the first second
+    assert m["windows"]["after_2s"]["rms_error"] < 0.2 * m["windows"]["first_1s"]["rms_error"]
+
+
+# ----------------------------------------------------------------------------- --path fast
+
+def test_run_path_fast_on_a_hybrid_scenario(tmp_path):
+    text = (CONFIG_DIR / "fig1_alg2.toml").read_text()
+    text = edit(("simulation", "duration", "3.0"), ("metrics", "windows", "{ late = [1.0, 3.0] }"))(text)
+    config = tmp_path / "hybrid_short.toml"
+    config.write_text(text)
+    out = tmp_path / "out"
+    proc = cli("run", config, "--out", out, "--path", "fast")
+    assert proc.returncode == 0, proc.stderr
+    assert "fast path" in proc.stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["path"] == "fast" and m["status"] == "ok"
+    header, c = read_csv(out / "trajectory.csv")
+    assert header == COLUMNS and c["t"].size == 3000
+    cand = c["candidate"]
+    assert np.all(cand == np.round(cand)) and cand.min() >= 0 and cand.max() <= 41
+    assert m["switches"] == np.count_nonzero(np.diff(cand))
+    assert m["final_candidate"] == int(cand[-1])
+    assert len(m["switch_log"]) == m["resets"] >= m["switches"]
+    e = np.column_stack([c["e1"], c["e2"]])
+    assert m["rms_error"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=RTOL)
+    v = mass_matrix_energy(c["q2"], c["s1"], c["s2"], c["theta1"], c["theta2"])
+    np.testing.assert_allclose(c["V"], v, rtol=1e-7, atol=1e-12)
+    assert (out / "trajectory.png").read_bytes().startswith(PNG_SIGNATURE)
+
+
+# ----------------------------------------------------------------------------- a diverging run: exit 1
+
+DIV_DURATION = 2.0
+
+
+@pytest.fixture(scope="module")
+def diverged_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("diverge")
+    text = edit(("controller", "boundary", '"sign"'), ("controller", "k", "1e6"), ("controller", "phi", "1e-6"),
+                ("simulation", "state_bound", "50.0"), ("simulation", "duration", str(DIV_DURATION)),
+                ("metrics", "windows", "{ first_1s = [0.0, 1.0] }"))((CONFIG_DIR / "fig2_smc.toml").read_text())
+    config = tmp / "diverge.toml"
+    config.write_text(text)
+    out = tmp / "out"
+    return cli("run", config, "--out", out), out
+
+
+def test_diverging_run_exits_1_and_writes_marked_outputs(diverged_run):
+    proc, out = diverged_run
+    assert proc.returncode == 1, proc.stderr
+    line = assert_one_line_error(proc, "diverged")
+    for name in ("trajectory.csv", "metrics.json", "trajectory.png"):
+        assert (out / name).is_file()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["diverged"] is True and m["status"] == "diverged"
+    header, c = read_csv(out / "trajectory.csv")
+    assert header == COLUMNS
+    rows = c["t"].size
+    assert 1 <= rows < round(DIV_DURATION / PERIOD)
+    assert m["duration"] == pytest.approx(rows * PERIOD)
+    # the message names the time: the end of the last logged control period
+    match = re.search(r"diverged at t = ([0-9.eE+-]+) s", m["message"])
+    assert match, m["message"]
+    assert float(match.group(1)) == pytest.approx(c["t"][-1] + PERIOD, rel=1e-5)
+    assert f"t = {match.group(1)} s" in line  # stderr carries the same message
+    # the logged samples are the ones before the state left the bound
+    assert np.max(np.abs(np.column_stack([c["q1"], c["q2"], c["dq1"], c["dq2"]]))) <= 50.0
+    e = np.column_stack([c["e1"], c["e2"]])
+    assert m["rms_error"] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=RTOL)
+
+
+def _reject_constant(name):
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def test_metrics_json_is_standard_json(diverged_run):
+    _, out = diverged_run
+    json.loads((out / "metrics.json").read_text(), parse_constant=_reject_constant)
