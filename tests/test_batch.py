@@ -1,5 +1,7 @@
 """Batches: same numbers as single runs, in input order, whatever the thread count."""
 
+import json
+
 import numpy as np
 
 from hsmc import Scenario, run_batch
@@ -30,6 +32,14 @@ def test_batch_deterministic_across_worker_counts():
     a = run_batch(scs, workers=1).column("iae")
     b = run_batch(scs, workers=2).column("iae")
     assert a == b
+
+
+def test_metrics_only_logging_gives_the_same_metrics():
+    """Without trajectories the fast loop logs only what the metrics read: same numbers."""
+    scs = _sweep(3, seed=11)
+    light = run_batch(scs).metrics
+    full = run_batch(scs, keep_trajectories=True).metrics
+    assert json.dumps(light) == json.dumps(full)  # (NaN of empty windows compare equal as text)
 
 
 def test_batch_reports_divergence_without_losing_the_others():

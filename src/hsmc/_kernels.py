@@ -47,7 +47,13 @@ BOUNDARY_LINEAR = 2  # K S/phi, the paper's feedback-linearizing regulator (II.A
 @njit(**_JIT)
 def twolink_mass_into(q, theta, out):
     """M(q) of eq. (4): m11 = th1 + 2 th2 + 2 th2 cos q2, m12 = m21 = th2 (1 + cos q2), m22 = th2."""
-    c = np.cos(q[1])
+    _twolink_mass_c(np.cos(q[1]), theta, out)
+
+
+# The *_c / *_cs variants take cos q2 (and sin q2) precomputed: the compiled loop
+# evaluates the trigonometry of the current q once per sample and shares it.
+@njit(**_JIT)
+def _twolink_mass_c(c, theta, out):
     out[0, 0] = theta[0] + 2.0 * theta[1] + 2.0 * theta[1] * c
     out[0, 1] = theta[1] * (1.0 + c)
     out[1, 0] = out[0, 1]
@@ -67,8 +73,11 @@ def twolink_coriolis_into(q, dq, theta, out):
 @njit(**_JIT)
 def twolink_regressor_into(q, dq, v, a, out):
     """Slotine-Li regressor: Y(q, dq, v, a) theta = M(q) a + C(q, dq) v (no gravity)."""
-    c = np.cos(q[1])
-    s = np.sin(q[1])
+    _twolink_regressor_cs(np.cos(q[1]), np.sin(q[1]), dq, v, a, out)
+
+
+@njit(**_JIT)
+def _twolink_regressor_cs(c, s, dq, v, a, out):
     out[0, 0] = a[0]
     out[0, 1] = (2.0 + 2.0 * c) * a[0] + (1.0 + c) * a[1] - s * (dq[1] * v[0] + (dq[0] + dq[1]) * v[1])
     out[1, 0] = 0.0
@@ -84,8 +93,11 @@ def twolink_filter_regressors_into(q, dq, w1, w2):
     first-order filter a/(s+a) applied to both sides gives tau_f = (a (W1 - W1_f) + W2_f)
     theta, with no joint acceleration (docs/method.md, measured criterion).
     """
-    c = np.cos(q[1])
-    s = np.sin(q[1])
+    _twolink_filter_regressors_cs(np.cos(q[1]), np.sin(q[1]), dq, w1, w2)
+
+
+@njit(**_JIT)
+def _twolink_filter_regressors_cs(c, s, dq, w1, w2):
     w1[0, 0] = dq[0]
     w1[0, 1] = (2.0 + 2.0 * c) * dq[0] + (1.0 + c) * dq[1]
     w1[1, 0] = 0.0
@@ -99,15 +111,19 @@ def twolink_filter_regressors_into(q, dq, w1, w2):
 @njit(**_JIT)
 def _twolink_accel(q1, q2, v1, v2, tau1, tau2, th1, th2):
     # Forward dynamics of eq. (4): ddq = M^-1 (tau - C dq); 2x2 solve by Cramer's rule.
-    c = np.cos(q2)
-    h = th2 * np.sin(q2)
+    return _twolink_accel_cs(np.cos(q2), np.sin(q2), v1, v2, tau1, tau2, th1, th2)
+
+
+@njit(**_JIT)
+def _twolink_accel_cs(c, s, v1, v2, tau1, tau2, th1, th2):
+    h = th2 * s
     m11 = th1 + 2.0 * th2 + 2.0 * th2 * c
     m12 = th2 * (1.0 + c)
     m22 = th2
     r1 = tau1 + h * v2 * (2.0 * v1 + v2)
     r2 = tau2 - h * v1 * v1
-    det = m11 * m22 - m12 * m12
-    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    inv = 1.0 / (m11 * m22 - m12 * m12)
+    return (m22 * r1 - m12 * r2) * inv, (m11 * r2 - m12 * r1) * inv
 
 
 @njit(**_JIT)
@@ -121,17 +137,40 @@ def twolink_forward_into(q, dq, tau, theta, out):
 @njit(**_JIT)
 def twolink_rk4_inplace(q, dq, tau, theta, h):
     """One classical RK4 step of length h of eq. (4) with the torque held (ZOH)."""
+    _twolink_rk4_cs(q, dq, tau, theta, h, np.cos(q[1]), np.sin(q[1]))
+
+
+@njit(**_JIT)
+def _cos_sin_shifted(x, c, s, d):
+    """(cos(x + d), sin(x + d)) from c = cos x, s = sin x by angle addition.
+
+    An RK4 stage moves q2 by d = O(h |dq2|), tiny at a 1 ms step: then cos d and sin d come
+    from their Taylor polynomials (for |d| < 0.05 the first neglected terms are below
+    1e-17, under the rounding of double precision), which is several times cheaper than
+    libm's cos and sin; larger steps fall back to them.
+    """
+    if abs(d) < 0.05:
+        d2 = d * d
+        cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 * (1.0 / 40320.0))))
+        sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0 - d2 * (1.0 / 362880.0)))))
+        return c * cd - s * sd, s * cd + c * sd
+    return np.cos(x + d), np.sin(x + d)
+
+
+@njit(**_JIT)
+def _twolink_rk4_cs(q, dq, tau, theta, h, c, s):
     t1, t2, th1, th2 = tau[0], tau[1], theta[0], theta[1]
     x1, x2, v1, v2 = q[0], q[1], dq[0], dq[1]
-    a1, a2 = _twolink_accel(x1, x2, v1, v2, t1, t2, th1, th2)
+    a1, a2 = _twolink_accel_cs(c, s, v1, v2, t1, t2, th1, th2)
     k1 = (v1, v2, a1, a2)
-    b1, b2 = _twolink_accel(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1],
-                            v1 + 0.5 * h * a1, v2 + 0.5 * h * a2, t1, t2, th1, th2)
+    cb, sb = _cos_sin_shifted(x2, c, s, 0.5 * h * k1[1])
+    b1, b2 = _twolink_accel_cs(cb, sb, v1 + 0.5 * h * a1, v2 + 0.5 * h * a2, t1, t2, th1, th2)
     k2 = (v1 + 0.5 * h * a1, v2 + 0.5 * h * a2, b1, b2)
-    c1, c2 = _twolink_accel(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1],
-                            v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, t1, t2, th1, th2)
+    cc, sc = _cos_sin_shifted(x2, c, s, 0.5 * h * k2[1])
+    c1, c2 = _twolink_accel_cs(cc, sc, v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, t1, t2, th1, th2)
     k3 = (v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, c1, c2)
-    d1, d2 = _twolink_accel(x1 + h * k3[0], x2 + h * k3[1], v1 + h * c1, v2 + h * c2, t1, t2, th1, th2)
+    cd, sd = _cos_sin_shifted(x2, c, s, h * k3[1])
+    d1, d2 = _twolink_accel_cs(cd, sd, v1 + h * c1, v2 + h * c2, t1, t2, th1, th2)
     k4 = (v1 + h * c1, v2 + h * c2, d1, d2)
     w = h / 6.0
     q[0] = x1 + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
@@ -530,14 +569,14 @@ JUDGE_CANDIDATE = 1
 
 
 @njit(**_JIT)
-def _lyapunov_pair(crit, q, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi, weight_a,
+def _lyapunov_pair(crit, c2, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi, weight_a,
                    weight_l, weight_r, th_est, mwork):
-    # criteria.OracleCriterion.lyapunov / MeasuredCriterion.lyapunov
+    # criteria.OracleCriterion.lyapunov / MeasuredCriterion.lyapunov (c2 = cos q2)
     if crit == CRIT_ORACLE:
-        twolink_mass_into(q, theta_now, mwork)
+        _twolink_mass_c(c2, theta_now, mwork)
         return lyapunov_rate(s, tau_i, y, theta_now), 0.5 * quad_form(mwork, s)
     regularized_estimate_into(rmat, bvec, mu, theta_hat, lo, hi, weight_a, weight_l, weight_r, th_est)
-    twolink_mass_into(q, th_est, mwork)
+    _twolink_mass_c(c2, th_est, mwork)
     return lyapunov_rate(s, tau_i, y, th_est), 0.5 * quad_form(mwork, s)
 
 
@@ -546,10 +585,12 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 ctrl, lam, kd, boundary, tau_max, thetas, k_table, phi_table,
                 gamma, adapt, lo, hi, delta,
                 sup, judge, dwell_steps, sigma, dead_zone,
-                crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound,
+                crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound, full_log,
                 log_q, log_dq, log_e, log_s, log_tau, log_th_hat, log_theta, log_cand, log_v,
                 sw_k, sw_from, sw_to, sw_vdot, sw_v, sw_sf, sw_st):
-    """Simulate the two-link closed loop; returns (samples done, diverged flag, resets)."""
+    """Simulate the two-link closed loop; returns (samples done, diverged flag, resets,
+    final q, final dq).  With ``full_log`` False only e, tau, theta_hat and the candidate
+    are logged (what the metrics need; the other log buffers may be empty)."""
     n_samples = qd.shape[0]
     period = dt * substeps
     n, p = 2, theta0.shape[0]
@@ -582,8 +623,10 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
         while next_ev < n_ev and ev_steps[next_ev] <= step0:
             theta_now[:] = ev_thetas[next_ev]
             next_ev += 1
+        c2 = np.cos(q[1])  # the trigonometry of this sample, shared by every kernel below
+        s2 = np.sin(q[1])
         sliding_into(q, dq, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
-        twolink_regressor_into(q, dq, dqr, ddqr, y)
+        _twolink_regressor_cs(c2, s2, dq, dqr, ddqr, y)
         if ctrl == CTRL_COMPUTED_TORQUE:
             theta_hat[:] = theta_now
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
@@ -591,7 +634,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
         else:
             if crit == CRIT_MEASURED and k > 0:
-                twolink_filter_regressors_into(q, dq, w1, w2)
+                _twolink_filter_regressors_cs(c2, s2, dq, w1, w2)
                 monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
                                w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
             smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
@@ -600,7 +643,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                     smc_law_into(y, thetas[index], s, kd, k_table[index], phi_table[index], boundary, tau_max, tau_i)
                 else:
                     tau_i[:] = tau
-                vdot, v = _lyapunov_pair(crit, q, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi,
+                vdot, v = _lyapunov_pair(crit, c2, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi,
                                          wa, wl, wr, th_est, mwork)
                 if resetting_violated(s, vdot, v, sigma, dead_zone):
                     last = k
@@ -632,17 +675,20 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                         smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
         # log sample k (simulator._record)
         for j in range(n):  # element loops: row-slice assignment costs ~4x more here
-            log_q[k, j] = q[j]
-            log_dq[k, j] = dq[j]
             log_e[k, j] = e[j]
-            log_s[k, j] = s[j]
             log_tau[k, j] = tau[j]
         for i in range(p):
             log_th_hat[k, i] = theta_hat[i]
-            log_theta[k, i] = theta_now[i]
         log_cand[k] = index
-        twolink_mass_into(q, theta_now, mwork)
-        log_v[k] = 0.5 * quad_form(mwork, s)
+        if full_log:
+            for j in range(n):
+                log_q[k, j] = q[j]
+                log_dq[k, j] = dq[j]
+                log_s[k, j] = s[j]
+            for i in range(p):
+                log_theta[k, i] = theta_now[i]
+            _twolink_mass_c(c2, theta_now, mwork)
+            log_v[k] = 0.5 * quad_form(mwork, s)
         # adapt over [t_k, t_k + T) (AdaptiveSMC.adapt; HybridSMC adapts when adapt or index 0)
         if ctrl != CTRL_COMPUTED_TORQUE and any_gamma and (ctrl == CTRL_ADAPTIVE or adapt or index == 0):
             adaptation_rate_into(y, s, gamma, rate)
@@ -652,7 +698,10 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
             while next_ev < n_ev and ev_steps[next_ev] <= step0 + j:
                 theta_now[:] = ev_thetas[next_ev]
                 next_ev += 1
-            twolink_rk4_inplace(q, dq, tau, theta_now, dt)
+            if j == 0:  # q is still the sample's q
+                _twolink_rk4_cs(q, dq, tau, theta_now, dt, c2, s2)
+            else:
+                twolink_rk4_inplace(q, dq, tau, theta_now, dt)
         bad = False
         for j in range(n):
             if not (np.isfinite(q[j]) and np.isfinite(dq[j])) or abs(q[j]) > state_bound or abs(dq[j]) > state_bound:

@@ -61,7 +61,7 @@ class _ReferenceCache:
 def _run_one(scenario, cache, keep):
     comp = scenario.components()
     if fastpath.unsupported_reason(comp) is None and scenario.config.simulation.path != "general":
-        traj = fastpath.simulate_fast(comp, raise_on_divergence=False,
+        traj = fastpath.simulate_fast(comp, raise_on_divergence=False, metrics_only=not keep,
                                       reference_samples=cache.get(comp.reference, comp.timing))
     else:
         traj = simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller, comp.timing,

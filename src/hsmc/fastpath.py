@@ -91,13 +91,21 @@ def flatten(comp, reference_samples=None) -> dict:
     return args
 
 
-def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None) -> Trajectory:
-    """Run ``comp`` (see :class:`hsmc.scenario.Components`) on the compiled path."""
+def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None,
+                  metrics_only: bool = False) -> Trajectory:
+    """Run ``comp`` (see :class:`hsmc.scenario.Components`) on the compiled path.
+
+    ``metrics_only`` logs only what :func:`hsmc.compute_metrics` reads (t, e, tau,
+    theta_hat, candidate, switches); the other signals of the returned trajectory are
+    empty (0 rows).  Batches use it when no trajectory is asked for.
+    """
     args = flatten(comp, reference_samples)
     N, n, p = comp.timing.n_samples, comp.robot.n, comp.robot.p
-    buf = dict(log_q=np.empty((N, n)), log_dq=np.empty((N, n)), log_e=np.empty((N, n)), log_s=np.empty((N, n)),
-               log_tau=np.empty((N, n)), log_th_hat=np.empty((N, p)), log_theta=np.empty((N, p)),
-               log_cand=np.zeros(N, np.int64), log_v=np.empty(N))
+    M = 0 if metrics_only else N
+    buf = dict(log_q=np.empty((M, n)), log_dq=np.empty((M, n)), log_e=np.empty((N, n)), log_s=np.empty((M, n)),
+               log_tau=np.empty((N, n)), log_th_hat=np.empty((N, p)), log_theta=np.empty((M, p)),
+               log_cand=np.zeros(N, np.int64), log_v=np.empty(M))
+    args["full_log"] = not metrics_only
     max_sw = N + 1
     sw = dict(sw_k=np.zeros(max_sw, np.int64), sw_from=np.zeros(max_sw, np.int64), sw_to=np.zeros(max_sw, np.int64),
               sw_vdot=np.empty(max_sw), sw_v=np.empty(max_sw), sw_sf=np.empty(max_sw), sw_st=np.empty(max_sw))
@@ -111,8 +119,9 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
                              float(sw["sw_vdot"][i]), float(sw["sw_v"][i]), float(sw["sw_sf"][i]),
                              float(sw["sw_st"][i])) for i in range(n_sw)]
     d = slice(0, done)
-    traj = Trajectory(t=t[d], q=buf["log_q"][d], dq=buf["log_dq"][d], q_des=args["qd"][d], dq_des=args["dqd"][d],
-                      ddq_des=args["ddqd"][d], e=buf["log_e"][d], s=buf["log_s"][d], tau=buf["log_tau"][d],
+    r = slice(0, 0) if metrics_only else d
+    traj = Trajectory(t=t[d], q=buf["log_q"][d], dq=buf["log_dq"][d], q_des=args["qd"][r], dq_des=args["dqd"][r],
+                      ddq_des=args["ddqd"][r], e=buf["log_e"][d], s=buf["log_s"][d], tau=buf["log_tau"][d],
                       theta_hat=buf["log_th_hat"][d], theta=buf["log_theta"][d], candidate=buf["log_cand"][d],
                       V=buf["log_v"][d], switches=switches, status="diverged" if diverged else "ok", path="fast",
                       period=T)
