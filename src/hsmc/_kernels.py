@@ -180,17 +180,25 @@ def _twolink_rk4_cs(q, dq, tau, theta, h, c, s):
 
 
 @njit(**_JIT)
-def prefilter_into(phi, gam, r, x0, wn, out):
-    """The critically damped prefilter on a uniform grid: x_{k+1} = phi x_k + gam r_k
-    (exact for r held between samples), out[k] = (q_d, q̇_d, q̈_d) with
-    q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
+def square_wave(t, amplitude, period):
+    """r(t) = +amplitude on [0, P/2), -amplitude on [P/2, P), ... (edges robust to rounding)."""
+    phase = np.floor(t * (2.0 / period) + 1e-9)
+    return amplitude if np.fmod(phase, 2.0) == 0.0 else -amplitude
+
+
+@njit(**_LOOP)
+def prefiltered_square_into(t, amplitude, period, phi, gam, x0, wn, out):
+    """The square wave through the critically damped prefilter on a uniform grid t:
+    x_{k+1} = phi x_k + gam r_k (exact for r held between samples), out[k] = (q_d, q̇_d,
+    q̈_d) with q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
     x0_, x1_ = x0[0], x0[1]
-    for k in range(r.shape[0]):
+    for k in range(t.shape[0]):
+        r = square_wave(t[k], amplitude, period)
         out[k, 0] = x0_
         out[k, 1] = x1_
-        out[k, 2] = wn * wn * (r[k] - x0_) - 2.0 * wn * x1_
-        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r[k]
-        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r[k]
+        out[k, 2] = wn * wn * (r - x0_) - 2.0 * wn * x1_
+        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r
+        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r
         x0_, x1_ = a, b
 
 

@@ -108,12 +108,11 @@ def run_suite(quick: bool = False, log=print) -> dict:
     log(f"batch: {n_batch} runs of fig3 with random theta in [0.5, 10]^2 on {os.cpu_count()} cores ...")
     rng = np.random.default_rng(2024)
     scs = [fig3.with_overrides({"plant.theta": rng.uniform(0.5, 10.0, 2).tolist()}) for _ in range(n_batch)]
-    run_batch(scs[:8])
-    t0 = time.perf_counter()
-    res = run_batch(scs)
-    t_batch = time.perf_counter() - t0
+    results = []
+    t_batch = _median_time(lambda: results.append(run_batch(scs)), 1 if quick else 3)
+    res = results[-1]
     rows.append(_row(f"batch throughput ({n_batch} runs, {os.cpu_count()} threads)", n_batch / t_batch, "runs/s",
-                     300.0, ">=", f"{sum(m['diverged'] for m in res.metrics)} diverged"))
+                     300.0, ">=", f"median of {len(results) - 1}; {sum(m['diverged'] for m in res.metrics)} diverged"))
     t0 = time.perf_counter()
     run_batch(scs[:100], workers=1)
     rows.append(_row("batch throughput, 1 thread (100 runs)", 100 / (time.perf_counter() - t0), "runs/s"))
@@ -144,7 +143,8 @@ def _table(report):
 
 def main(json_out: bool = False, quick: bool = False) -> dict:
     from rich.console import Console
-    console = Console(stderr=json_out)
+    stream = sys.stderr if json_out else sys.stdout
+    console = Console(stderr=json_out, width=None if stream.isatty() else 120)
     report = run_suite(quick=quick, log=lambda msg: console.print(msg, markup=False))
     out = Path("benchmarks")
     out.mkdir(exist_ok=True)

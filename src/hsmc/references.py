@@ -53,8 +53,7 @@ class PrefilteredSquareWave(Reference):
 
     def square(self, t: np.ndarray) -> np.ndarray:
         """r(t): +amplitude on [0, T/2), -amplitude on [T/2, T), ...; edges robust to rounding."""
-        phase = np.floor(np.asarray(t, float) * (2.0 / self.period) + 1e-9)
-        return np.where(np.fmod(phase, 2.0) == 0.0, self.amplitude, -self.amplitude)
+        return np.array([_kernels.square_wave(float(x), self.amplitude, self.period) for x in np.atleast_1d(t)])
 
     def sample(self, t):
         t = np.asarray(t, float)
@@ -63,7 +62,6 @@ class PrefilteredSquareWave(Reference):
                              "(the filter starts at rest at t = 0)")
         w = self.wn
         x = np.array([self.initial, 0.0])
-        r = self.square(t)
         out = np.empty((t.size, 3))
         h = t[1] - t[0] if t.size > 1 else 0.0
         # exact ZOH discretisation of x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
@@ -71,7 +69,8 @@ class PrefilteredSquareWave(Reference):
         ewh = np.exp(-w * h)
         phi = ewh * np.array([[1.0 + w * h, h], [-w * w * h, 1.0 - w * h]])
         gam = np.array([1.0 - (1.0 + w * h) * ewh, w * w * h * ewh])
-        _kernels.prefilter_into(phi, gam, np.ascontiguousarray(r, dtype=float), x, w, out)
+        _kernels.prefiltered_square_into(np.ascontiguousarray(t), float(self.amplitude), float(self.period),
+                                         phi, gam, x, w, out)
         cols = [np.repeat(out[:, i:i + 1], self.n, axis=1) for i in range(3)]
         return cols[0], cols[1], cols[2]
 
