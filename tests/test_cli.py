@@ -26,6 +26,8 @@ import pytest
 
 import hsmc
 
+from helpers import set_toml
+
 CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
 BUNDLED = sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
 ASMC_TEXT = (CONFIG_DIR / "asmc_theta8.toml").read_text()
@@ -48,31 +50,6 @@ def cli(*args, cmd=None, cwd=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
     return subprocess.run((cmd or CLI) + [str(a) for a in args], capture_output=True, text=True, timeout=300,
                           cwd=cwd, env=env)
-
-
-def set_toml(text: str, section: str, key: str, value: str | None) -> str:
-    """Set ``key = value`` (a TOML literal) in ``[section]`` ("" = top level) of a TOML
-    text, replacing the existing line or inserting it after the header; None deletes."""
-    lines = text.splitlines()
-    header = re.compile(r"^\s*\[")
-    if section:
-        starts = [i for i, ln in enumerate(lines) if re.match(rf"^\s*\[{re.escape(section)}\]", ln)]
-        if not starts:
-            return text + f"\n[{section}]\n{key} = {value}\n"
-        start = starts[0] + 1
-    else:
-        start = 0
-    stop = next((i for i in range(start, len(lines)) if header.match(lines[i])), len(lines))
-    for i in range(start, stop):
-        if re.match(rf"^\s*{re.escape(key)}\s*=", lines[i]):
-            if value is None:
-                del lines[i]
-            else:
-                lines[i] = f"{key} = {value}"
-            return "\n".join(lines) + "\n"
-    assert value is not None, f"{section}.{key} not found to delete"
-    lines.insert(start, f"{key} = {value}")
-    return "\n".join(lines) + "\n"
 
 
 def edit(*changes):

@@ -19,7 +19,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-__all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config", "ROBOTS"]
+__all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -164,9 +164,6 @@ class ScenarioConfig(_Strict):
     simulation: SimulationConfig = SimulationConfig()
     events: list[EventConfig] = []
     metrics: MetricsConfig = MetricsConfig()
-
-
-ROBOTS = {"two_link_planar": "hsmc.robots:TwoLinkPlanar"}
 
 
 def _robot_dims(name: str) -> tuple[int, int]:

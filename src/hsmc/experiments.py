@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from ._io import atomic_open
 from .metrics import iae, rms
 from .scenario import Scenario
 
@@ -59,12 +58,8 @@ def _strict_json(x):
 
 def write_json(path, data) -> None:
     """Write strict JSON atomically (a temporary file in the same folder, then rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json.tmp")
-    with os.fdopen(fd, "w") as fh:
+    with atomic_open(path, "w") as fh:
         json.dump(_strict_json(data), fh, indent=2, allow_nan=False)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import os
 import string
-import tempfile
 from collections.abc import Mapping
 
 import numpy as np
@@ -30,6 +29,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from ._io import atomic_open
 from .results import Trajectory
 
 __all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure"]
@@ -290,15 +290,6 @@ def save_figure(fig: Figure, path, dpi: int = DPI, format: str | None = None) ->
     if format is None:
         suffix = os.path.splitext(path)[1].lstrip(".").lower()
         format = suffix if suffix in fig.canvas.get_supported_filetypes() else "png"
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".", suffix=f".{format}.tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=format, dpi=dpi)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a figure is meant to be read
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format=format, dpi=dpi)
     return path

@@ -9,11 +9,11 @@ V = S^T M(q) S / 2 with the true M (eq. 3).
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._io import atomic_open
 from .controllers import SwitchRecord
 
 __all__ = ["Trajectory", "csv_columns"]
@@ -95,17 +95,8 @@ class Trajectory:
         cand = cols.index("candidate")
         fmt = ["%.10g"] * len(cols)
         fmt[cand] = "%d"
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, tmp = tempfile.mkstemp(dir=directory, suffix=".csv.tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                np.savetxt(fh, self.table(), delimiter=",", header=",".join(cols), comments="", fmt=fmt)
-            os.chmod(tmp, 0o644)  # mkstemp makes it private; the CSV is an ordinary output file
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path, "w") as fh:
+            np.savetxt(fh, self.table(), delimiter=",", header=",".join(cols), comments="", fmt=fmt)
 
     def switch_table(self) -> list[dict]:
         """The switch log as a list of dicts (time, from, to and the deciding values)."""
