@@ -46,6 +46,8 @@ CASES = list(CONTROLLERS.items()) + [
     (f"hybrid_{h['algorithm']}_{h['criterion']}_{h['judge']}_{'adapt' if h['adapt'] else 'fixed'}", _hybrid(**h))
     for h in HYBRID
 ]
+CASES.append(("hybrid_alg1_max_passes", {"kind": "hybrid", "supervisor": {"algorithm": "alg1", "max_passes": 1,
+              "dwell": 0.01}, "candidates": {"kind": "list", "thetas": [[1.0, 1.0], [2.0, 2.0], [3.0, 5.0]]}}))
 CASES.append(("hybrid_grid_sigma", {"kind": "hybrid", "candidates": {"kind": "grid", "lower": [0.5, 0.5],
               "upper": [10.5, 10.5], "step": [1.0, 0.5], "k": [20.0, 10.0]},
               "supervisor": {"algorithm": "alg2", "sigma": 0.2, "dead_zone": 0.0, "dwell": 0.05}}))

@@ -592,7 +592,7 @@ def _lyapunov_pair(crit, c2, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, 
 def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddqd,
                 ctrl, lam, kd, boundary, tau_max, thetas, k_table, phi_table,
                 gamma, adapt, lo, hi, delta,
-                sup, judge, dwell_steps, sigma, dead_zone,
+                sup, judge, dwell_steps, sigma, dead_zone, max_resets,
                 crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound, full_log,
                 log_q, log_dq, log_e, log_s, log_tau, log_th_hat, log_theta, log_cand, log_v,
                 sw_k, sw_from, sw_to, sw_vdot, sw_v, sw_sf, sw_st):
@@ -659,7 +659,8 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                     sc_from = np.nan
                     sc_to = np.nan
                     if sup == 1:
-                        target = prerouted_next(index, thetas.shape[0] - 1)
+                        if max_resets < 0 or n_sw < max_resets:  # PreRouted.max_passes
+                            target = prerouted_next(index, thetas.shape[0] - 1)
                     else:
                         if crit == CRIT_ORACLE:
                             best, sc_to = best_candidate_distance(thetas, theta_now, weight)

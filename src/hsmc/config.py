@@ -88,6 +88,7 @@ class SupervisorConfig(_Strict):
     sigma: NonNegFloat = 0.0
     dead_zone: NonNegFloat = 0.02
     judge: Literal["candidate", "estimate"] | None = None  # None: alg1 candidate, alg2 estimate
+    max_passes: Annotated[int, Field(ge=1)] | None = None  # alg1 only: give up after this many passes
 
 
 class CriterionConfig(_Strict):
@@ -336,6 +337,8 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         if np.any(pts < lo - d - 1e-12) or np.any(pts > hi + d + 1e-12):
             raise ConfigError("controller.candidates", "every candidate must lie in Omega_delta = "
                               "[controller.lower - delta, controller.upper + delta]", source)
+        if c.supervisor.max_passes is not None and c.supervisor.algorithm != "alg1":
+            raise ConfigError("controller.supervisor.max_passes", "applies to algorithm = \"alg1\" only", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:
             raise ConfigError("controller.supervisor.dwell", f"must be at least one control period ({sim.control_period:g} s)", source)
     for name, (a, b) in cfg.metrics.windows.items():

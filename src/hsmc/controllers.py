@@ -273,7 +273,7 @@ class HybridSMC:
             if self.supervisor.violated(sv.s, vdot, v):
                 last = obs.k
                 target, sc_from, sc_to = self.supervisor.choose(
-                    i, self.criterion, mon, theta_hat, self.thetas, obs.theta_true)
+                    i, self.criterion, mon, theta_hat, self.thetas, obs.theta_true, n_sw)
                 if target is not None:
                     switch = SwitchRecord(obs.t, i, target, vdot, v, sc_from, sc_to)
                     n_sw += 1

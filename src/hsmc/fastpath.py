@@ -61,7 +61,7 @@ def flatten(comp, reference_samples=None) -> dict:
                 state_bound=float(comp.state_bound))
     # neutral settings for the pieces a controller does not have
     args.update(gamma=np.zeros(p), adapt=False, lo=np.full(p, -np.inf), hi=np.full(p, np.inf), delta=np.ones(p),
-                sup=0, judge=0, dwell_steps=1, sigma=0.0, dead_zone=0.0, crit=0, a_f=1.0, alpha=0.0, g0=0.0,
+                sup=0, judge=0, dwell_steps=1, sigma=0.0, dead_zone=0.0, max_resets=-1, crit=0, a_f=1.0, alpha=0.0, g0=0.0,
                 g1=0.0, beta=0.0, mu=1.0, weight=np.ones(p))
     base = c.base if isinstance(c, HybridSMC) else c
     args.update(lam=f(base.lam), kd=f(base.kd), boundary=BOUNDARIES[base.boundary], tau_max=f(base.tau_max))
@@ -79,6 +79,8 @@ def flatten(comp, reference_samples=None) -> dict:
                 adapt=bool(c.adapt), sup=1 if isinstance(sup, PreRouted) else 2,
                 judge=K.JUDGE_CANDIDATE if sup.judge == "candidate" else K.JUDGE_ESTIMATE,
                 dwell_steps=sup.dwell_steps(T), sigma=float(sup.sigma), dead_zone=float(sup.dead_zone))
+    if isinstance(sup, PreRouted) and sup.max_passes is not None:
+        args["max_resets"] = int(sup.max_passes) * (c.thetas.shape[0] - 1)
     if isinstance(crit, OracleCriterion):
         args.update(crit=K.CRIT_ORACLE, weight=f(crit._w(p)))
     else:

@@ -135,6 +135,8 @@ class Scenario:
         kw = dict(dwell=s.dwell, sigma=s.sigma, dead_zone=s.dead_zone)
         if s.judge is not None:
             kw["judge"] = s.judge
+        if s.max_passes is not None:
+            kw["max_passes"] = s.max_passes
         return cls(**kw)
 
     @staticmethod

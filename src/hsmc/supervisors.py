@@ -61,14 +61,28 @@ class PreRouted(_Supervisor):
     With ``judge="estimate"`` adaptation hides the model error of near candidates: on
     Fig. 1 the search passes i* = 37, wraps around after 41 and locks on 37 only at
     10.4 s after 78 resets (37 resets, locked at 4.2 s, when judged by candidate).
+
+    With ``max_passes = P`` the search gives up after P passes through the family (at most
+    P N resets) and leaves the last candidate in the loop, adapting.  The paper has no
+    such limit (default None); without it a plant that no candidate fits makes the search
+    cycle for ever (docs/reproduction.md: off-grid plants).
     """
 
     judge: str = "candidate"
+    max_passes: int | None = None
     kind = "alg1"
 
-    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true):
-        """-> (new index, score of theta_hat, score of the new candidate); no scores needed."""
-        return int(K.prerouted_next(index, thetas.shape[0] - 1)), np.nan, np.nan
+    def __post_init__(self):
+        super().__post_init__()
+        if self.max_passes is not None and self.max_passes < 1:
+            raise ValueError("max_passes must be >= 1 (or None: no limit)")
+
+    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true, n_resets=0):
+        """-> (next index, or None once max_passes passes are used up; NaN scores: none needed)."""
+        n = thetas.shape[0] - 1
+        if self.max_passes is not None and n_resets >= self.max_passes * n:
+            return None, np.nan, np.nan
+        return int(K.prerouted_next(index, n)), np.nan, np.nan
 
 
 @dataclass(frozen=True)
@@ -77,7 +91,7 @@ class Instantaneous(_Supervisor):
 
     kind = "alg2"
 
-    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true):
+    def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true, n_resets=0):
         """-> (new index or None when no candidate improves on theta_hat, scores)."""
         best, best_score = criterion.best(cstate, thetas, theta_true)
         current = criterion.score(cstate, theta_hat, theta_true)
