@@ -50,3 +50,40 @@ def test_batch_reports_divergence_without_losing_the_others():
     assert [m["diverged"] for m in res.metrics] == [False, True, False]
     assert "diverged at t =" in res.metrics[1]["message"]
     assert res.metrics[0]["rms_error"] == res.metrics[2]["rms_error"]
+
+
+def test_checkpoint_resumes_without_rerunning(tmp_path):
+    """Finished runs are read back from the checkpoint, even after a torn last line."""
+    scs = _sweep(4, seed=5)
+    ck = tmp_path / "sweep.jsonl"
+    full = run_batch(scs, checkpoint=ck)
+    assert full.resumed == 0 and len(ck.read_text().splitlines()) == 4
+    again = run_batch(scs, checkpoint=ck)
+    assert again.resumed == 4
+    assert json.dumps(again.metrics) == json.dumps(full.metrics)
+    # a crash after two runs, in the middle of writing the third line
+    lines = ck.read_text().splitlines()
+    ck.write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])
+    resumed = run_batch(scs, checkpoint=ck)
+    assert resumed.resumed == 2
+    assert json.dumps(resumed.metrics) == json.dumps(full.metrics)
+
+
+def test_checkpoint_entry_of_a_changed_scenario_is_not_reused(tmp_path):
+    scs = _sweep(2, seed=9)
+    ck = tmp_path / "sweep.jsonl"
+    run_batch(scs, checkpoint=ck)
+    changed = [scs[0], scs[1].with_overrides({"plant.theta": [1.0, 1.0]})]
+    res = run_batch(changed, checkpoint=ck)
+    assert res.resumed == 1
+    assert res.metrics[1]["rms_error"] == changed[1].metrics(changed[1].run())["rms_error"]
+
+
+def test_dask_client_gives_the_same_metrics():
+    import distributed  # installed by the test extras (hsmc[cluster])
+
+    scs = _sweep(3, seed=13)
+    local = run_batch(scs)
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:
+        remote = run_batch(scs, client=client)
+    assert json.dumps(remote.metrics) == json.dumps(local.metrics)
