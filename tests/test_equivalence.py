@@ -8,11 +8,12 @@ requires_plant_truth, so equality also shows the fast path's measured runs use n
 """
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hsmc import Scenario
+from hsmc import Robot, Scenario, TwoLinkPlanar, _kernels, fastpath
 
 BASE = {
     "plant": {"theta": [8.0, 8.0], "q0": [2.0, 2.0], "dq0": [0.0, 0.0]},
@@ -92,3 +93,36 @@ def test_auto_path_choice():
     assert sc.run().path == "fast"
     assert Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"},
                                "simulation": {"duration": 6.0, "path": "general"}}).run().path == "general"
+
+
+class _RegressorOnlyRobot(Robot):
+    """A user's robot: only the regressor (the paper's arm), everything else derived."""
+
+    n, p = 2, 2
+
+    def regressor(self, q, dq, v, a):
+        return TwoLinkPlanar().regressor(q, dq, v, a)
+
+
+def test_user_components_fall_back_to_the_general_path():
+    """A scenario with a user's own robot or controller still runs (general path), and
+    agrees with the built-in fast path on the same physics."""
+    sc = Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}, "simulation": {"duration": 3.0},
+                             "events": []})
+    fast = sc.run()
+    mine = sc.with_components(robot=_RegressorOnlyRobot())
+    assert fastpath.unsupported_reason(mine.components()) is not None
+    tr = mine.run()
+    assert tr.path == "general"
+    np.testing.assert_allclose(tr.table(), fast.table(), rtol=0, atol=1e-8)
+    with pytest.raises(ValueError, match="fast path cannot run"):
+        mine.run(path="fast")
+
+
+def test_compiled_code_is_cached_on_disk():
+    """numba's cache files for the loop exist next to the kernels, so a new process loads
+    them instead of compiling (cache=True)."""
+    Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}}).run()
+    cache_dir = Path(_kernels.__file__).parent / "__pycache__"
+    assert list(cache_dir.glob("_kernels.run_twolink-*.nbi")), "no numba cache index for the fast loop"
+    assert list(cache_dir.glob("_kernels.run_twolink-*.nbc"))

@@ -14,6 +14,7 @@ with :func:`hsmc.simulate`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,9 +50,10 @@ class Components:
 class Scenario:
     """A validated scenario; immutable (``with_overrides`` returns a new one)."""
 
-    def __init__(self, config: ScenarioConfig, base_dir: Path | None = None):
+    def __init__(self, config: ScenarioConfig, base_dir: Path | None = None, replaced: dict | None = None):
         self.config = config
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
+        self._replaced = dict(replaced or {})
 
     @classmethod
     def from_toml(cls, path) -> "Scenario":
@@ -69,6 +71,16 @@ class Scenario:
     def to_dict(self) -> dict:
         return self.config.model_dump(mode="json")
 
+    def with_components(self, **components) -> "Scenario":
+        """A new scenario whose built components are replaced by the given objects, e.g.
+        ``sc.with_components(controller=MyController(...))`` or ``robot=MyRobot()``
+        (keys: the fields of :class:`Components`).  Timing, events and metrics still come
+        from the config; a replaced piece without a compiled form runs on the general path."""
+        unknown = set(components) - set(Components.__dataclass_fields__)
+        if unknown:
+            raise TypeError(f"unknown component(s) {sorted(unknown)}; known: {list(Components.__dataclass_fields__)}")
+        return Scenario(self.config, self.base_dir, {**self._replaced, **components})
+
     def with_overrides(self, overrides: dict) -> "Scenario":
         """A new scenario with dotted keys replaced, e.g. {"plant.theta": [4, 4]}; validated."""
         data = self.to_dict()
@@ -80,7 +92,7 @@ class Scenario:
                     raise ConfigError(key, "no such key to override")
                 node = node[part]
             node[parts[-1]] = value
-        return Scenario(parse_config(data, None, self.base_dir), self.base_dir)
+        return Scenario(parse_config(data, None, self.base_dir), self.base_dir, self._replaced)
 
     # ----- building ---------------------------------------------------------------------
     def components(self) -> Components:
@@ -116,8 +128,9 @@ class Scenario:
         sim = cfg.simulation
         timing = Timing(sim.duration, sim.dt, sim.control_period)
         events = tuple(ParameterJump(ev.time, tuple(ev.theta)) for ev in cfg.events)
-        return Components(robot, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
+        comp = Components(robot, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
                           np.asarray(cfg.plant.dq0, float), reference, controller, timing, events, sim.state_bound)
+        return dataclasses.replace(comp, **self._replaced) if self._replaced else comp
 
     @staticmethod
     def _family(c, n, p) -> CandidateFamily:
