@@ -508,6 +508,22 @@ def prerouted_next(index, n_candidates):
     return 1 if index >= n_candidates else index + 1
 
 
+@njit(**_JIT)
+def prerouted_target(index, n_candidates, n_resets, max_resets):
+    """Algorithm 1's decision on a violation: the next candidate, or -1 (stay) once
+    ``max_resets`` (max_passes x N; negative: no limit) resets have been made."""
+    if max_resets >= 0 and n_resets >= max_resets:
+        return -1
+    return prerouted_next(index, n_candidates)
+
+
+@njit(**_JIT)
+def instantaneous_target(best, best_score, current_score):
+    """Algorithm 2's decision on a violation: the best candidate if it scores better than
+    the estimate in the loop (the criterion never increases at a reset), else -1 (stay)."""
+    return best if best_score < current_score else -1
+
+
 # --------------------------------------------------------------------------------------
 # Metrics (hsmc.metrics): one pass over a trajectory's arrays
 # --------------------------------------------------------------------------------------
@@ -659,8 +675,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                     sc_from = np.nan
                     sc_to = np.nan
                     if sup == 1:
-                        if max_resets < 0 or n_sw < max_resets:  # PreRouted.max_passes
-                            target = prerouted_next(index, thetas.shape[0] - 1)
+                        target = prerouted_target(index, thetas.shape[0] - 1, n_sw, max_resets)
                     else:
                         if crit == CRIT_ORACLE:
                             best, sc_to = best_candidate_distance(thetas, theta_now, weight)
@@ -668,8 +683,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                         else:
                             best, sc_to = best_candidate_quadratic(thetas, rmat, bvec)
                             sc_from = quadratic_cost(theta_hat, rmat, bvec)
-                        if sc_to < sc_from:
-                            target = best
+                        target = instantaneous_target(best, sc_to, sc_from)
                     if target >= 0:
                         sw_k[n_sw] = k
                         sw_from[n_sw] = index

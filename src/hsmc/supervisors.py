@@ -80,9 +80,8 @@ class PreRouted(_Supervisor):
     def choose(self, index, criterion, cstate, theta_hat, thetas, theta_true, n_resets=0):
         """-> (next index, or None once max_passes passes are used up; NaN scores: none needed)."""
         n = thetas.shape[0] - 1
-        if self.max_passes is not None and n_resets >= self.max_passes * n:
-            return None, np.nan, np.nan
-        return int(K.prerouted_next(index, n)), np.nan, np.nan
+        target = K.prerouted_target(index, n, n_resets, -1 if self.max_passes is None else self.max_passes * n)
+        return (None if target < 0 else int(target)), np.nan, np.nan
 
 
 @dataclass(frozen=True)
@@ -95,6 +94,5 @@ class Instantaneous(_Supervisor):
         """-> (new index or None when no candidate improves on theta_hat, scores)."""
         best, best_score = criterion.best(cstate, thetas, theta_true)
         current = criterion.score(cstate, theta_hat, theta_true)
-        if best_score < current:
-            return best, current, best_score
-        return None, current, best_score
+        target = K.instantaneous_target(best, best_score, current)
+        return (None if target < 0 else int(target)), current, best_score
