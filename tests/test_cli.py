@@ -319,3 +319,13 @@ def _reject_constant(name):
 def test_metrics_json_is_standard_json(diverged_run):
     _, out = diverged_run
     json.loads((out / "metrics.json").read_text(), parse_constant=_reject_constant)
+
+
+def test_run_rejects_an_out_folder_under_a_file(tmp_path):
+    """--out that cannot be a folder fails at once with exit 2 and creates nothing."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    proc = cli("run", CONFIG_DIR / "asmc_theta8.toml", "--out", blocker / "out")
+    assert proc.returncode == 2
+    assert_one_line_error(proc, "--out")
+    assert blocker.read_text() == "x"

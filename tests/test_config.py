@@ -498,3 +498,18 @@ def test_fig2_classical_gamma_is_ten_times_the_hybrid_one():
     hybrid = hsmc.load_config(CONFIG_DIR / "fig2_alg2.toml").controller.gamma
     classical = hsmc.load_config(CONFIG_DIR / "fig2_asmc_gamma100.toml").controller.gamma
     assert classical == 10 * hybrid == 100.0
+
+
+@pytest.mark.parametrize("content, problem", [
+    ("t,q1\n0,0\n1,1\n2,0\n3,1\n", "missing q2"),
+    ("t,q1,q2\n0,0,0\n1,1,1\n", ">= 4 times"),
+    ("t,q1,q2\n0,0,0\n2,1,1\n1,0,0\n3,1,1\n", "strictly increasing"),
+    ("t,q1,q2\n0,0,0\n1,x,1\n2,0,0\n3,1,1\n", "not a numeric CSV"),
+])
+def test_sampled_reference_file_contents_are_validated(tmp_path, content, problem):
+    (tmp_path / "ref.csv").write_text(content)
+    data = {"reference": {"kind": "sampled", "file": "ref.csv"}, "controller": {"kind": "adaptive_smc"}}
+    with pytest.raises(hsmc.ConfigError) as info:
+        hsmc.Scenario.from_dict(data, base_dir=tmp_path)
+    assert info.value.field == "reference.file"
+    assert problem in info.value.problem

@@ -123,6 +123,8 @@ def test_compiled_code_is_cached_on_disk():
     """numba's cache files for the loop exist next to the kernels, so a new process loads
     them instead of compiling (cache=True)."""
     Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}}).run()
-    cache_dir = Path(_kernels.__file__).parent / "__pycache__"
-    assert list(cache_dir.glob("_kernels.run_twolink-*.nbi")), "no numba cache index for the fast loop"
-    assert list(cache_dir.glob("_kernels.run_twolink-*.nbc"))
+    src = Path(_kernels.__file__)
+    index = list((src.parent / "__pycache__").glob("_kernels.run_twolink-*.nbi"))
+    assert index, "no numba cache index for the fast loop"
+    assert max(f.stat().st_mtime for f in index) >= src.stat().st_mtime  # written for this source
+    assert list((src.parent / "__pycache__").glob("_kernels.run_twolink-*.nbc"))

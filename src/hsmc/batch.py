@@ -17,6 +17,7 @@ import hashlib
 import json
 import os
 import threading
+from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
@@ -74,9 +75,14 @@ def _run_one(scenario, cache, keep):
 
 
 def scenario_key(scenario) -> str:
-    """A stable fingerprint of a scenario's full config (checkpoint entries must match it)."""
-    text = json.dumps(scenario.to_dict(), sort_keys=True, allow_nan=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """A stable fingerprint of a scenario: its full config and the bytes of a sampled
+    reference file (checkpoint entries must match it)."""
+    h = hashlib.sha256(json.dumps(scenario.to_dict(), sort_keys=True, allow_nan=True).encode())
+    ref = scenario.config.reference
+    if ref.kind == "sampled":
+        path = Path(ref.file) if Path(ref.file).is_absolute() else scenario.base_dir / ref.file
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _load_checkpoint(path) -> dict:
@@ -115,6 +121,9 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
     scenarios = list(scenarios)
     if checkpoint is not None and keep_trajectories:
         raise ValueError("keep_trajectories cannot be combined with checkpoint (trajectories are not checkpointed)")
+    if checkpoint is not None and any(sc.replaced_components for sc in scenarios):
+        raise ValueError("checkpoint needs scenarios described by their config alone: "
+                         "components replaced with with_components() cannot be fingerprinted")
     n = len(scenarios)
     metrics, trajs, paths = [None] * n, [None] * n, [None] * n
     keys = [scenario_key(sc) for sc in scenarios] if checkpoint is not None else [None] * n

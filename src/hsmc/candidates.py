@@ -24,13 +24,16 @@ class CandidateFamily:
     phi: np.ndarray
 
     def __post_init__(self):
-        th = np.atleast_2d(np.asarray(self.thetas, dtype=np.float64))
-        k = np.asarray(self.k, dtype=np.float64)
-        phi = np.asarray(self.phi, dtype=np.float64)
+        # copies: the family freezes its arrays, never the caller's
+        th = np.atleast_2d(np.array(self.thetas, dtype=np.float64, copy=True))
+        k = np.array(self.k, dtype=np.float64, copy=True)
+        phi = np.array(self.phi, dtype=np.float64, copy=True)
         if th.shape[0] < 1:
             raise ValueError("a candidate family needs at least one candidate")
         if k.ndim != 2 or k.shape[0] != th.shape[0] or phi.shape != k.shape:
             raise ValueError("k and phi must be N x n arrays, one row per candidate")
+        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(k)) and np.all(np.isfinite(phi))):
+            raise ValueError("candidate thetas, k and phi must be finite")
         if np.any(phi <= 0) or np.any(k < 0):
             raise ValueError("every candidate needs phi > 0 and K >= 0")
         for name, arr in (("thetas", th), ("k", k), ("phi", phi)):
@@ -66,6 +69,8 @@ class CandidateFamily:
     def diagonal(cls, lower: float, upper: float, step: float, p: int, n: int, *, k=15.0, phi=0.7):
         """theta_i = (v_i, ..., v_i), v_i = lower + step (i - 1): the paper's family
         (lower=-10, upper=10, step=0.5 gives 41 candidates, candidate 37 = (8, 8))."""
+        if not (step > 0 and lower <= upper):
+            raise ValueError("a diagonal family needs step > 0 and lower <= upper")
         count = int(round((upper - lower) / step)) + 1
         if count < 1 or abs(lower + (count - 1) * step - upper) > 1e-9 * max(1.0, abs(upper)):
             raise ValueError("(upper - lower) must be a whole multiple of step")
@@ -80,6 +85,8 @@ class CandidateFamily:
         lower, upper, step = (np.atleast_1d(np.asarray(x, float)) for x in (lower, upper, step))
         axes = []
         for lo, hi, st in zip(lower, upper, step):
+            if not (st > 0 and lo <= hi):
+                raise ValueError("a grid needs step > 0 and lower <= upper for each parameter")
             count = int(round((hi - lo) / st)) + 1
             if abs(lo + (count - 1) * st - hi) > 1e-9 * max(1.0, abs(hi)):
                 raise ValueError("(upper - lower) must be a whole multiple of step for each parameter")

@@ -6,6 +6,7 @@ marked); 2 bad input (a one-line message naming the field, no traceback, nothing
 
 from __future__ import annotations
 
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -19,6 +20,21 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 # tables need room: 120 columns when the output is not a terminal (pipes, CI logs)
 out_console = Console(width=None if sys.stdout.isatty() else 120)
 err_console = Console(stderr=True)
+
+
+def _check_out(out: Path):
+    """Fail (exit 2) before any work when OUT cannot be a folder we can write; creates nothing."""
+    if out.exists():
+        if not out.is_dir():
+            _fail(f"--out: {out} exists and is not a folder")
+        if not os.access(out, os.W_OK):
+            _fail(f"--out: {out} is not writable")
+        return
+    parent = out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        _fail(f"--out: cannot create {out} ({parent} is not a writable folder)")
 
 
 def _fail(message: str, code: int = 2):
@@ -45,8 +61,7 @@ def run(config: Path = typer.Argument(..., help="scenario TOML file"),
         sc = Scenario.from_toml(config)
     except ConfigError as exc:
         _fail(str(exc))
-    if out.exists() and not out.is_dir():
-        _fail(f"--out: {out} exists and is not a folder")
+    _check_out(out)
     from .simulator import DivergenceError
     try:
         traj = sc.run(path=path.value if path else None)
@@ -87,8 +102,7 @@ def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fi
     """Reproduce the paper's Section IV: CSV per run, metrics.json, one PNG per figure."""
     from .experiments import FIGURES, reproduce as _reproduce
 
-    if out.exists() and not out.is_dir():
-        _fail(f"--out: {out} exists and is not a folder")
+    _check_out(out)
     figures = list(FIGURES) if figure is Figure_.all else [figure.value]
 
     def progress(fig, run, m):

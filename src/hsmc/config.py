@@ -234,6 +234,27 @@ def load_config(path) -> ScenarioConfig:
     return parse_config(data, str(path), path.parent)
 
 
+def load_sampled_reference(path, n):
+    """The SampledTrajectory of a CSV with a header row t, q1, ..., qn (ValueError if not)."""
+    from .references import SampledTrajectory
+    with open(path, encoding="utf-8") as fh:
+        header = [h.strip() for h in fh.readline().split(",")]
+        want = ["t"] + [f"q{j + 1}" for j in range(n)]
+        missing = [c for c in want if c not in header]
+        if missing:
+            raise ValueError(f"needs the columns {', '.join(want)} in its header row (missing {', '.join(missing)})")
+        try:
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+        except ValueError as exc:
+            raise ValueError(f"not a numeric CSV after the header ({exc})") from None
+    if data.shape[1] != len(header):
+        raise ValueError(f"rows have {data.shape[1]} values for {len(header)} header columns")
+    if not np.all(np.isfinite(data)):
+        raise ValueError("contains non-finite values")
+    cols = [header.index(c) for c in want]
+    return SampledTrajectory(data[:, cols[0]], data[:, cols[1:]])
+
+
 def _length(field, value, size, source, what):
     if isinstance(value, list) and len(value) != size:
         raise ConfigError(field, f"must be a scalar or {size} values, one per {what} (got {len(value)})", source)
@@ -276,6 +297,10 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         f = Path(ref.file) if base_dir is None or Path(ref.file).is_absolute() else Path(base_dir) / ref.file
         if not f.is_file():
             raise ConfigError("reference.file", f"no such file: {f}", source)
+        try:
+            load_sampled_reference(f, n)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ConfigError("reference.file", f"{f}: {exc}", source) from None
     c = cfg.controller
     for name in ("lam", "kd", "k", "phi", "tau_max"):
         v = getattr(c, name)

@@ -116,8 +116,13 @@ class _SMC:
             object.__setattr__(self, name, _vec(getattr(self, name), n, name))
         if self.boundary not in BOUNDARIES:
             raise ValueError(f"boundary must be one of {sorted(BOUNDARIES)}")
+        for name in ("lam", "kd", "k", "phi"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"{name} must be finite")
         if np.any(self.phi <= 0) or np.any(self.lam <= 0) or np.any(self.tau_max <= 0):
             raise ValueError("phi, lam and tau_max must be > 0")
+        if np.any(self.k < 0) or np.any(self.kd < 0):
+            raise ValueError("k and kd must be >= 0")
 
     def law(self, y, theta_hat, s, k, phi) -> np.ndarray:
         tau = np.empty(self.model.n)
@@ -166,6 +171,9 @@ class AdaptiveSMC(_SMC):
         p = self.model.p
         for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
             object.__setattr__(self, name, _vec(getattr(self, name), p, name))
+        if np.any(np.isnan(self.lower)) or np.any(np.isnan(self.upper)) or not (
+                np.all(np.isfinite(self.gamma)) and np.all(np.isfinite(self.theta_hat0)) and np.all(np.isfinite(self.delta))):
+            raise ValueError("gamma, theta_hat0, delta must be finite and Omega not NaN")
         if np.any(self.lower > self.upper):
             raise ValueError("Omega needs lower <= upper")
         if np.any(self.delta <= 0) or np.any(self.gamma < 0):
@@ -189,7 +197,7 @@ class AdaptiveSMC(_SMC):
         sv = sliding_variables(obs, self.lam)
         y = self.model.regressor(obs.q, obs.dq, sv.dqr, sv.ddqr)
         tau = self.law(y, state.theta_hat, sv.s, self.k, self.phi)
-        out = ControlOutput(tau, state.theta_hat, 0, sv.e, sv.s)
+        out = ControlOutput(tau, state.theta_hat.copy(), 0, sv.e, sv.s)
         return out, AdaptiveState(self.adapt(state.theta_hat, y, sv.s, period))
 
 
@@ -235,6 +243,11 @@ class HybridSMC:
         b = self.base
         if self.candidates.thetas.shape[1] != b.model.p or self.candidates.k.shape[1] != b.model.n:
             raise ValueError("candidate family does not match the model's p parameters and n joints")
+        p = b.model.p
+        for name in ("weight", "lower", "upper"):
+            val = getattr(self.criterion, name, None)
+            if val is not None and np.size(val) != p:
+                raise ValueError(f"criterion {name} must have {p} values, one per parameter (got {np.size(val)})")
         object.__setattr__(self, "thetas", np.vstack([b.theta_hat0, self.candidates.thetas]))
         object.__setattr__(self, "k_table", np.vstack([b.k, self.candidates.k]))
         object.__setattr__(self, "phi_table", np.vstack([b.phi, self.candidates.phi]))
@@ -280,8 +293,8 @@ class HybridSMC:
                     i, theta_hat = target, self.thetas[target].copy()
                     tau = b.law(y, theta_hat, sv.s, self.k_table[i], self.phi_table[i])
         nxt = b.adapt(theta_hat, y, sv.s, period) if self.adapt or i == 0 else theta_hat.copy()
-        out = ControlOutput(tau, theta_hat, i, sv.e, sv.s, switch)
-        return out, HybridState(nxt, i, last, tau, mon, n_sw)
+        out = ControlOutput(tau, theta_hat.copy(), i, sv.e, sv.s, switch)
+        return out, HybridState(nxt, i, last, tau.copy(), mon, n_sw)
 
 
 __all__ += ["sliding_variables", "AdaptiveState", "HybridState"]

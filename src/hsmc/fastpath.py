@@ -37,6 +37,10 @@ def unsupported_reason(comp) -> str | None:
             return f"criterion {type(c.criterion).__name__} is not built in"
         if type(c.base) is not AdaptiveSMC:
             return "the hybrid controller's base is not the built-in AdaptiveSMC"
+        if type(c.criterion) is MeasuredCriterion and not (
+                np.array_equal(np.asarray(c.criterion.lower, float), c.base.lower)
+                and np.array_equal(np.asarray(c.criterion.upper, float), c.base.upper)):
+            return "the measured criterion's Omega differs from the controller's (the loop uses one Omega)"
     else:
         return f"controller {type(c).__name__} is not built in"
     if type(model) is not TwoLinkPlanar:
@@ -85,11 +89,9 @@ def flatten(comp, reference_samples=None) -> dict:
         args.update(crit=K.CRIT_ORACLE, weight=f(crit._w(p)))
     else:
         alpha, g0, g1, beta = crit.coefficients(T)
+        # one Omega in the loop: the criterion's equals the controller's (unsupported_reason)
         args.update(crit=K.CRIT_MEASURED, a_f=float(crit.filter_bandwidth), alpha=alpha, g0=g0, g1=g1, beta=beta,
-                    mu=float(crit.regularization), lo=f(crit.lower), hi=f(crit.upper))
-        # the measured estimate is clipped to the criterion's Omega; the projection uses the
-        # controller's Omega: they are the same in every config, but keep them apart here
-        args["lo_proj"], args["hi_proj"] = f(base.lower), f(base.upper)
+                    mu=float(crit.regularization))
     return args
 
 
@@ -111,9 +113,9 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
     max_sw = N + 1
     sw = dict(sw_k=np.zeros(max_sw, np.int64), sw_from=np.zeros(max_sw, np.int64), sw_to=np.zeros(max_sw, np.int64),
               sw_vdot=np.empty(max_sw), sw_v=np.empty(max_sw), sw_sf=np.empty(max_sw), sw_st=np.empty(max_sw))
-    lo_proj, hi_proj = args.pop("lo_proj", None), args.pop("hi_proj", None)
-    if lo_proj is not None and not (np.array_equal(lo_proj, args["lo"]) and np.array_equal(hi_proj, args["hi"])):
-        raise ValueError("the fast path needs the measured criterion's Omega equal to the controller's Omega")
+    reason = unsupported_reason(comp)
+    if reason is not None:
+        raise ValueError(f"the fast path cannot run this scenario: {reason}")
     done, diverged, n_sw, q_end, dq_end = K.run_twolink(**args, **buf, **sw)
     T = comp.timing.control_period
     t = np.arange(N) * T
@@ -122,8 +124,9 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
                              float(sw["sw_st"][i])) for i in range(n_sw)]
     d = slice(0, done)
     r = slice(0, 0) if metrics_only else d
-    traj = Trajectory(t=t[d], q=buf["log_q"][d], dq=buf["log_dq"][d], q_des=args["qd"][r], dq_des=args["dqd"][r],
-                      ddq_des=args["ddqd"][r], e=buf["log_e"][d], s=buf["log_s"][d], tau=buf["log_tau"][d],
+    # copies: the reference samples may be shared by a batch's runs
+    traj = Trajectory(t=t[d], q=buf["log_q"][d], dq=buf["log_dq"][d], q_des=args["qd"][r].copy(),
+                      dq_des=args["dqd"][r].copy(), ddq_des=args["ddqd"][r].copy(), e=buf["log_e"][d], s=buf["log_s"][d], tau=buf["log_tau"][d],
                       theta_hat=buf["log_th_hat"][d], theta=buf["log_theta"][d], candidate=buf["log_cand"][d],
                       V=buf["log_v"][d], switches=switches, status="diverged" if diverged else "ok", path="fast",
                       period=T)

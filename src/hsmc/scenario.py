@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from .candidates import CandidateFamily
-from .config import ConfigError, ScenarioConfig, load_config, parse_config
+from .config import ConfigError, ScenarioConfig, load_config, load_sampled_reference, parse_config
 from .controllers import AdaptiveSMC, ComputedTorque, HybridSMC
 from .criteria import MeasuredCriterion, OracleCriterion
 from .metrics import compute_metrics
-from .references import PrefilteredSquareWave, SampledTrajectory, Sinusoid
+from .references import PrefilteredSquareWave, Sinusoid
 from .results import Trajectory
 from .robots import TwoLinkPlanar
 from .simulator import ParameterJump, Timing, simulate
@@ -68,6 +68,11 @@ class Scenario:
     def name(self) -> str:
         return self.config.name
 
+    @property
+    def replaced_components(self) -> tuple:
+        """Names of the components replaced by :meth:`with_components` (empty: config only)."""
+        return tuple(sorted(self._replaced))
+
     def to_dict(self) -> dict:
         return self.config.model_dump(mode="json")
 
@@ -108,9 +113,7 @@ class Scenario:
             reference = Sinusoid(b(ref_cfg.amplitude), b(ref_cfg.omega), b(ref_cfg.phase), b(ref_cfg.offset))
         else:
             f = Path(ref_cfg.file)
-            f = f if f.is_absolute() else self.base_dir / f
-            data = np.genfromtxt(f, delimiter=",", names=True)
-            reference = SampledTrajectory(np.asarray(data["t"]), np.column_stack([data[f"q{j + 1}"] for j in range(n)]))
+            reference = load_sampled_reference(f if f.is_absolute() else self.base_dir / f, n)
         c = cfg.controller
         gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
         if c.kind == "computed_torque":

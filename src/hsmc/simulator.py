@@ -55,10 +55,13 @@ class Timing:
     control_period: float
 
     def __post_init__(self):
-        if not (self.dt > 0 and self.control_period > 0 and self.duration > 0):
-            raise ValueError("duration, dt and control_period must be > 0")
+        if not all(np.isfinite(x) and x > 0 for x in (self.dt, self.control_period, self.duration)):
+            raise ValueError("duration, dt and control_period must be finite and > 0")
         if abs(self.control_period / self.dt - self.substeps) > 1e-9 * self.substeps or self.substeps < 1:
             raise ValueError("control_period must be a whole number of integration steps dt")
+        ratio = self.duration / self.control_period
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ValueError("duration must be a whole number (>= 1) of control periods")
 
     @property
     def substeps(self) -> int:
@@ -95,6 +98,10 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
     partial trajectory) unless ``raise_on_divergence`` is False.
     """
     T, m, N = timing.control_period, timing.substeps, timing.n_samples
+    for name, val, size in (("theta", theta, plant.p), ("q0", q0, plant.n), ("dq0", dq0, plant.n)):
+        if np.shape(val) != (size,):
+            raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
+    plant.validate_theta(np.asarray(theta, float))
     t_grid = timing.grid()
     qd, dqd, ddqd = reference.sample(t_grid)
     ev_steps, ev_thetas = event_schedule(theta, events, timing)

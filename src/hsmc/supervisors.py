@@ -41,6 +41,8 @@ class _Supervisor:
     def __post_init__(self):
         if self.judge not in JUDGES:
             raise ValueError(f"judge must be one of {JUDGES}")
+        if not (np.isfinite(self.dwell) and np.isfinite(self.sigma) and np.isfinite(self.dead_zone)):
+            raise ValueError("dwell, sigma and dead_zone must be finite")
         if self.dwell <= 0 or self.sigma < 0 or self.dead_zone < 0:
             raise ValueError("dwell must be > 0, sigma and dead_zone >= 0")
 
