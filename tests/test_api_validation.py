@@ -118,4 +118,8 @@ def test_sampled_reference_from_csv_runs_and_matches_its_source(tmp_path):
     tr = sc.run()
     exact = np.column_stack([0.5 * np.sin(tr.t), 0.3 * np.cos(2 * tr.t)])
     assert np.abs(tr.q_des - exact).max() < 1e-6
-    assert hsmc.rms(tr, 2.0, 4.0) < hsmc.rms(tr, 0.0, 2.0)  # the loop tracks it, learning
+    # the same run on the analytic reference: the closed loops agree to the spline's accuracy
+    analytic = sc.with_overrides({"reference": {"kind": "sinusoid", "amplitude": [0.5, 0.3], "omega": [1.0, 2.0],
+                                                "phase": [0.0, float(np.pi / 2)], "offset": 0.0}}).run()
+    assert np.abs(analytic.q - tr.q).max() < 1e-5
+    assert np.abs(analytic.q - tr.q).max() > 0  # two different reference implementations
