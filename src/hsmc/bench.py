@@ -61,6 +61,7 @@ def _row(name, value, unit, target=None, relation=None, note=""):
 
 
 def run_suite(quick: bool = False, log=print) -> dict:
+    """Run every benchmark; returns {"machine": ..., "quick": ..., "results": [rows]}."""
     from . import peers
     from .batch import run_batch
     from .experiments import config_path, paper_scenario
@@ -142,6 +143,7 @@ def _table(report):
 
 
 def main(json_out: bool = False, quick: bool = False) -> dict:
+    """``hsmc bench``: run the suite, write benchmarks/results.json, print a table (or JSON)."""
     from rich.console import Console
     stream = sys.stderr if json_out else sys.stdout
     console = Console(stderr=json_out, width=None if stream.isatty() else 120)

@@ -125,6 +125,7 @@ class _SMC:
             raise ValueError("k and kd must be >= 0")
 
     def law(self, y, theta_hat, s, k, phi) -> np.ndarray:
+        """Sat[Y theta_hat - Kd S - K sw(S/phi)] (``_kernels.smc_law_into``)."""
         tau = np.empty(self.model.n)
         K.smc_law_into(y, theta_hat, s, self.kd, k, phi, BOUNDARIES[self.boundary], self.tau_max, tau)
         return tau
@@ -139,9 +140,11 @@ class ComputedTorque(_SMC):
     requires_plant_truth = True
 
     def init(self, q0, dq0, period):
+        """No state: the law is static."""
         return None
 
     def step(self, state, obs, period):
+        """The torque for sample ``obs`` with theta_hat = the plant's theta (contract: module docstring)."""
         sv = sliding_variables(obs, self.lam)
         y = self.model.regressor(obs.q, obs.dq, sv.dqr, sv.ddqr)
         tau = self.law(y, obs.theta_true, sv.s, self.k, self.phi)
@@ -182,6 +185,7 @@ class AdaptiveSMC(_SMC):
             raise ValueError("theta_hat0 must lie in Omega_delta")
 
     def init(self, q0, dq0, period):
+        """theta_hat(0) = theta_hat0."""
         return AdaptiveState(self.theta_hat0.copy())
 
     def adapt(self, theta_hat, y, s, period) -> np.ndarray:
@@ -194,6 +198,7 @@ class AdaptiveSMC(_SMC):
         return nxt
 
     def step(self, state, obs, period):
+        """tau of eq. (2)/(5) with the current estimate; the state advanced by one period."""
         sv = sliding_variables(obs, self.lam)
         y = self.model.regressor(obs.q, obs.dq, sv.dqr, sv.ddqr)
         tau = self.law(y, state.theta_hat, sv.s, self.k, self.phi)
@@ -261,10 +266,13 @@ class HybridSMC:
         return self.base.model
 
     def init(self, q0, dq0, period):
+        """The initial controller (index 0) with theta_hat0, no dwell elapsed, fresh monitor."""
         mon = self.criterion.init(self.model, q0, dq0, period)
         return HybridState(self.base.theta_hat0.copy(), 0, 0, np.zeros(self.model.n), mon)
 
     def step(self, state, obs, period):
+        """One sample of Section III: monitor update, law, resetting check (after the dwell,
+        outside the dead zone), possible reset, adaptation over the period."""
         b, m = self.base, self.model
         sv = sliding_variables(obs, b.lam)
         y = m.regressor(obs.q, obs.dq, sv.dqr, sv.ddqr)

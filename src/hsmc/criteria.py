@@ -41,7 +41,7 @@ class OracleCriterion:
     idealised evaluation; no real controller can run it.
     """
 
-    weight: tuple | None = None  # diag(Gamma^-1); None: identity
+    weight: tuple | None = None  # diag(Gamma^-1); None: identity (the same ranking as any uniform Gamma)
     requires_plant_truth = True
     kind = "oracle"
 
@@ -123,6 +123,7 @@ class MeasuredCriterion:
         return new
 
     def estimate(self, state, theta_hat):
+        """theta_est, the plant as the monitor's data see it (``_kernels.regularized_estimate_into``)."""
         p = state.bvec.size
         out = np.empty(p)
         K.regularized_estimate_into(state.rmat, state.bvec, self.regularization, np.asarray(theta_hat, float),

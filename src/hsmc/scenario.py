@@ -74,6 +74,7 @@ class Scenario:
         return tuple(sorted(self._replaced))
 
     def to_dict(self) -> dict:
+        """The validated config as plain data (JSON/TOML-ready), defaults filled in."""
         return self.config.model_dump(mode="json")
 
     def with_components(self, **components) -> "Scenario":
@@ -101,6 +102,8 @@ class Scenario:
 
     # ----- building ---------------------------------------------------------------------
     def components(self) -> Components:
+        """Build the Python objects of the run (robot, reference, controller, timing,
+        events), with any :meth:`with_components` replacements applied."""
         cfg = self.config
         robot = TwoLinkPlanar()
         n, p = robot.n, robot.p
@@ -182,6 +185,7 @@ class Scenario:
                         comp.timing, comp.events, comp.state_bound, raise_on_divergence)
 
     def metrics(self, traj: Trajectory) -> dict:
+        """:func:`hsmc.compute_metrics` of ``traj`` with this config's transient and windows."""
         m = self.config.metrics
         out = compute_metrics(traj, m.transient, dict(m.windows))
         out["scenario"] = self.name

@@ -72,6 +72,7 @@ class Timing:
         return int(round(self.duration / self.control_period))
 
     def grid(self) -> np.ndarray:
+        """The control sample times t_k = k T, k = 0..N-1."""
         return np.arange(self.n_samples) * self.control_period
 
 
