@@ -49,6 +49,7 @@ CASES = list(CONTROLLERS.items()) + [
 ]
 CASES.append(("hybrid_alg1_max_passes", {"kind": "hybrid", "supervisor": {"algorithm": "alg1", "max_passes": 1,
               "dwell": 0.01}, "candidates": {"kind": "list", "thetas": [[1.0, 1.0], [2.0, 2.0], [3.0, 5.0]]}}))
+CASES.append(("hybrid_measured_noisy", {"kind": "hybrid", "supervisor": {"algorithm": "alg2"}}))
 CASES.append(("hybrid_grid_sigma", {"kind": "hybrid", "candidates": {"kind": "grid", "lower": [0.5, 0.5],
               "upper": [10.5, 10.5], "step": [1.0, 0.5], "k": [20.0, 10.0]},
               "supervisor": {"algorithm": "alg2", "sigma": 0.2, "dead_zone": 0.0, "dwell": 0.05}}))
@@ -57,6 +58,8 @@ CASES.append(("hybrid_grid_sigma", {"kind": "hybrid", "candidates": {"kind": "gr
 @pytest.mark.parametrize("name, controller", CASES, ids=[c[0] for c in CASES])
 def test_fast_equals_general(name, controller):
     sc = Scenario.from_dict({**BASE, "controller": controller})
+    if name.endswith("noisy"):
+        sc = sc.with_overrides({"simulation.noise": {"q": 1e-3, "dq": 1e-2, "seed": 4}})
     fast = sc.run(path="fast")
     general = sc.run(path="general")
     assert fast.path == "fast" and general.path == "general"

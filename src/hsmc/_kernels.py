@@ -609,12 +609,14 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 ctrl, lam, kd, boundary, tau_max, thetas, k_table, phi_table,
                 gamma, adapt, lo, hi, delta,
                 sup, judge, dwell_steps, sigma, dead_zone, max_resets,
-                crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound, full_log,
+                crit, a_f, alpha, g0, g1, beta, mu, weight, state_bound, full_log, noisy, noise_q, noise_dq,
                 log_q, log_dq, log_e, log_s, log_tau, log_th_hat, log_theta, log_cand, log_v,
                 sw_k, sw_from, sw_to, sw_vdot, sw_v, sw_sf, sw_st):
     """Simulate the two-link closed loop; returns (samples done, diverged flag, resets,
     final q, final dq).  With ``full_log`` False only e, tau, theta_hat and the candidate
-    are logged (what the metrics need; the other log buffers may be empty)."""
+    are logged (what the metrics need; the other log buffers may be empty).  With
+    ``noisy`` the controller sees q + noise_q[k], dq + noise_dq[k] (simulator.simulate);
+    the logged q, dq and e = q - q_d are the plant's true ones."""
     n_samples = qd.shape[0]
     period = dt * substeps
     n, p = 2, theta0.shape[0]
@@ -630,12 +632,19 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
     w1f = np.empty((n, p)); w2f = np.empty((n, p)); tauf = np.empty(n)
     w1p = np.empty((n, p)); w2p = np.empty((n, p))
     rmat = np.zeros((p, p)); bvec = np.zeros(p); cval = np.zeros(1)
+    q_meas = np.empty(n); dq_meas = np.empty(n)
     any_gamma = False
     for i in range(p):
         if gamma[i] > 0.0:
             any_gamma = True
     if ctrl == CTRL_HYBRID and crit == CRIT_MEASURED:
-        twolink_filter_regressors_into(q, dq, w1, w2)
+        if noisy:
+            for j in range(n):
+                q_meas[j] = q[j] + noise_q[0, j]
+                dq_meas[j] = dq[j] + noise_dq[0, j]
+            twolink_filter_regressors_into(q_meas, dq_meas, w1, w2)
+        else:
+            twolink_filter_regressors_into(q, dq, w1, w2)
         monitor_init(w1, w1f, w2f, tauf, w1p, w2p, w2, rmat, bvec, cval)
     index = 0
     last = 0
@@ -647,10 +656,25 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
         while next_ev < n_ev and ev_steps[next_ev] <= step0:
             theta_now[:] = ev_thetas[next_ev]
             next_ev += 1
-        c2 = np.cos(q[1])  # the trigonometry of this sample, shared by every kernel below
-        s2 = np.sin(q[1])
-        sliding_into(q, dq, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
-        _twolink_regressor_cs(c2, s2, dq, dqr, ddqr, y)
+        if noisy:  # what the controller measures
+            for j in range(n):
+                q_meas[j] = q[j] + noise_q[k, j]
+                dq_meas[j] = dq[j] + noise_dq[k, j]
+            qm = q_meas
+            dqm = dq_meas
+        else:
+            qm = q
+            dqm = dq
+        c2 = np.cos(qm[1])  # the trigonometry of this sample, shared by every kernel below
+        s2 = np.sin(qm[1])
+        if noisy:  # the plant's own, for RK4 and V
+            c2p = np.cos(q[1])
+            s2p = np.sin(q[1])
+        else:
+            c2p = c2
+            s2p = s2
+        sliding_into(qm, dqm, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
+        _twolink_regressor_cs(c2, s2, dqm, dqr, ddqr, y)
         if ctrl == CTRL_COMPUTED_TORQUE:
             theta_hat[:] = theta_now
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
@@ -658,7 +682,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
         else:
             if crit == CRIT_MEASURED and k > 0:
-                _twolink_filter_regressors_cs(c2, s2, dq, w1, w2)
+                _twolink_filter_regressors_cs(c2, s2, dqm, w1, w2)
                 monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
                                w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
             smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
@@ -698,7 +722,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                         smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
         # log sample k (simulator._record)
         for j in range(n):  # element loops: row-slice assignment costs ~4x more here
-            log_e[k, j] = e[j]
+            log_e[k, j] = q[j] - qd[k, j] if noisy else e[j]  # the true tracking error
             log_tau[k, j] = tau[j]
         for i in range(p):
             log_th_hat[k, i] = theta_hat[i]
@@ -710,7 +734,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 log_s[k, j] = s[j]
             for i in range(p):
                 log_theta[k, i] = theta_now[i]
-            _twolink_mass_c(c2, theta_now, mwork)
+            _twolink_mass_c(c2p, theta_now, mwork)
             log_v[k] = 0.5 * quad_form(mwork, s)
         # adapt over [t_k, t_k + T) (AdaptiveSMC.adapt; HybridSMC adapts when adapt or index 0)
         if ctrl != CTRL_COMPUTED_TORQUE and any_gamma and (ctrl == CTRL_ADAPTIVE or adapt or index == 0):
@@ -722,7 +746,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 theta_now[:] = ev_thetas[next_ev]
                 next_ev += 1
             if j == 0:  # q is still the sample's q
-                _twolink_rk4_cs(q, dq, tau, theta_now, dt, c2, s2)
+                _twolink_rk4_cs(q, dq, tau, theta_now, dt, c2p, s2p)
             else:
                 twolink_rk4_inplace(q, dq, tau, theta_now, dt)
         bad = False

@@ -70,7 +70,7 @@ def _run_one(scenario, cache, keep):
                                       reference_samples=cache.get(comp.reference, comp.timing))
     else:
         traj = simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller, comp.timing,
-                        comp.events, comp.state_bound, raise_on_divergence=False)
+                        comp.events, comp.state_bound, raise_on_divergence=False, noise=comp.noise)
     return scenario.metrics(traj), (traj if keep else None), traj.path
 
 

@@ -138,12 +138,19 @@ ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConf
                              Field(discriminator="kind")]
 
 
+class NoiseConfig(_Strict):
+    q: Vector = 0.0  # std of the q measurement noise, rad (scalar or per joint)
+    dq: Vector = 0.0  # std of the dq measurement noise, rad/s
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
 class SimulationConfig(_Strict):
     duration: PositiveFloat = 40.0
     dt: PositiveFloat = 0.001
     control_period: PositiveFloat = 0.001
     state_bound: PositiveFloat = 1000.0
     path: Literal["auto", "fast", "general"] = "auto"
+    noise: NoiseConfig = NoiseConfig()
 
 
 class EventConfig(_Strict):
@@ -280,6 +287,15 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
                           f"must be a whole number of integration steps dt = {sim.dt:g} (got {sim.control_period:g})", source)
     if sim.duration < sim.control_period:
         raise ConfigError("simulation.duration", "must be at least one control period", source)
+    dur = sim.duration / sim.control_period
+    if abs(dur - round(dur)) > 1e-9 * dur:
+        raise ConfigError("simulation.duration", f"must be a whole number of control periods "
+                          f"({sim.control_period:g} s; got {sim.duration:g})", source)
+    for name in ("q", "dq"):
+        val = getattr(sim.noise, name)
+        _length(f"simulation.noise.{name}", val, n, source, "joint")
+        if np.any(np.asarray(val) < 0):
+            raise ConfigError(f"simulation.noise.{name}", f"a standard deviation must be >= 0 (got {val})", source)
     for i, ev in enumerate(cfg.events):
         if len(ev.theta) != p:
             raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)

@@ -110,6 +110,11 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
                log_tau=np.empty((N, n)), log_th_hat=np.empty((N, p)), log_theta=np.empty((M, p)),
                log_cand=np.zeros(N, np.int64), log_v=np.empty(M))
     args["full_log"] = not metrics_only
+    if comp.noise is not None:
+        nq, ndq = comp.noise.draw(N, n)
+        args.update(noisy=True, noise_q=np.ascontiguousarray(nq), noise_dq=np.ascontiguousarray(ndq))
+    else:
+        args.update(noisy=False, noise_q=np.zeros((0, n)), noise_dq=np.zeros((0, n)))
     max_sw = N + 1
     sw = dict(sw_k=np.zeros(max_sw, np.int64), sw_from=np.zeros(max_sw, np.int64), sw_to=np.zeros(max_sw, np.int64),
               sw_vdot=np.empty(max_sw), sw_v=np.empty(max_sw), sw_sf=np.empty(max_sw), sw_st=np.empty(max_sw))

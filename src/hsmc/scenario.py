@@ -28,7 +28,7 @@ from .metrics import compute_metrics
 from .references import PrefilteredSquareWave, Sinusoid
 from .results import Trajectory
 from .robots import TwoLinkPlanar
-from .simulator import ParameterJump, Timing, simulate
+from .simulator import MeasurementNoise, ParameterJump, Timing, simulate
 from .supervisors import Instantaneous, PreRouted
 
 __all__ = ["Scenario", "Components"]
@@ -45,6 +45,7 @@ class Components:
     timing: Timing
     events: tuple
     state_bound: float
+    noise: MeasurementNoise | None = None
 
 
 class Scenario:
@@ -134,8 +135,14 @@ class Scenario:
         sim = cfg.simulation
         timing = Timing(sim.duration, sim.dt, sim.control_period)
         events = tuple(ParameterJump(ev.time, tuple(ev.theta)) for ev in cfg.events)
+        nz = sim.noise
+        noise = None
+        if np.any(np.asarray(nz.q) > 0) or np.any(np.asarray(nz.dq) > 0):
+            noise = MeasurementNoise(tuple(np.broadcast_to(np.asarray(nz.q, float), (n,)).tolist()),
+                                     tuple(np.broadcast_to(np.asarray(nz.dq, float), (n,)).tolist()), nz.seed)
         comp = Components(robot, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
-                          np.asarray(cfg.plant.dq0, float), reference, controller, timing, events, sim.state_bound)
+                          np.asarray(cfg.plant.dq0, float), reference, controller, timing, events, sim.state_bound,
+                          noise)
         return dataclasses.replace(comp, **self._replaced) if self._replaced else comp
 
     @staticmethod
@@ -182,7 +189,7 @@ class Scenario:
             if path == "fast":
                 raise ValueError(f"the fast path cannot run this scenario: {reason}")
         return simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
-                        comp.timing, comp.events, comp.state_bound, raise_on_divergence)
+                        comp.timing, comp.events, comp.state_bound, raise_on_divergence, comp.noise)
 
     def metrics(self, traj: Trajectory) -> dict:
         """:func:`hsmc.compute_metrics` of ``traj`` with this config's transient and windows."""

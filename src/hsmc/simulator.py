@@ -26,7 +26,27 @@ from .controllers import Observation
 from .results import Trajectory
 from .robots import Robot, rk4_step
 
-__all__ = ["ParameterJump", "simulate", "DivergenceError", "Timing"]
+__all__ = ["ParameterJump", "MeasurementNoise", "simulate", "DivergenceError", "Timing"]
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """White Gaussian noise on what the controller measures: q + n_q, q̇ + n_q̇ with
+    standard deviations ``q`` (rad) and ``dq`` (rad/s), scalars or per joint, drawn once
+    per control sample from ``numpy.random.default_rng(seed)``: the same seed gives the
+    same run.  The plant, the logged q, q̇ and the tracking error e = q - q_d stay true."""
+
+    q: object = 0.0
+    dq: object = 0.0
+    seed: int = 0
+
+    def draw(self, n_samples: int, n: int):
+        rng = np.random.default_rng(self.seed)
+        sq = np.broadcast_to(np.asarray(self.q, float), (n,))
+        sdq = np.broadcast_to(np.asarray(self.dq, float), (n,))
+        if np.any(sq < 0) or np.any(sdq < 0) or not (np.all(np.isfinite(sq)) and np.all(np.isfinite(sdq))):
+            raise ValueError("noise standard deviations must be finite and >= 0")
+        return rng.standard_normal((n_samples, n)) * sq, rng.standard_normal((n_samples, n)) * sdq
 
 
 @dataclass(frozen=True)
@@ -91,12 +111,14 @@ def _new_log(n_samples, n, p):
 
 
 def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing, events=(),
-             state_bound: float = 1e3, raise_on_divergence: bool = True) -> Trajectory:
+             state_bound: float = 1e3, raise_on_divergence: bool = True,
+             noise: MeasurementNoise | None = None) -> Trajectory:
     """Run the closed loop on the general (Python) path and return the trajectory.
 
     ``theta`` is the plant's true parameter vector at t = 0, ``events`` a sequence of
-    :class:`ParameterJump`.  On divergence raises :class:`DivergenceError` (carrying the
-    partial trajectory) unless ``raise_on_divergence`` is False.
+    :class:`ParameterJump`, ``noise`` an optional :class:`MeasurementNoise` on q, q̇.  On
+    divergence raises :class:`DivergenceError` (carrying the partial trajectory) unless
+    ``raise_on_divergence`` is False.
     """
     T, m, N = timing.control_period, timing.substeps, timing.n_samples
     for name, val, size in (("theta", theta, plant.p), ("q0", q0, plant.n), ("dq0", dq0, plant.n)):
@@ -109,7 +131,8 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
     theta_now = np.array(theta, dtype=np.float64)
     q, dq = np.array(q0, dtype=np.float64), np.array(dq0, dtype=np.float64)
     truth = controller.requires_plant_truth
-    state = controller.init(q, dq, T)
+    nq, ndq = noise.draw(N, plant.n) if noise is not None else (None, None)
+    state = controller.init(q, dq, T) if nq is None else controller.init(q + nq[0], dq + ndq[0], T)
     log, switches = _new_log(N, plant.n, plant.p), []
     status, message, next_ev, done = "ok", "", 0, N
     for k in range(N):
@@ -117,9 +140,10 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
         while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0:
             theta_now = ev_thetas[next_ev].copy()
             next_ev += 1
-        obs = _observation(k, t_grid[k], q, dq, qd[k], dqd[k], ddqd[k], theta_now if truth else None)
+        qm, dqm = (q, dq) if nq is None else (q + nq[k], dq + ndq[k])  # what the controller measures
+        obs = _observation(k, t_grid[k], qm, dqm, qd[k], dqd[k], ddqd[k], theta_now if truth else None)
         out, state = controller.step(state, obs, T)
-        _record(log, k, obs, out, theta_now, plant)
+        _record(log, k, obs, out, q, dq, theta_now, plant)
         if out.switch is not None:
             switches.append(out.switch)
         for j in range(m):
@@ -149,11 +173,12 @@ def _observation(k, t, q, dq, qd, dqd, ddqd, theta_true):
     return Observation(k, float(t), q, dq, qd, dqd, ddqd, None if theta_true is None else theta_true.copy())
 
 
-def _record(log, k, obs, out, theta_now, plant):
+def _record(log, k, obs, out, q, dq, theta_now, plant):
+    # q, dq, e and V are the plant's true values; s is the controller's S (from what it measured)
     log["t"][k] = obs.t
-    log["q"][k], log["dq"][k] = obs.q, obs.dq
+    log["q"][k], log["dq"][k] = q, dq
     log["q_des"][k], log["dq_des"][k], log["ddq_des"][k] = obs.qd, obs.dqd, obs.ddqd
-    log["e"][k], log["s"][k], log["tau"][k] = out.e, out.s, out.tau
+    log["e"][k], log["s"][k], log["tau"][k] = q - obs.qd, out.s, out.tau
     log["theta_hat"][k], log["theta"][k] = out.theta_hat, theta_now
     log["candidate"][k] = out.candidate
-    log["V"][k] = 0.5 * K.quad_form(plant.mass_matrix(obs.q, theta_now), out.s)
+    log["V"][k] = 0.5 * K.quad_form(plant.mass_matrix(q, theta_now), out.s)
