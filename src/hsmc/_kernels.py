@@ -656,25 +656,19 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
         while next_ev < n_ev and ev_steps[next_ev] <= step0:
             theta_now[:] = ev_thetas[next_ev]
             next_ev += 1
-        if noisy:  # what the controller measures
-            for j in range(n):
-                q_meas[j] = q[j] + noise_q[k, j]
-                dq_meas[j] = dq[j] + noise_dq[k, j]
-            qm = q_meas
-            dqm = dq_meas
-        else:
-            qm = q
-            dqm = dq
-        c2 = np.cos(qm[1])  # the trigonometry of this sample, shared by every kernel below
-        s2 = np.sin(qm[1])
+        for j in range(n):  # what the controller measures (copied, not aliased: aliasing slows the loop 4x)
+            q_meas[j] = q[j] + noise_q[k, j] if noisy else q[j]
+            dq_meas[j] = dq[j] + noise_dq[k, j] if noisy else dq[j]
+        c2 = np.cos(q_meas[1])  # the trigonometry of this sample, shared by every kernel below
+        s2 = np.sin(q_meas[1])
         if noisy:  # the plant's own, for RK4 and V
             c2p = np.cos(q[1])
             s2p = np.sin(q[1])
         else:
             c2p = c2
             s2p = s2
-        sliding_into(qm, dqm, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
-        _twolink_regressor_cs(c2, s2, dqm, dqr, ddqr, y)
+        sliding_into(q_meas, dq_meas, qd[k], dqd[k], ddqd[k], lam, e, de, s, dqr, ddqr)
+        _twolink_regressor_cs(c2, s2, dq_meas, dqr, ddqr, y)
         if ctrl == CTRL_COMPUTED_TORQUE:
             theta_hat[:] = theta_now
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
@@ -682,7 +676,7 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
             smc_law_into(y, theta_hat, s, kd, k_table[0], phi_table[0], boundary, tau_max, tau)
         else:
             if crit == CRIT_MEASURED and k > 0:
-                _twolink_filter_regressors_cs(c2, s2, dqm, w1, w2)
+                _twolink_filter_regressors_cs(c2, s2, dq_meas, w1, w2)
                 monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
                                w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
             smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
