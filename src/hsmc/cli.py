@@ -148,6 +148,45 @@ def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
 
 
 @app.command()
+def sweep(config: Path = typer.Argument(..., help="scenario TOML file"),
+          out: Path = typer.Option(..., "--out", help="output folder: sweep.jsonl (per run) and summary.json"),
+          vary: list[str] = typer.Option(..., "--vary", help="KEY=uniform:LOW:HIGH or KEY=normal:MEAN:STD (repeatable)"),
+          runs: int = typer.Option(100, "--runs", help="number of runs"),
+          seed: int = typer.Option(0, "--seed", help="seed of the draws (same seed, same sweep)"),
+          workers: int = typer.Option(0, "--workers", help="threads (0: all cores)")):
+    """Monte Carlo sweep on all cores; resumable: rerun the same command to finish an interrupted sweep."""
+    from rich.progress import Progress
+
+    from .batch import run_batch
+    from .config import ConfigError
+    from .experiments import write_json
+    from .scenario import Scenario
+    from .sweep import monte_carlo, parse_variation, summarize
+
+    try:
+        base = Scenario.from_toml(config)
+        scenarios = monte_carlo(base, [parse_variation(v) for v in vary], runs, seed)
+    except ConfigError as exc:
+        _fail(str(exc))
+    _check_out(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with Progress(console=err_console, transient=True) as bar:
+        task = bar.add_task("sweep", total=len(scenarios))
+        res = run_batch(scenarios, workers=workers or None, checkpoint=out / "sweep.jsonl",
+                        progress=lambda done, total: bar.update(task, completed=done))
+    summary = summarize(res.metrics)
+    summary.update(config=str(config), vary=list(vary), seed=seed, resumed=res.resumed)
+    write_json(out / "summary.json", summary)
+    table = Table(title=f"{base.name}: {summary['runs']} runs ({res.resumed} resumed), {summary['diverged']} diverged")
+    for col in ("metric", "mean", "std", "5 %", "median", "95 %"):
+        table.add_column(col, justify="right")
+    for key, s in summary["metrics"].items():
+        table.add_row(key, *(f"{s[x]:.4g}" for x in ("mean", "std", "q05", "median", "q95")))
+    out_console.print(table)
+    out_console.print(f"outputs: {out / 'sweep.jsonl'}, {out / 'summary.json'}")
+
+
+@app.command()
 def bench(json_out: bool = typer.Option(False, "--json", help="print the results as JSON"),
           quick: bool = typer.Option(False, "--quick", help="fewer repetitions (a smoke test)")):
     """Run the benchmark suite (benchmarks/) and write benchmarks/results.json."""
