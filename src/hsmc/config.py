@@ -42,6 +42,7 @@ class _Strict(BaseModel):
 
 class PlantConfig(_Strict):
     robot: Literal["two_link_planar"] = "two_link_planar"
+    engine: Literal["hsmc", "mujoco"] = "hsmc"  # who integrates the plant: our RK4 or MuJoCo
     theta: list[float] = [8.0, 8.0]
     q0: list[float] = [2.0, 2.0]
     dq0: list[float] = [0.0, 0.0]

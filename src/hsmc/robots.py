@@ -12,6 +12,8 @@ Contract of :class:`Robot` (subclass and implement 1; the rest has defaults):
    ``forward_dynamics`` and ``filter_regressors``; the defaults derive them from the
    regressor, which is exact because the dynamics are linear in theta.
 3. ``validate_theta(theta)`` raises ``ValueError`` when M(q; theta) is not positive definite.
+4. Optionally ``advance(q, dq, tau, theta, h) -> (q, dq)``: its own integrator for one step
+   with the torque held (default: RK4 of ``forward_dynamics``).
 
 C must be a Christoffel-consistent factorisation (dM/dt - 2C skew-symmetric); the
 adaptive and Lyapunov arguments of the paper rely on it.
@@ -148,7 +150,7 @@ class TwoLinkPlanar(Robot):
         K.twolink_filter_regressors_into(_f(q), _f(dq), w1, w2)
         return w1, w2
 
-    def rk4_step(self, q, dq, tau, theta, h):
+    def advance(self, q, dq, tau, theta, h):
         """One RK4 step of the plant (compiled; the same kernel as the fast path)."""
         q = np.array(q, dtype=float)
         dq = np.array(dq, dtype=float)
@@ -168,10 +170,12 @@ def _f(x) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
-def rk4_step(robot: Robot, q, dq, tau, theta, h):
-    """Generic RK4 step of length h with the torque held, for any :class:`Robot`."""
-    if hasattr(robot, "rk4_step"):
-        return robot.rk4_step(q, dq, tau, theta, h)
+def advance(robot: Robot, q, dq, tau, theta, h):
+    """The plant's state after h with the torque held: ``robot.advance`` when the robot has
+    its own integrator (compiled RK4 for TwoLinkPlanar, MuJoCo's for MujocoTwoLink), else
+    classical RK4 of ``robot.forward_dynamics``."""
+    if hasattr(robot, "advance"):
+        return robot.advance(q, dq, tau, theta, h)
     f = robot.forward_dynamics
     a1 = f(q, dq, tau, theta)
     q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1

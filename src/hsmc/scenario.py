@@ -118,6 +118,10 @@ class Scenario:
         else:
             f = Path(ref_cfg.file)
             reference = load_sampled_reference(f if f.is_absolute() else self.base_dir / f, n)
+        plant = robot
+        if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps the analytic model
+            from .mujoco_plant import MujocoTwoLink
+            plant = MujocoTwoLink()
         c = cfg.controller
         gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
         if c.kind == "computed_torque":
@@ -140,7 +144,7 @@ class Scenario:
         if np.any(np.asarray(nz.q) > 0) or np.any(np.asarray(nz.dq) > 0):
             noise = MeasurementNoise(tuple(np.broadcast_to(np.asarray(nz.q, float), (n,)).tolist()),
                                      tuple(np.broadcast_to(np.asarray(nz.dq, float), (n,)).tolist()), nz.seed)
-        comp = Components(robot, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
+        comp = Components(plant, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
                           np.asarray(cfg.plant.dq0, float), reference, controller, timing, events, sim.state_bound,
                           noise)
         return dataclasses.replace(comp, **self._replaced) if self._replaced else comp

@@ -24,7 +24,7 @@ import numpy as np
 from . import _kernels as K
 from .controllers import Observation
 from .results import Trajectory
-from .robots import Robot, rk4_step
+from .robots import Robot, advance
 
 __all__ = ["ParameterJump", "MeasurementNoise", "simulate", "DivergenceError", "Timing"]
 
@@ -150,7 +150,7 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
             while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
                 theta_now = ev_thetas[next_ev].copy()
                 next_ev += 1
-            q, dq = rk4_step(plant, q, dq, out.tau, theta_now, timing.dt)
+            q, dq = advance(plant, q, dq, out.tau, theta_now, timing.dt)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
                 and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
             status, done = "diverged", k + 1
