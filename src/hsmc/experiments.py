@@ -108,7 +108,7 @@ def check_claims(figure: str, runs: dict) -> list[Claim]:
 def reproduce(figures, out_dir, progress=None) -> dict:
     """Run the figures' scenarios and write every output; returns
     {"metrics": {figure: {run: metrics}}, "claims": [claim dicts], "trajectories": {...}}."""
-    from .plots import plot_paper_figure, save_figure
+    from .plots import plot_paper_figure, plot_tracking, save_figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -133,6 +133,9 @@ def reproduce(figures, out_dir, progress=None) -> dict:
         save_figure(plot_paper_figure(runs, title=f"{figure}: " + ", ".join(runs)), out / f"{figure}.png")
         save_figure(plot_paper_figure(runs, title=f"{figure}: errors after the initial transient",
                                       zoom_after=ZOOM_AFTER), out / f"{figure}_zoom.png")
+        if figure == "fig3":  # the paper's Fig. 3 shows desired vs actual positions and torques
+            save_figure(plot_tracking(runs, title="fig3: desired (dashed) and actual (solid) positions"),
+                        out / "fig3_tracking.png")
         claims += [cl.as_dict() for cl in check_claims(figure, runs)]
         write_json(out / "claims.json", claims)
         trajectories[figure] = runs
