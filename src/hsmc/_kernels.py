@@ -322,8 +322,17 @@ def lyapunov_rate(s, tau, y, theta):
 
 
 @njit(**_JIT)
-def outside_dead_zone(s, dead_zone):
-    """max_j |S_j| > dead_zone: only then is the resetting inequality checked."""
+def check_due(k, last, dwell_steps, s, dead_zone):
+    """Whether the resetting inequality is checked at sample k: the dwell since the last
+    decision has passed and max_j |S_j| > dead_zone.
+
+    Inside a small neighbourhood of the sliding surface the sign of dV/dt is decided by
+    terms of the size of the discretisation and the adaptation drift; checking there makes
+    Algorithm 1 judged by its estimate cycle (Fig. 1 with judge="estimate", dead_zone=0:
+    273 resets, ending on candidate 27; NOTES.md saw the same).
+    """
+    if k - last < dwell_steps:
+        return False
     big = 0.0
     for j in range(s.shape[0]):
         big = max(big, abs(s[j]))
@@ -331,19 +340,9 @@ def outside_dead_zone(s, dead_zone):
 
 
 @njit(**_JIT)
-def resetting_violated(s, vdot, v, sigma, dead_zone):
-    """The resetting inequality dV/dt + sigma V <= 0 is violated, outside the dead zone.
-
-    It is checked only while max |S_j| > dead_zone: inside a small neighbourhood of the
-    sliding surface the sign of dV/dt is decided by terms of the size of the
-    discretisation and the adaptation drift; checking there makes Algorithm 1 judged by
-    its estimate cycle (Fig. 1 with judge="estimate", dead_zone=0: 273 resets, ending on
-    candidate 27; NOTES.md saw the same).
-    """
-    big = 0.0
-    for j in range(s.shape[0]):
-        big = max(big, abs(s[j]))
-    return big > dead_zone and vdot + sigma * v > 0.0
+def resetting_violated(vdot, v, sigma):
+    """The resetting inequality dV/dt + sigma V <= 0 is violated (checked when ``check_due``)."""
+    return vdot + sigma * v > 0.0
 
 
 @njit(**_JIT)
@@ -680,14 +679,14 @@ def run_twolink(theta0, ev_steps, ev_thetas, q0, dq0, dt, substeps, qd, dqd, ddq
                 monitor_update(w1, w2, tau_prev, a_f, alpha, g0, g1, beta, period,
                                w1f, w2f, tauf, w1p, w2p, yf, rmat, bvec, cval)
             smc_law_into(y, theta_hat, s, kd, k_table[index], phi_table[index], boundary, tau_max, tau)
-            if k - last >= dwell_steps and outside_dead_zone(s, dead_zone):
+            if check_due(k, last, dwell_steps, s, dead_zone):
                 if index > 0 and judge == JUDGE_CANDIDATE:
                     smc_law_into(y, thetas[index], s, kd, k_table[index], phi_table[index], boundary, tau_max, tau_i)
                 else:
                     tau_i[:] = tau
                 vdot, v = _lyapunov_pair(crit, c2, s, tau_i, y, theta_hat, theta_now, rmat, bvec, mu, lo, hi,
                                          wa, wl, wr, th_est, mwork)
-                if resetting_violated(s, vdot, v, sigma, dead_zone):
+                if resetting_violated(vdot, v, sigma):
                     last = k
                     target = -1
                     sc_from = np.nan

@@ -282,7 +282,7 @@ class HybridSMC:
         i, theta_hat = state.index, state.theta_hat
         tau = b.law(y, theta_hat, sv.s, self.k_table[i], self.phi_table[i])
         switch, last, n_sw = None, state.last_decision, state.n_switches
-        if obs.k - last >= self.supervisor.dwell_steps(period) and K.outside_dead_zone(sv.s, self.supervisor.dead_zone):
+        if self.supervisor.due(obs.k, last, sv.s, period):
             # Which law the inequality judges (supervisor.judge, docs/method.md): the
             # torque actually applied ("estimate"), or candidate i's own law tau^i(theta_i)
             # of eq. (5) whatever the estimate has adapted to since ("candidate").  The
@@ -291,7 +291,7 @@ class HybridSMC:
             if i > 0 and self.supervisor.judge == "candidate":
                 tau_i = b.law(y, self.thetas[i], sv.s, self.k_table[i], self.phi_table[i])
             vdot, v = self.criterion.lyapunov(mon, m, obs.q, sv.s, tau_i, y, theta_hat, obs.theta_true)
-            if self.supervisor.violated(sv.s, vdot, v):
+            if self.supervisor.violated(vdot, v):
                 last = obs.k
                 target, sc_from, sc_to = self.supervisor.choose(
                     i, self.criterion, mon, theta_hat, self.thetas, obs.theta_true, n_sw)

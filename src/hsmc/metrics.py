@@ -23,14 +23,13 @@ __all__ = ["compute_metrics", "rms", "iae"]
 
 
 def rms(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
-    """RMS tracking error over start <= t < stop, all joints."""
-    e = traj.e[traj.window_slice(start, stop)]
-    return float(np.sqrt(np.mean(e * e))) if e.size else float("nan")
+    """RMS tracking error over start <= t < stop, all joints (the ``windows`` metric)."""
+    return compute_metrics(traj, windows={"w": (start, stop)})["windows"]["w"]["rms_error"]
 
 
 def iae(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
-    """Integral of |e| over start <= t < stop, summed over joints."""
-    return float(np.abs(traj.e[traj.window_slice(start, stop)]).sum() * traj.period)
+    """Integral of |e| over start <= t < stop, summed over joints (the ``windows`` metric)."""
+    return compute_metrics(traj, windows={"w": (start, stop)})["windows"]["w"]["iae"]
 
 
 def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | None = None) -> dict:

@@ -46,8 +46,13 @@ class _Supervisor:
         if self.dwell <= 0 or self.sigma < 0 or self.dead_zone < 0:
             raise ValueError("dwell must be > 0, sigma and dead_zone >= 0")
 
-    def violated(self, s, vdot, v) -> bool:
-        return bool(K.resetting_violated(s, vdot, v, self.sigma, self.dead_zone))
+    def due(self, k, last, s, period) -> bool:
+        """Whether the inequality is checked at sample k (dwell passed, outside the dead zone)."""
+        return bool(K.check_due(k, last, self.dwell_steps(period), s, self.dead_zone))
+
+    def violated(self, vdot, v) -> bool:
+        """dV/dt + sigma V > 0."""
+        return bool(K.resetting_violated(vdot, v, self.sigma))
 
     def dwell_steps(self, period: float) -> int:
         """The dwell as a whole number of control periods (at least one)."""
