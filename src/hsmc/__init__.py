@@ -5,30 +5,28 @@ adaptive sliding mode control with parameter projection, and the multi-model hyb
 that resets the adaptive estimate to the candidate model that best approximates the
 plant (Algorithm 1, pre-routed; Algorithm 2, instantaneous), with a dwell time.
 
+The layout follows the data (docs/architecture.md): ``models`` (robots) -> ``control``
+(laws, candidates, criteria, supervisors) -> ``sim`` (references, the loop, results) ->
+``study`` (configs, scenarios, batches, metrics, plots) -> ``paper`` and the CLI.
 Entry points: :class:`Scenario` (configs, CLI, notebooks) and :func:`simulate` (any
-components, the general path).  See README.md and docs/.
+components).  See README.md and docs/.
 """
 
-from .batch import BatchResult, run_batch
-from .candidates import CandidateFamily
-from .config import ConfigError, ScenarioConfig, load_config
-from .controllers import (AdaptiveSMC, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC, Observation,
-                          SwitchRecord)
-from .criteria import MeasuredCriterion, OracleCriterion
-from .metrics import compute_metrics, iae, rms
-from .references import PrefilteredSquareWave, Reference, SampledTrajectory, Sinusoid
-from .results import Trajectory, csv_columns
-from .robots import Robot, TwoLinkPlanar
-from .scenario import Scenario
-from .simulator import DivergenceError, ParameterJump, Timing, simulate
-from .supervisors import Instantaneous, PreRouted
+from .control import (AdaptiveSMC, CandidateFamily, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC,
+                      Instantaneous, MeasuredCriterion, Observation, OracleCriterion, PreRouted, SwitchRecord)
+from .models import CompiledForm, Robot, TwoLinkPlanar
+from .sim import (DivergenceError, MeasurementNoise, ParameterJump, PrefilteredSquareWave, Reference,
+                  SampledTrajectory, Sinusoid, Timing, Trajectory, csv_columns, simulate)
+from .study import (BatchResult, Components, ConfigError, Scenario, ScenarioConfig, compute_metrics, iae,
+                    load_config, rms, run_batch)
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
-    "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ConfigError", "ControlOutput",
-    "DivergenceError", "HybridSMC", "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion",
-    "ParameterJump", "PreRouted", "PrefilteredSquareWave", "Reference", "Robot", "SampledTrajectory",
-    "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing", "Trajectory", "TwoLinkPlanar",
-    "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch", "simulate",
+    "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CompiledForm", "Components", "ComputedTorque",
+    "ConfigError", "ControlOutput", "DivergenceError", "HybridSMC", "Instantaneous", "MeasuredCriterion",
+    "MeasurementNoise", "Observation", "OracleCriterion", "ParameterJump", "PreRouted", "PrefilteredSquareWave",
+    "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing",
+    "Trajectory", "TwoLinkPlanar", "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch",
+    "simulate",
 ]

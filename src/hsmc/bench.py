@@ -62,9 +62,9 @@ def _row(name, value, unit, target=None, relation=None, note=""):
 
 def run_suite(quick: bool = False, log=print) -> dict:
     """Run every benchmark; returns {"machine": ..., "quick": ..., "results": [rows]}."""
-    from . import peers
-    from .batch import run_batch
-    from .experiments import config_path, paper_scenario
+    from .paper import peers
+    from .study.batch import run_batch
+    from .paper.experiments import config_path, paper_scenario
 
     rep = 3 if quick else 15
     rows = []

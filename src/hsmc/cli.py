@@ -53,23 +53,23 @@ def run(config: Path = typer.Argument(..., help="scenario TOML file"),
         out: Path = typer.Option(..., "--out", help="output folder (created)"),
         path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
     """Run one scenario: writes trajectory.csv, metrics.json and trajectory.png into OUT."""
-    from .config import ConfigError
-    from .experiments import write_json
-    from .scenario import Scenario
+    from .study.config import ConfigError
+    from .paper.experiments import write_json
+    from .study.scenario import Scenario
 
     try:
         sc = Scenario.from_toml(config)
     except ConfigError as exc:
         _fail(str(exc))
     _check_out(out)
-    from .simulator import DivergenceError
+    from .sim.simulator import DivergenceError
     try:
         traj = sc.run(path=path.value if path else None)
     except DivergenceError as exc:
         traj = exc.trajectory
     except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
         _fail(str(exc))
-    from .plots import plot_run, save_figure
+    from .study.plots import plot_run, save_figure
     out.mkdir(parents=True, exist_ok=True)
     traj.write_csv(out / "trajectory.csv")
     m = sc.metrics(traj)
@@ -100,7 +100,7 @@ class Figure_(str, Enum):
 def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fig3 or all"),
               out: Path = typer.Option(Path("out/reproduction"), "--out", help="output folder")):
     """Reproduce the paper's Section IV: CSV per run, metrics.json, one PNG per figure."""
-    from .experiments import FIGURES, reproduce as _reproduce
+    from .paper.experiments import FIGURES, reproduce as _reproduce
 
     _check_out(out)
     figures = list(FIGURES) if figure is Figure_.all else [figure.value]
@@ -138,7 +138,7 @@ def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fi
 @app.command()
 def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
     """Check a scenario file without running it."""
-    from .config import ConfigError, load_config
+    from .study.config import ConfigError, load_config
     try:
         cfg = load_config(config)
     except ConfigError as exc:
@@ -157,11 +157,11 @@ def sweep(config: Path = typer.Argument(..., help="scenario TOML file"),
     """Monte Carlo sweep on all cores; resumable: rerun the same command to finish an interrupted sweep."""
     from rich.progress import Progress
 
-    from .batch import run_batch
-    from .config import ConfigError
-    from .experiments import write_json
-    from .scenario import Scenario
-    from .sweep import monte_carlo, parse_variation, summarize
+    from .study.batch import run_batch
+    from .study.config import ConfigError
+    from .paper.experiments import write_json
+    from .study.scenario import Scenario
+    from .study.sweep import monte_carlo, parse_variation, summarize
 
     try:
         base = Scenario.from_toml(config)

@@ -29,8 +29,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from ._io import atomic_open
-from .results import Trajectory
+from .._io import atomic_open
+from ..sim.results import Trajectory
 
 __all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure"]
 

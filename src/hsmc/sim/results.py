@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._io import atomic_open
-from .controllers import SwitchRecord
+from .._io import atomic_open
+from ..control.controllers import SwitchRecord
 
 __all__ = ["Trajectory", "csv_columns"]
 

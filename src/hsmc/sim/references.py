@@ -21,9 +21,34 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from . import _kernels
+from numba import njit
+
+from .._jit import JIT, LOOP
 
 __all__ = ["Reference", "PrefilteredSquareWave", "Sinusoid", "SampledTrajectory"]
+
+
+@njit(**JIT)
+def square_wave(t, amplitude, period):
+    """r(t) = +amplitude on [0, P/2), -amplitude on [P/2, P), ... (edges robust to rounding)."""
+    phase = np.floor(t * (2.0 / period) + 1e-9)
+    return amplitude if np.fmod(phase, 2.0) == 0.0 else -amplitude
+
+
+@njit(**LOOP)
+def prefiltered_square_into(t, amplitude, period, phi, gam, x0, wn, out):
+    """The square wave through the critically damped prefilter on a uniform grid t:
+    x_{k+1} = phi x_k + gam r_k (exact for r held between samples), out[k] = (q_d, q̇_d,
+    q̈_d) with q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
+    x0_, x1_ = x0[0], x0[1]
+    for k in range(t.shape[0]):
+        r = square_wave(t[k], amplitude, period)
+        out[k, 0] = x0_
+        out[k, 1] = x1_
+        out[k, 2] = wn * wn * (r - x0_) - 2.0 * wn * x1_
+        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r
+        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r
+        x0_, x1_ = a, b
 
 
 class Reference(ABC):
@@ -53,7 +78,7 @@ class PrefilteredSquareWave(Reference):
 
     def square(self, t: np.ndarray) -> np.ndarray:
         """r(t): +amplitude on [0, T/2), -amplitude on [T/2, T), ...; edges robust to rounding."""
-        return np.array([_kernels.square_wave(float(x), self.amplitude, self.period) for x in np.atleast_1d(t)])
+        return np.array([square_wave(float(x), self.amplitude, self.period) for x in np.atleast_1d(t)])
 
     def sample(self, t):
         t = np.asarray(t, float)
@@ -69,7 +94,7 @@ class PrefilteredSquareWave(Reference):
         ewh = np.exp(-w * h)
         phi = ewh * np.array([[1.0 + w * h, h], [-w * w * h, 1.0 - w * h]])
         gam = np.array([1.0 - (1.0 + w * h) * ewh, w * w * h * ewh])
-        _kernels.prefiltered_square_into(np.ascontiguousarray(t), float(self.amplitude), float(self.period),
+        prefiltered_square_into(np.ascontiguousarray(t), float(self.amplitude), float(self.period),
                                          phi, gam, x, w, out)
         cols = [np.repeat(out[:, i:i + 1], self.n, axis=1) for i in range(3)]
         return cols[0], cols[1], cols[2]

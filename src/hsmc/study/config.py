@@ -176,7 +176,7 @@ class ScenarioConfig(_Strict):
 
 
 def _robot_dims(name: str) -> tuple[int, int]:
-    from .robots import TwoLinkPlanar
+    from ..models.robot import TwoLinkPlanar
     return {"two_link_planar": (TwoLinkPlanar.n, TwoLinkPlanar.p)}[name]
 
 
@@ -244,7 +244,7 @@ def load_config(path) -> ScenarioConfig:
 
 def load_sampled_reference(path, n):
     """The SampledTrajectory of a CSV with a header row t, q1, ..., qn (ValueError if not)."""
-    from .references import SampledTrajectory
+    from ..sim.references import SampledTrajectory
     with open(path, encoding="utf-8") as fh:
         header = [h.strip() for h in fh.readline().split(",")]
         want = ["t"] + [f"q{j + 1}" for j in range(n)]
@@ -275,7 +275,7 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     for name, size, what in (("theta", p, "parameter"), ("q0", n, "joint"), ("dq0", n, "joint")):
         if len(getattr(pl, name)) != size:
             raise ConfigError(f"plant.{name}", f"must have {size} values for {pl.robot} (got {len(getattr(pl, name))})", source)
-    from .robots import TwoLinkPlanar
+    from ..models.robot import TwoLinkPlanar
     robot = TwoLinkPlanar()
     try:
         robot.validate_theta(np.asarray(pl.theta))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .robots import Robot, TwoLinkPlanar
+from .robot import Robot, TwoLinkPlanar
 
 __all__ = ["MujocoTwoLink"]
 

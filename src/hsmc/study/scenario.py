@@ -20,16 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .candidates import CandidateFamily
+from ..control.candidates import CandidateFamily
+from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC
+from ..control.criteria import MeasuredCriterion, OracleCriterion
+from ..control.supervisors import Instantaneous, PreRouted
+from ..models.robot import TwoLinkPlanar
+from ..sim.references import PrefilteredSquareWave, Sinusoid
+from ..sim.results import Trajectory
+from ..sim.simulator import MeasurementNoise, ParameterJump, Timing, simulate
 from .config import ConfigError, ScenarioConfig, load_config, load_sampled_reference, parse_config
-from .controllers import AdaptiveSMC, ComputedTorque, HybridSMC
-from .criteria import MeasuredCriterion, OracleCriterion
 from .metrics import compute_metrics
-from .references import PrefilteredSquareWave, Sinusoid
-from .results import Trajectory
-from .robots import TwoLinkPlanar
-from .simulator import MeasurementNoise, ParameterJump, Timing, simulate
-from .supervisors import Instantaneous, PreRouted
 
 __all__ = ["Scenario", "Components"]
 
@@ -120,7 +120,7 @@ class Scenario:
             reference = load_sampled_reference(f if f.is_absolute() else self.base_dir / f, n)
         plant = robot
         if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps the analytic model
-            from .mujoco_plant import MujocoTwoLink
+            from ..models.mujoco_plant import MujocoTwoLink
             plant = MujocoTwoLink()
         c = cfg.controller
         gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
@@ -185,7 +185,7 @@ class Scenario:
         every component has one, "fast" requires it, "general" forces the Python path."""
         path = path or self.config.simulation.path
         comp = self.components()
-        from . import fastpath
+        from ..sim import compiled as fastpath
         if path != "general":
             reason = fastpath.unsupported_reason(comp)
             if reason is None:

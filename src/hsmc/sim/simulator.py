@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels as K
-from .controllers import Observation
+from ..control import _laws
+from ..control.controllers import Observation
+from ..models.robot import Robot, advance
 from .results import Trajectory
-from .robots import Robot, advance
 
 __all__ = ["ParameterJump", "MeasurementNoise", "simulate", "DivergenceError", "Timing"]
 
@@ -181,4 +181,4 @@ def _record(log, k, obs, out, q, dq, theta_now, plant):
     log["e"][k], log["s"][k], log["tau"][k] = q - obs.qd, out.s, out.tau
     log["theta_hat"][k], log["theta"][k] = out.theta_hat, theta_now
     log["candidate"][k] = out.candidate
-    log["V"][k] = 0.5 * K.quad_form(plant.mass_matrix(q, theta_now), out.s)
+    log["V"][k] = 0.5 * _laws.quad_form(plant.mass_matrix(q, theta_now), out.s)

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from ._io import atomic_open
-from .metrics import iae, rms
-from .scenario import Scenario
+from .._io import atomic_open
+from ..study.metrics import iae, rms
+from ..study.scenario import Scenario
 
 __all__ = ["FIGURES", "paper_scenario", "reproduce", "check_claims", "Claim", "write_json"]
 
@@ -108,7 +108,7 @@ def check_claims(figure: str, runs: dict) -> list[Claim]:
 def reproduce(figures, out_dir, progress=None) -> dict:
     """Run the figures' scenarios and write every output; returns
     {"metrics": {figure: {run: metrics}}, "claims": [claim dicts], "trajectories": {...}}."""
-    from .plots import plot_paper_figure, plot_tracking, save_figure
+    from ..study.plots import plot_paper_figure, plot_tracking, save_figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

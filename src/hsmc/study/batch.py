@@ -21,8 +21,8 @@ from pathlib import Path
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-from . import fastpath
-from .simulator import simulate
+from ..sim import compiled as fastpath
+from ..sim.simulator import simulate
 
 __all__ = ["run_batch", "BatchResult", "scenario_key"]
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .robots import Robot
+from .robot import Robot
 
 __all__ = ["PinocchioRobot"]
 

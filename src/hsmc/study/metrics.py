@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _kernels as K
-from .results import Trajectory
+from ..sim.results import Trajectory
+from . import _metrics as K
 
 __all__ = ["compute_metrics", "rms", "iae"]
 

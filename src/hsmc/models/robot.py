@@ -14,6 +14,14 @@ Contract of :class:`Robot` (subclass and implement 1; the rest has defaults):
 3. ``validate_theta(theta)`` raises ``ValueError`` when M(q; theta) is not positive definite.
 4. Optionally ``advance(q, dq, tau, theta, h) -> (q, dq)``: its own integrator for one step
    with the torque held (default: RK4 of ``forward_dynamics``).
+5. Optionally a known part of the dynamics that theta does not cover (a URDF arm whose
+   only unknown is a payload): ``affine_regressor`` returns (Y, y0) with Y theta + y0 =
+   M a + C v + g, and ``momentum_regressor`` / ``bias_regressor`` their (W, w0) pairs.
+   The defaults derive all three from ``regressor`` with a zero known part.
+6. ``compiled()`` returns the robot's compiled form (``CompiledForm``: the record the
+   engine dispatches on, ``models._dynamics``) or None (the default): a robot with a
+   compiled form runs on the compiled loop; one without runs on the general path, its
+   controllers calling its Python methods.
 
 C must be a Christoffel-consistent factorisation (dM/dt - 2C skew-symmetric); the
 adaptive and Lyapunov arguments of the paper rely on it.
@@ -22,12 +30,25 @@ adaptive and Lyapunov arguments of the paper rely on it.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import NamedTuple
 
 import numpy as np
 
-from . import _kernels as K
+from ..registry import FORM_TWOLINK
+from . import _twolink as K
 
-__all__ = ["Robot", "TwoLinkPlanar"]
+__all__ = ["Robot", "TwoLinkPlanar", "CompiledForm", "advance"]
+
+
+class CompiledForm(NamedTuple):
+    """A robot's compiled dynamics: ``record`` = (form code, ints, reals), constants the
+    engine's kernels read, and the size of the float64 workspace they write."""
+
+    record: tuple
+    workspace_size: int
+
+    def workspace(self) -> np.ndarray:
+        return np.zeros(self.workspace_size)
 
 
 class Robot(ABC):
@@ -93,6 +114,27 @@ class Robot(ABC):
         w2 = self.regressor(q, dq, dq, z) - mdot_dq
         return w1, w2
 
+    # ----- the engine's interface (contract 5, 6) ------------------------------------
+    def affine_regressor(self, q, dq, v, a) -> tuple[np.ndarray, np.ndarray]:
+        """(Y, y0) with Y theta + y0 = M(q) a + C(q, dq) v + g(q); default y0 = 0."""
+        return np.asarray(self.regressor(q, dq, v, a), dtype=float), np.zeros(self.n)
+
+    def momentum_regressor(self, q, x) -> tuple[np.ndarray, np.ndarray]:
+        """(W, w0) with W theta + w0 = M(q) x."""
+        z = np.zeros(self.n)
+        x = np.asarray(x, float)
+        y, y0 = self.affine_regressor(q, z, z, x)
+        g, g0 = self.affine_regressor(q, z, z, z)
+        return y - g, y0 - g0
+
+    def bias_regressor(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """(W2, w20) with W2 theta + w20 = -C(q, dq)^T dq + g(q) (``filter_regressors``' W2)."""
+        return np.asarray(self.filter_regressors(q, dq)[1], dtype=float), np.zeros(self.n)
+
+    def compiled(self) -> CompiledForm | None:
+        """The compiled form of these dynamics, or None (general path only)."""
+        return None
+
     def validate_theta(self, theta) -> None:
         """Raise ValueError unless M(q; theta) is symmetric positive definite.
 
@@ -150,8 +192,17 @@ class TwoLinkPlanar(Robot):
         K.twolink_filter_regressors_into(_f(q), _f(dq), w1, w2)
         return w1, w2
 
+    def compiled(self):
+        """The hand-optimised kernels of eq. (4) (``models._twolink``)."""
+        return _TWOLINK_FORM
+
+    def momentum_regressor(self, q, x):
+        w = np.empty((2, 2))
+        K._twolink_momentum_c(float(np.cos(q[1])), _f(x), w)
+        return w, np.zeros(2)
+
     def advance(self, q, dq, tau, theta, h):
-        """One RK4 step of the plant (compiled; the same kernel as the fast path)."""
+        """One RK4 step of the plant (compiled; the same kernel as the compiled loop)."""
         q = np.array(q, dtype=float)
         dq = np.array(dq, dtype=float)
         K.twolink_rk4_inplace(q, dq, _f(tau), _f(theta), float(h))
@@ -164,6 +215,9 @@ class TwoLinkPlanar(Robot):
             raise ValueError(
                 f"M(q) is positive definite for all q only when theta1 > 0 and theta2 > 0 "
                 f"(got {theta.tolist()})")
+
+
+_TWOLINK_FORM = CompiledForm((FORM_TWOLINK, np.zeros(0, np.int64), np.zeros(0)), 2)
 
 
 def _f(x) -> np.ndarray:

@@ -1,0 +1,362 @@
+"""Compiled control laws of the paper: the pieces of one control sample (Sections II, III).
+
+Every equation that runs inside the closed loop is written here once, as a small numba
+function that writes into caller-supplied buffers; ``control._step`` sequences them
+into a control sample, which both simulation paths call.
+
+1. Conventions: n joints, p parameters, float64; out-buffers are the last arguments and
+   are fully overwritten.
+2. The robot enters only through arrays that are affine in theta (``models._dynamics``):
+   Y theta + y0 = M a + C v + g (the Slotine-Li regressor with a known part y0), M x =
+   W theta + w0, and the filter regressors.  y0 = w0 = 0 for a robot whose every
+   parameter is uncertain (the paper's arm); a URDF arm with an unknown payload has the
+   rest of its dynamics in them.
+3. Equation numbers refer to Islam & Liu, "Robust Tracking Using Hybrid Control System"
+   (docs/method.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .._jit import JIT, copy_into, fill  # noqa: F401  (re-exported for control._step)
+from ..registry import BOUNDARY_SAT, BOUNDARY_SIGN
+
+
+@njit(**JIT)
+def sliding_into(q, dq, qd, dqd, ddqd, lam, e, de, s, dqr, ddqr):
+    """e = q - qd, de = dq - dqd, S = de + lam e, dqr = dqd - lam e, ddqr = ddqd - lam de."""
+    for j in range(q.shape[0]):
+        e[j] = q[j] - qd[j]
+        de[j] = dq[j] - dqd[j]
+        s[j] = de[j] + lam[j] * e[j]
+        dqr[j] = dqd[j] - lam[j] * e[j]
+        ddqr[j] = ddqd[j] - lam[j] * de[j]
+
+
+@njit(**JIT)
+def smc_law_into(y, y0, theta_hat, s, kd, k, phi, boundary, tau_max, out):
+    """tau = Sat[Y theta_hat + y0 - Kd S - K sw(S/phi)], eqs. (2) and (5).
+
+    sw is sgn (eq. 2), sat (boundary layer) or the identity (the known-theta regulator
+    of Section II.A); Sat clips each joint to +-tau_max (inf: no limit).
+    """
+    n = s.shape[0]
+    for j in range(n):
+        acc = y0[j]
+        for i in range(theta_hat.shape[0]):
+            acc += y[j, i] * theta_hat[i]
+        x = s[j] / phi[j]
+        if boundary == BOUNDARY_SIGN:
+            sw = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+        elif boundary == BOUNDARY_SAT:
+            sw = min(1.0, max(-1.0, x))
+        else:
+            sw = x
+        u = acc - kd[j] * s[j] - k[j] * sw
+        out[j] = min(tau_max[j], max(-tau_max[j], u))
+
+
+@njit(**JIT)
+def projection_flow_inplace(theta, rate, lo, hi, delta, horizon):
+    """Advance theta_hat by ``horizon`` along the projected adaptive law, exactly.
+
+    The law is d(theta_hat)/dt = Proj(theta_hat, Gamma Psi) with Psi = -Y^T S held over the
+    control period (ZOH).  Per component, Khalil's smooth projection reads
+    r                              inside [a, b], or when r points back inside,
+    r (1 + (b - theta)/delta)      above b with r > 0,
+    r (1 + (theta - a)/delta)      below a with r < 0,
+    with r = gamma Psi.  With r held this ODE is piecewise linear in theta, so its flow
+    has a closed form: linear motion up to the bound, then exponential approach to
+    b + delta (or a - delta), which it never crosses.  Hence theta_hat stays in Omega_delta
+    for any input sequence, not only in the limit of small steps.
+    """
+    for i in range(theta.shape[0]):
+        r = rate[i]
+        x = theta[i]
+        t = horizon
+        if r > 0.0:
+            if x < hi[i]:
+                t_hit = (hi[i] - x) / r
+                if t <= t_hit:
+                    theta[i] = x + r * t
+                    continue
+                x = hi[i]
+                t -= t_hit
+            top = hi[i] + delta[i]
+            theta[i] = top - (top - x) * np.exp(-r * t / delta[i])
+        elif r < 0.0:
+            if x > lo[i]:
+                t_hit = (lo[i] - x) / r
+                if t <= t_hit:
+                    theta[i] = x + r * t
+                    continue
+                x = lo[i]
+                t -= t_hit
+            bottom = lo[i] - delta[i]
+            theta[i] = bottom + (x - bottom) * np.exp(r * t / delta[i])
+
+
+@njit(**JIT)
+def adaptation_rate_into(y, s, gamma, out):
+    """Unprojected rate Gamma Psi with Psi = -Y^T S (the adaptive law of Section II)."""
+    for i in range(y.shape[1]):
+        acc = 0.0
+        for j in range(y.shape[0]):
+            acc += y[j, i] * s[j]
+        out[i] = -gamma[i] * acc
+
+
+@njit(**JIT)
+def quad_form(m, s):
+    """s^T m s."""
+    acc = 0.0
+    for i in range(s.shape[0]):
+        for j in range(s.shape[0]):
+            acc += s[i] * m[i, j] * s[j]
+    return acc
+
+
+@njit(**JIT)
+def lyapunov_value(s, ws, ws0, theta):
+    """V = S^T M(q; theta) S / 2 (eq. 3) from the momentum regressor at S: M S = W_S theta + w_S0."""
+    acc = 0.0
+    for j in range(s.shape[0]):
+        ms = ws0[j]
+        for i in range(theta.shape[0]):
+            ms += ws[j, i] * theta[i]
+        acc += s[j] * ms
+    return 0.5 * acc
+
+
+@njit(**JIT)
+def lyapunov_rate(s, tau, y, y0, theta):
+    """dV/dt of V = S^T M S / 2 (eq. 3) along the plant: S^T (tau - Y(q, dq, dqr, ddqr) theta - y0).
+
+    Uses M dS/dt = tau - Y theta - C S and the skew-symmetry of dM/dt - 2C.
+    """
+    acc = 0.0
+    for j in range(s.shape[0]):
+        yt = y0[j]
+        for i in range(theta.shape[0]):
+            yt += y[j, i] * theta[i]
+        acc += s[j] * (tau[j] - yt)
+    return acc
+
+
+@njit(**JIT)
+def check_due(k, last, dwell_steps, s, dead_zone):
+    """Whether the resetting inequality is checked at sample k: the dwell since the last
+    decision has passed and max_j |S_j| > dead_zone.
+
+    Inside a small neighbourhood of the sliding surface the sign of dV/dt is decided by
+    terms of the size of the discretisation and the adaptation drift; checking there makes
+    Algorithm 1 judged by its estimate cycle (Fig. 1 with judge="estimate", dead_zone=0:
+    273 resets, ending on candidate 27; NOTES.md saw the same).
+    """
+    if k - last < dwell_steps:
+        return False
+    big = 0.0
+    for j in range(s.shape[0]):
+        big = max(big, abs(s[j]))
+    return big > dead_zone
+
+
+@njit(**JIT)
+def resetting_violated(vdot, v, sigma):
+    """The resetting inequality dV/dt + sigma V <= 0 is violated (checked when ``check_due``)."""
+    return vdot + sigma * v > 0.0
+
+
+@njit(**JIT)
+def foh_coefficients(a, period):
+    """Exact discretisation of x' = a (u - x) over one period for u linear between samples.
+
+    x_k = alpha x_{k-1} + g0 u_{k-1} + g1 u_k; for a held (ZOH) input use g0 + g1 on u_{k-1}.
+    """
+    alpha = np.exp(-a * period)
+    g1 = 1.0 - (1.0 - alpha) / (a * period)
+    g0 = 1.0 - alpha - g1
+    return alpha, g0, g1
+
+
+@njit(**JIT)
+def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
+    """Initial state of the measured monitor: W1_f(0) = W1(0), so a (W1 - W1_f) filters dp/dt exactly.
+
+    Layout: mnp[0..3] = W1_f, W2_f, W1 and W2 of the previous sample (n x p each);
+    mn[0..4] = tau_f, w10_f, w20_f, w10 and w20 of the previous sample (n each), the known
+    parts of the momentum and bias (zero for a robot without one).
+    """
+    mnp[0, :, :] = w1
+    mnp[1, :, :] = 0.0
+    mnp[2, :, :] = w1
+    mnp[3, :, :] = w2
+    mn[0, :] = 0.0
+    mn[1, :] = w10
+    mn[2, :] = 0.0
+    mn[3, :] = w10
+    mn[4, :] = w20
+    rmat[:, :] = 0.0
+    bvec[:] = 0.0
+    cval[0] = 0.0
+
+
+@njit(**JIT)
+def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, mnp, mn, rmat, bvec, cval, yf, yf0):
+    """One sample of the measured monitoring signal (docs/method.md).
+
+    Filters (a/(s+a)) of W1 and W2 (first-order hold: they are sampled continuous
+    signals) and of the applied torque (zero-order hold: it is held), the filtered
+    regressor Yf = a (W1 - W1_f) + W2_f and known part yf0 = a (w10 - w10_f) + w20_f, with
+    tau_f = Yf theta + yf0 for the true plant, and the exponentially forgotten moments
+    R = int e^{-rho(t-s)} Yf^T Yf, b = int ... Yf^T (tau_f - yf0), c = int ... |tau_f - yf0|^2
+    (beta = e^{-rho T}).  A candidate's cost is then J(theta) = theta^T R theta -
+    2 theta^T b + c, for any number of candidates in O(p^2) each.
+    """
+    n, p = w1.shape
+    for j in range(n):
+        mn[0, j] = alpha * mn[0, j] + (g0 + g1) * tau_prev[j]
+        mn[1, j] = alpha * mn[1, j] + g0 * mn[3, j] + g1 * w10[j]
+        mn[2, j] = alpha * mn[2, j] + g0 * mn[4, j] + g1 * w20[j]
+        yf0[j] = a * (w10[j] - mn[1, j]) + mn[2, j]
+        mn[3, j] = w10[j]
+        mn[4, j] = w20[j]
+        for i in range(p):
+            mnp[0, j, i] = alpha * mnp[0, j, i] + g0 * mnp[2, j, i] + g1 * w1[j, i]
+            mnp[1, j, i] = alpha * mnp[1, j, i] + g0 * mnp[3, j, i] + g1 * w2[j, i]
+            yf[j, i] = a * (w1[j, i] - mnp[0, j, i]) + mnp[1, j, i]
+            mnp[2, j, i] = w1[j, i]
+            mnp[3, j, i] = w2[j, i]
+    for i in range(p):
+        acc = 0.0
+        for j in range(n):
+            acc += yf[j, i] * (mn[0, j] - yf0[j])
+        bvec[i] = beta * bvec[i] + period * acc
+        for l in range(p):
+            acc = 0.0
+            for j in range(n):
+                acc += yf[j, i] * yf[j, l]
+            rmat[i, l] = beta * rmat[i, l] + period * acc
+    acc = 0.0
+    for j in range(n):
+        r = mn[0, j] - yf0[j]
+        acc += r * r
+    cval[0] = beta * cval[0] + period * acc
+
+
+@njit(**JIT)
+def spd_solve_into(a, rhs, work, out):
+    """Solve a x = rhs for symmetric positive definite a by Cholesky, without allocating
+    (a and rhs are left untouched; work is p x p)."""
+    p = rhs.shape[0]
+    for i in range(p):
+        for j in range(i + 1):
+            acc = a[i, j]
+            for l in range(j):
+                acc -= work[i, l] * work[j, l]
+            if i == j:
+                work[i, i] = np.sqrt(acc)
+            else:
+                work[i, j] = acc / work[j, j]
+    for i in range(p):  # forward: L y = rhs
+        acc = rhs[i]
+        for l in range(i):
+            acc -= work[i, l] * out[l]
+        out[i] = acc / work[i, i]
+    for i in range(p - 1, -1, -1):  # backward: L^T x = y
+        acc = out[i]
+        for l in range(i + 1, p):
+            acc -= work[l, i] * out[l]
+        out[i] = acc / work[i, i]
+
+
+@njit(**JIT)
+def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, work_a, work_l, work_r, out):
+    """theta_est = clip((R + mu I)^-1 (b + mu prior), Omega): the plant as the data see it.
+
+    With little excitation R is small and the estimate falls back to ``prior`` (the
+    estimate in the loop), so the measured trigger does not fire on no evidence.
+    work_a, work_l are p x p and work_r is p scratch buffers.
+    """
+    p = bvec.shape[0]
+    for i in range(p):
+        for j in range(p):
+            work_a[i, j] = rmat[i, j]
+        work_a[i, i] += mu
+        work_r[i] = bvec[i] + mu * prior[i]
+    spd_solve_into(work_a, work_r, work_l, out)
+    for i in range(p):
+        out[i] = min(hi[i], max(lo[i], out[i]))
+
+
+@njit(**JIT)
+def quadratic_cost(theta, rmat, bvec):
+    """J(theta) - c = theta^T R theta - 2 theta^T b (the constant c does not rank models)."""
+    acc = 0.0
+    p = theta.shape[0]
+    for i in range(p):
+        acc -= 2.0 * theta[i] * bvec[i]
+        for l in range(p):
+            acc += theta[i] * rmat[i, l] * theta[l]
+    return acc
+
+
+@njit(**JIT)
+def weighted_distance(theta, ref, weight):
+    """(theta - ref)^T diag(weight) (theta - ref): the oracle's exact model distance."""
+    acc = 0.0
+    for i in range(theta.shape[0]):
+        d = theta[i] - ref[i]
+        acc += weight[i] * d * d
+    return acc
+
+
+@njit(**JIT)
+def best_candidate_quadratic(thetas, rmat, bvec):
+    """argmin over candidates 1..N (rows 1.. of ``thetas``) of the monitoring cost."""
+    best = 1
+    best_val = np.inf
+    for i in range(1, thetas.shape[0]):
+        v = quadratic_cost(thetas[i], rmat, bvec)
+        if v < best_val:
+            best_val = v
+            best = i
+    return best, best_val
+
+
+@njit(**JIT)
+def best_candidate_distance(thetas, ref, weight):
+    """argmin over candidates 1..N of the exact distance to the plant (oracle)."""
+    best = 1
+    best_val = np.inf
+    for i in range(1, thetas.shape[0]):
+        v = weighted_distance(thetas[i], ref, weight)
+        if v < best_val:
+            best_val = v
+            best = i
+    return best, best_val
+
+
+@njit(**JIT)
+def prerouted_next(index, n_candidates):
+    """Algorithm 1: the next candidate in order; from the initial controller (0) to 1,
+    after the last back to 1 (the paper is silent on wrap-around)."""
+    return 1 if index >= n_candidates else index + 1
+
+
+@njit(**JIT)
+def prerouted_target(index, n_candidates, n_resets, max_resets):
+    """Algorithm 1's decision on a violation: the next candidate, or -1 (stay) once
+    ``max_resets`` (max_passes x N; negative: no limit) resets have been made."""
+    if max_resets >= 0 and n_resets >= max_resets:
+        return -1
+    return prerouted_next(index, n_candidates)
+
+
+@njit(**JIT)
+def instantaneous_target(best, best_score, current_score):
+    """Algorithm 2's decision on a violation: the best candidate if it scores better than
+    the estimate in the loop (the criterion never increases at a reset), else -1 (stay)."""
+    return best if best_score < current_score else -1

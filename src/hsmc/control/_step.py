@@ -1,0 +1,334 @@
+"""The control sample, compiled: the one sequencing of every built-in controller.
+
+Every built-in law (computed torque, classical and adaptive SMC, the hybrid SMC with
+either supervisor and either criterion) is one call of :func:`decide` per control
+sample.  The readable path (``ComputedTorque.step``, ``AdaptiveSMC.step``,
+``HybridSMC.step``) and the compiled loop (``sim._loop``) both call it; nothing else
+sequences the hybrid logic.
+
+Contract:
+
+1. A control sample is three phases: (a) sliding variables from the measurement and
+   the reference (``_laws.sliding_into``); (b) the robot's arrays at the measured state,
+   all affine in theta (``models._dynamics.evaluate``: Y, y0 at (q̇r, q̈r); the momentum
+   regressor at S for V; the filter regressors for the measured monitor); (c)
+   :func:`decide`.  :func:`control_sample` does all three for a compiled robot; a Python
+   robot supplies (b) from its methods and calls :func:`decide` itself.
+2. :func:`decide` is, in order (Section III; docs/method.md): the monitor update (measured
+   criterion, from the second sample on, with the torque of the previous period); the
+   law of eq. (5) with the candidate in the loop; if the dwell has passed and
+   max|S| > dead_zone, the resetting inequality dV/dt + sigma V <= 0 for the judged law;
+   on a violation the supervisor's choice, and on a reset theta_hat = theta_i and the
+   law again; then adaptation over the period (when Gamma > 0 and the controller adapts:
+   always for adaptive SMC; for the hybrid when ``adapt`` or with the initial controller).
+3. Parameters are named bundles, one per component (:class:`Law` and :class:`Table`
+   from the controller, :class:`Supervision` from the supervisor, :class:`Criterion` from
+   the criterion, gathered in :class:`Params`), built by the component objects, which own
+   their defaults and invariants.  The state is a :class:`State` of arrays, modified in
+   place here; the Python objects copy it first, so their ``step`` stays pure.  Scratch
+   is a :class:`Work`.  The entry points (the ``*_py`` functions here, ``sim._loop.run``)
+   borrow every bundle once (``_jit.borrowed``); the kernels then read the bundles'
+   fields directly, at no reference-counting cost.
+4. :func:`decide` returns the switch record ``(switched, source, target, vdot, v,
+   score_from, score_to)`` (switched 0/1; NaN where not computed) and writes the torque
+   to hold and the estimate it used (``Work.th_used``, before adaptation).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .._jit import JIT, LOOP, borrowed
+from ..models import _dynamics as D
+from ..registry import (CRIT_MEASURED, CRIT_ORACLE, CTRL_COMPUTED_TORQUE, CTRL_HYBRID, JUDGE_CANDIDATE, SUP_ALG1)
+from . import _laws as L
+
+
+class Law(NamedTuple):
+    """The base controller's law and adaptation (eqs. 2, 5; Section II)."""
+
+    kind: int  # registry.CONTROLLER code
+    boundary: int  # registry.BOUNDARY code
+    lam: np.ndarray  # n
+    kd: np.ndarray  # n
+    tau_max: np.ndarray  # n (inf: no Sat)
+    gamma: np.ndarray  # p
+    lower: np.ndarray  # p, Omega
+    upper: np.ndarray  # p
+    delta: np.ndarray  # p, Omega_delta = [lower - delta, upper + delta]
+    adapt: bool  # hybrid: candidates adapt too
+    any_gamma: bool
+
+
+class Table(NamedTuple):
+    """Row 0: the initial controller; rows 1..N: the candidates (eq. 5)."""
+
+    thetas: np.ndarray  # (N+1) x p
+    k: np.ndarray  # (N+1) x n
+    phi: np.ndarray  # (N+1) x n
+
+
+class Supervision(NamedTuple):
+    algorithm: int  # registry.SUPERVISOR code
+    judge: int  # registry.JUDGE code
+    dwell_steps: int
+    max_resets: int  # -1: no limit (Algorithm 1)
+    sigma: float
+    dead_zone: float
+
+
+class Criterion(NamedTuple):
+    kind: int  # registry.CRITERION code
+    bandwidth: float  # a of a/(s+a)
+    alpha: float  # the filter's exact discretisation (_laws.foh_coefficients)
+    g0: float
+    g1: float
+    beta: float  # e^{-rho T}
+    mu: float  # regularisation
+    weight: np.ndarray  # p, the oracle's distance weights
+    lower: np.ndarray  # p, Omega for the measured estimate
+    upper: np.ndarray  # p
+
+
+class Params(NamedTuple):
+    law: Law
+    table: Table
+    sup: Supervision
+    crit: Criterion
+    period: float
+
+
+class State(NamedTuple):
+    theta_hat: np.ndarray  # p
+    counters: np.ndarray  # int64: index in the loop, sample of the last decision, resets
+    tau_prev: np.ndarray  # n, the torque held over the last period
+    mnp: np.ndarray  # 4 x n x p, monitor (_laws.monitor_init)
+    mn: np.ndarray  # 5 x n
+    rmat: np.ndarray  # p x p
+    bvec: np.ndarray  # p
+    cval: np.ndarray  # 1
+
+
+class Work(NamedTuple):
+    e: np.ndarray
+    de: np.ndarray
+    s: np.ndarray
+    dqr: np.ndarray
+    ddqr: np.ndarray
+    y: np.ndarray  # n x p, Slotine-Li regressor at (q̇r, q̈r)
+    y0: np.ndarray  # n, its known part
+    w1: np.ndarray  # n x p, momentum regressor at q̇
+    w10: np.ndarray
+    w2: np.ndarray  # n x p, bias regressor
+    w20: np.ndarray
+    wsm: np.ndarray  # n x p, momentum regressor at S (V = S^T M S / 2)
+    wsm0: np.ndarray
+    tau_i: np.ndarray
+    rate: np.ndarray  # p
+    th_est: np.ndarray  # p
+    th_used: np.ndarray  # p, the estimate the law used (before adaptation)
+    wa: np.ndarray  # p x p
+    wl: np.ndarray  # p x p
+    wr: np.ndarray  # p
+    yf: np.ndarray  # n x p
+    yf0: np.ndarray  # n
+
+
+def new_state(n: int, p: int) -> State:
+    return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((4, n, p)), np.zeros((5, n)),
+                 np.zeros((p, p)), np.zeros(p), np.zeros(1))
+
+
+def copy_state(st: State) -> State:
+    return State(*(np.array(a, copy=True) for a in st))
+
+
+def new_work(n: int, p: int) -> Work:
+    v = lambda: np.zeros(n)  # noqa: E731
+    m = lambda: np.zeros((n, p))  # noqa: E731
+    return Work(v(), v(), v(), v(), v(), m(), v(), m(), v(), m(), v(), m(), v(), v(), np.zeros(p), np.zeros(p),
+                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v())
+
+
+NO_SWITCH = (0, 0, 0, np.nan, np.nan, np.nan, np.nan)
+
+
+@njit(**JIT)
+def needs_filters(P):
+    """The measured criterion filters the momentum and bias regressors."""
+    return P.law.kind == CTRL_HYBRID and P.crit.kind == CRIT_MEASURED
+
+
+@njit(**JIT)
+def needs_mass_at_s(P):
+    """The hybrid controller's V needs M S at every sample."""
+    return P.law.kind == CTRL_HYBRID
+
+
+@njit(**JIT)
+def init_state(P, X, W):
+    """The state at t = 0 (after the robot filled W.w1, w10, w2, w20 at the first
+    measurement when :func:`needs_filters`): theta_hat0, the initial controller, no dwell
+    elapsed, a fresh monitor."""
+    L.copy_into(P.table.thetas[0], X.theta_hat)
+    for i in range(X.counters.shape[0]):
+        X.counters[i] = 0
+    L.fill(X.tau_prev, 0.0)
+    if needs_filters(P):
+        L.monitor_init(W.w1, W.w10, W.w2, W.w20, X.mnp, X.mn, X.rmat, X.bvec, X.cval)
+    else:
+        X.mnp[:, :, :] = 0.0
+        X.mn[:, :] = 0.0
+        X.rmat[:, :] = 0.0
+        L.fill(X.bvec, 0.0)
+        L.fill(X.cval, 0.0)
+
+
+@njit(**JIT)
+def _law(P, W, theta, i, out):
+    """Eq. (5) with theta and candidate row i's K_i, phi_i."""
+    lw = P.law
+    L.smc_law_into(W.y, W.y0, theta, W.s, lw.kd, P.table.k[i], P.table.phi[i], lw.boundary, lw.tau_max, out)
+
+
+@njit(**JIT)
+def decide(P, X, W, k, theta_true, tau):
+    """Phase (c) of a control sample (contract 2); returns the switch record (contract 4)."""
+    lw, tab, sup, crit = P.law, P.table, P.sup, P.crit
+    th = X.theta_hat
+    ctr = X.counters
+    if lw.kind == CTRL_COMPUTED_TORQUE:  # simulation only: theta_hat = the plant's theta
+        L.copy_into(theta_true, th)
+        _law(P, W, th, 0, tau)
+        L.copy_into(th, W.th_used)
+        L.copy_into(tau, X.tau_prev)
+        return NO_SWITCH
+    rec = NO_SWITCH
+    idx = ctr[0]
+    if lw.kind == CTRL_HYBRID:
+        if crit.kind == CRIT_MEASURED and k > 0:
+            L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0, crit.g1,
+                             crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
+        _law(P, W, th, idx, tau)
+        if L.check_due(k, ctr[1], sup.dwell_steps, W.s, sup.dead_zone):
+            # which law the inequality judges: the torque applied ("estimate"), or candidate
+            # i's own law tau^i(theta_i) of eq. (5) ("candidate"); the initial controller
+            # is always judged by its estimate
+            if idx > 0 and sup.judge == JUDGE_CANDIDATE:
+                _law(P, W, tab.thetas[idx], idx, W.tau_i)
+            else:
+                L.copy_into(tau, W.tau_i)
+            if crit.kind == CRIT_ORACLE:
+                vdot = L.lyapunov_rate(W.s, W.tau_i, W.y, W.y0, theta_true)
+                v = L.lyapunov_value(W.s, W.wsm, W.wsm0, theta_true)
+            else:
+                L.regularized_estimate_into(X.rmat, X.bvec, crit.mu, th, crit.lower, crit.upper, W.wa, W.wl, W.wr,
+                                            W.th_est)
+                vdot = L.lyapunov_rate(W.s, W.tau_i, W.y, W.y0, W.th_est)
+                v = L.lyapunov_value(W.s, W.wsm, W.wsm0, W.th_est)
+            if L.resetting_violated(vdot, v, sup.sigma):
+                ctr[1] = k
+                sc_from = np.nan
+                sc_to = np.nan
+                if sup.algorithm == SUP_ALG1:
+                    target = L.prerouted_target(idx, tab.thetas.shape[0] - 1, ctr[2], sup.max_resets)
+                else:
+                    if crit.kind == CRIT_ORACLE:
+                        best, sc_to = L.best_candidate_distance(tab.thetas, theta_true, crit.weight)
+                        sc_from = L.weighted_distance(th, theta_true, crit.weight)
+                    else:
+                        best, sc_to = L.best_candidate_quadratic(tab.thetas, X.rmat, X.bvec)
+                        sc_from = L.quadratic_cost(th, X.rmat, X.bvec)
+                    target = L.instantaneous_target(best, sc_to, sc_from)
+                if target >= 0:
+                    rec = (1, idx, target, vdot, v, sc_from, sc_to)
+                    ctr[2] += 1
+                    idx = target
+                    ctr[0] = idx
+                    L.copy_into(tab.thetas[target], th)
+                    _law(P, W, th, idx, tau)
+    else:
+        _law(P, W, th, 0, tau)
+    L.copy_into(th, W.th_used)
+    if lw.any_gamma and (lw.kind != CTRL_HYBRID or lw.adapt or idx == 0):
+        L.adaptation_rate_into(W.y, W.s, lw.gamma, W.rate)
+        L.projection_flow_inplace(th, W.rate, lw.lower, lw.upper, lw.delta, P.period)
+    L.copy_into(tau, X.tau_prev)
+    return rec
+
+
+@njit(**JIT)
+def sliding(P, W, q, dq, qd, dqd, ddqd):
+    """Phase (a): e, ė, S, q̇r, q̈r."""
+    L.sliding_into(q, dq, qd, dqd, ddqd, P.law.lam, W.e, W.de, W.s, W.dqr, W.ddqr)
+
+
+@njit(**JIT)
+def measure_robot(rob, rws, P, W, q, dq, mass_at_s):
+    """Phase (b) for a compiled robot at the measured (q, q̇): kinematics once, then the
+    regressor at (q̇r, q̈r), the filter regressors if the criterion needs them, and the
+    momentum regressor at S (for V) when ``mass_at_s``."""
+    D.kinematics(rob, rws, q)
+    D.regressor(rob, rws, dq, W.dqr, W.ddqr, W.y, W.y0)
+    if needs_filters(P):
+        D.momentum(rob, rws, dq, W.w1, W.w10)
+        D.filter_bias(rob, rws, dq, W.w2, W.w20)
+    if mass_at_s:
+        D.momentum(rob, rws, W.s, W.wsm, W.wsm0)
+
+
+@njit(**JIT)
+def control_sample(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau, log_v):
+    """A whole control sample for a compiled robot: phases (a), (b), (c).  With ``log_v``
+    the momentum regressor at S is computed even when the controller does not need it
+    (the loop logs V from it)."""
+    sliding(P, W, q, dq, qd, dqd, ddqd)
+    measure_robot(rob, rws, P, W, q, dq, log_v or needs_mass_at_s(P))
+    return decide(P, X, W, k, theta_true, tau)
+
+
+@njit(**JIT)
+def start(rob, rws, P, X, W, q, dq):
+    """The state at t = 0 for a compiled robot, measured at (q0, q̇0)."""
+    if needs_filters(P):
+        D.kinematics(rob, rws, q)
+        D.momentum(rob, rws, dq, W.w1, W.w10)
+        D.filter_bias(rob, rws, dq, W.w2, W.w20)
+    init_state(P, X, W)
+
+
+# ---- entry points from Python (not inlined); each borrows its arguments once ----
+
+
+@njit(**LOOP)
+def control_sample_py(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau):
+    rob, rws, P, X, W = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W)
+    return control_sample(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau, False)
+
+
+@njit(**LOOP)
+def decide_py(P, X, W, k, theta_true, tau):
+    """Phase (c) alone, for a Python robot that filled ``W``'s robot arrays itself."""
+    P, X, W = borrowed(P), borrowed(X), borrowed(W)
+    return decide(P, X, W, k, theta_true, tau)
+
+
+@njit(**LOOP)
+def start_py(rob, rws, P, X, W, q, dq):
+    rob, rws, P, X, W = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W)
+    start(rob, rws, P, X, W, q, dq)
+
+
+@njit(**LOOP)
+def init_state_py(P, X, W):
+    P, X, W = borrowed(P), borrowed(X), borrowed(W)
+    init_state(P, X, W)
+
+
+@njit(**LOOP)
+def sliding_py(P, W, q, dq, qd, dqd, ddqd):
+    P, W = borrowed(P), borrowed(W)
+    sliding(P, W, q, dq, qd, dqd, ddqd)

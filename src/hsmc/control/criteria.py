@@ -1,0 +1,119 @@
+"""Resetting criteria: what the supervisor knows about how well a model fits the plant.
+
+A criterion answers two questions at each control sample (docs/method.md):
+
+1. dV/dt and V of V = S^T M S / 2 (eq. 3) for the controller in the loop, which the
+   supervisor's resetting inequality dV/dt + sigma V <= 0 tests;
+2. a score of how badly a model theta explains the plant (lower is better), which
+   Algorithm 2 minimises over the candidates ("the model that best approximates").
+
+These objects hold and validate the settings and give the compiled engine its bundle
+(``control._step.Criterion``); the monitor's update and the decisions are compiled
+once in ``control._step`` from the kernels of ``control._laws``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..registry import CRITERION
+from . import _laws
+from . import _step as S
+
+__all__ = ["OracleCriterion", "MeasuredCriterion"]
+
+
+@dataclass(frozen=True)
+class OracleCriterion:
+    """SIMULATION ONLY: uses the simulated plant's true theta.
+
+    dV/dt = S^T (tau - Y theta - y0) exactly (eq. 3 along the plant) and the exact
+    distance (theta_i - theta)^T Gamma^-1 (theta_i - theta) of each model to the plant
+    (the parameter part of the composite Lyapunov function).  It reproduces the paper's
+    idealised evaluation; no real controller can run it.
+    """
+
+    weight: tuple | None = None  # diag(Gamma^-1); None: identity (the same ranking as any uniform Gamma)
+    requires_plant_truth = True
+    kind = "oracle"
+
+    def __post_init__(self):
+        if self.weight is not None:
+            w = np.asarray(self.weight, dtype=float)
+            if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w < 0):
+                raise ValueError(f"weight must be finite values >= 0, one per parameter (got {self.weight!r})")
+
+    def check_size(self, p: int) -> None:
+        if self.weight is not None and np.size(self.weight) != p:
+            raise ValueError(f"criterion weight must have {p} values, one per parameter (got {np.size(self.weight)})")
+
+    def _w(self, p):
+        return np.ones(p) if self.weight is None else np.asarray(self.weight, float)
+
+    def bundle(self, period, base) -> S.Criterion:
+        p = base.model.p
+        self.check_size(p)
+        return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, self._w(p).copy(),
+                           np.full(p, -np.inf), np.full(p, np.inf))
+
+
+@dataclass(frozen=True)
+class MeasuredCriterion:
+    """Uses only q, q̇, the applied torque and the reference: runnable on hardware.
+
+    Monitoring signal: each model's exponentially forgotten filtered torque-prediction
+    error J(theta) = int e^{-rho (t-s)} |tau_f - Yf theta - yf0|^2 ds, with Yf from
+    first-order filters (bandwidth ``filter_bandwidth``) of the momentum and bias
+    regressors, so no joint acceleration is needed; J is quadratic in theta (moments R,
+    b, c).  Lyapunov trigger: dV/dt and V of eq. (3) with the plant replaced by the
+    data's regularised least-squares model theta_est = (R + mu I)^-1 (b + mu theta_hat),
+    clipped to Omega = [lower, upper], so with no evidence it falls back to the estimate
+    in the loop.
+    """
+
+    lower: tuple
+    upper: tuple
+    filter_bandwidth: float = 20.0
+    forgetting: float = 1.0
+    regularization: float = 1e-2
+    requires_plant_truth = False
+    kind = "measured"
+
+    def __post_init__(self):
+        lo, hi = np.atleast_1d(np.asarray(self.lower, float)), np.atleast_1d(np.asarray(self.upper, float))
+        if lo.shape != hi.shape or lo.ndim != 1:
+            raise ValueError(f"lower and upper must have the same length (got {lo.size} and {hi.size})")
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
+            raise ValueError("Omega = [lower, upper] needs lower <= upper, no NaN")
+        for name, cond in (("filter_bandwidth", "> 0"), ("forgetting", ">= 0"), ("regularization", "> 0")):
+            v = getattr(self, name)
+            ok = np.isfinite(v) and (v >= 0 if cond == ">= 0" else v > 0)
+            if not ok:
+                raise ValueError(f"{name} must be finite and {cond} (got {v!r})")
+
+    def check_size(self, p: int) -> None:
+        for name in ("lower", "upper"):
+            if np.size(getattr(self, name)) != p:
+                raise ValueError(f"criterion {name} must have {p} values, one per parameter "
+                                 f"(got {np.size(getattr(self, name))})")
+
+    def coefficients(self, period):
+        """(alpha, g0, g1, beta): the filter's exact discretisation and the forgetting factor."""
+        alpha, g0, g1 = _laws.foh_coefficients(float(self.filter_bandwidth), float(period))
+        return alpha, g0, g1, float(np.exp(-self.forgetting * period))
+
+    def bundle(self, period, base) -> S.Criterion:
+        p = base.model.p
+        self.check_size(p)
+        alpha, g0, g1, beta = self.coefficients(period)
+        return S.Criterion(CRITERION.code("measured"), float(self.filter_bandwidth), alpha, g0, g1, beta,
+                           float(self.regularization), np.ones(p), np.asarray(self.lower, float).copy(),
+                           np.asarray(self.upper, float).copy())
+
+
+def neutral_criterion(p: int) -> S.Criterion:
+    """The settings of a controller without a criterion (never read)."""
+    return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.ones(p), np.full(p, -np.inf),
+                       np.full(p, np.inf))

@@ -1,0 +1,307 @@
+"""A serial-chain Pinocchio model as flat arrays for the compiled kernels of ``_chain``.
+
+Contracts
+---------
+1. ``SerialChain(model, pi0=None, A=None, names=None, name=None)`` parses a
+   ``pinocchio.Model`` once: joint i's parent must be joint i-1, every joint one of
+   RX/RY/RZ/RevoluteUnaligned/PX/PY/PZ/PrismaticUnaligned (unit axis) and nq == nv;
+   otherwise ValueError naming the joint.  Pinocchio is not called at run time.
+2. Parameters: pi(theta) = pi0 + A theta, pi = 10 per body in Pinocchio's
+   ``Inertia.toDynamicParameters()`` order (m, m c, I about the joint origin in the joint
+   frame).  Default (pi0, A) = (0, I): theta = pi, all 10 nb parameters uncertain
+   (``from_pinocchio_all``).  ``with_payload_mass``: theta = (payload mass,), a point mass at
+   ``com`` in the frame of one joint added to the URDF's inertias.
+3. ``ints``, ``reals`` (contract 12 of ``_chain``) and a workspace from ``new_workspace()``
+   are what compiled callers pass to ``chain_kinematics``, ``chain_regressor``,
+   ``chain_momentum``, ``chain_filter_bias``, ``chain_mass`` and ``chain_forward``.
+4. The Python wrappers (``regressor``, ``mass_matrix``, ...) check shapes (ValueError),
+   allocate outputs and run the kernels on the instance's own workspace: one call at a
+   time per instance (use ``new_workspace()`` and the kernels for threads).
+5. ``to_pinocchio_model(theta)``: a copy of the model with inertias pi(theta), for
+   cross-checks against Pinocchio (tests/test_serial_chain.py).
+References: Featherstone, "Rigid Body Dynamics Algorithms" (2008); Slotine & Li (1987);
+Atkeson, An & Hollerbach (1986).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _chain
+
+__all__ = ["SerialChain"]
+
+_REVOLUTE = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelRevoluteUnaligned": 3}
+_PRISMATIC = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2, "JointModelPrismaticUnaligned": 3}
+_PARAM_SUFFIX = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+def _point_mass_params(com) -> np.ndarray:
+    """Dynamic parameters per unit mass of a point mass at com (inertia about the joint origin)."""
+    cx, cy, cz = (float(c) for c in com)
+    return np.array([1.0, cx, cy, cz, cy * cy + cz * cz, -cx * cy, cx * cx + cz * cz, -cx * cz, -cy * cz,
+                     cx * cx + cy * cy])
+
+
+def _vector(x, n: int, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},), got {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+class SerialChain:
+    """Serial revolute/prismatic chain parsed from a Pinocchio ``Model`` (contracts above)."""
+
+    def __init__(self, model, pi0=None, A=None, names=None, name: str | None = None):
+        njoints = int(model.njoints)
+        if njoints < 2:
+            raise ValueError("SerialChain needs at least one joint besides the universe")
+        nb = njoints - 1
+        jtype = np.zeros(nb, dtype=np.int64)
+        kind = np.zeros(nb, dtype=np.int64)
+        E = np.zeros((nb, 3, 3))
+        t = np.zeros((nb, 3))
+        axis = np.zeros((nb, 3))
+        for i in range(1, njoints):
+            jname = model.names[i]
+            if int(model.parents[i]) != i - 1:
+                raise ValueError(f"not a serial chain: the parent of joint {i} ({jname!r}) is joint "
+                                 f"{int(model.parents[i])} ({model.names[int(model.parents[i])]!r}), expected "
+                                 f"joint {i - 1}")
+            joint = model.joints[i]
+            sn = joint.shortname()
+            if sn in _REVOLUTE:
+                jtype[i - 1], k = 0, _REVOLUTE[sn]
+            elif sn in _PRISMATIC:
+                jtype[i - 1], k = 1, _PRISMATIC[sn]
+            else:
+                raise ValueError(f"joint {i} ({jname!r}) has unsupported type {sn}; SerialChain supports "
+                                 f"{sorted(_REVOLUTE) + sorted(_PRISMATIC)}")
+            kind[i - 1] = k
+            if k < 3:
+                axis[i - 1, k] = 1.0
+            else:
+                ax = np.array(joint.extract().axis, dtype=np.float64).reshape(3)
+                if not np.isfinite(ax).all() or abs(np.linalg.norm(ax) - 1.0) > 1e-9:
+                    raise ValueError(f"joint {i} ({jname!r}): axis {ax.tolist()} is not a unit vector")
+                axis[i - 1] = ax
+            if joint.idx_q != i - 1 or joint.idx_v != i - 1:
+                raise ValueError(f"joint {i} ({jname!r}): expected idx_q = idx_v = {i - 1}, got "
+                                 f"{joint.idx_q}, {joint.idx_v}")
+            pl = model.jointPlacements[i]
+            E[i - 1] = pl.rotation
+            t[i - 1] = pl.translation
+        if model.nq != model.nv or model.nv != nb:
+            raise ValueError(f"SerialChain needs nq == nv == number of joints, got nq = {model.nq}, "
+                             f"nv = {model.nv}, {nb} joints")
+        nominal = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
+                                  for i in range(1, njoints)])
+        if A is None:
+            if pi0 is not None:
+                raise ValueError("pi0 given without A: pass A (10 nb x p) too, or neither for all parameters")
+            pi0 = np.zeros(10 * nb)
+            A = np.eye(10 * nb)
+            all_params = True
+        else:
+            A = np.asarray(A, dtype=np.float64)
+            if A.ndim != 2 or A.shape[0] != 10 * nb:
+                raise ValueError(f"A must have shape (10 nb, p) = ({10 * nb}, p) for {nb} bodies, got {A.shape}")
+            pi0 = np.zeros(10 * nb) if pi0 is None else np.asarray(pi0, dtype=np.float64)
+            if pi0.shape != (10 * nb,):
+                raise ValueError(f"pi0 must have shape ({10 * nb},) for {nb} bodies, got {pi0.shape}")
+            all_params = A.shape[1] == 10 * nb and not pi0.any() and np.array_equal(A, np.eye(10 * nb))
+        if not (np.isfinite(pi0).all() and np.isfinite(A).all()):
+            raise ValueError("pi0 and A must be finite")
+        self.pinocchio_model = model
+        self.name = name or model.name or "serial_chain"
+        self.n = nb
+        self.nb = nb
+        self.p = int(A.shape[1])
+        self.pi0 = np.ascontiguousarray(pi0)
+        self.A = np.ascontiguousarray(A)
+        self.joint_names = [model.names[i] for i in range(1, njoints)]
+        self.body_names = [self._body_name(model, i) for i in range(1, njoints)]
+        if names is None:
+            if all_params:
+                names = [f"{b}.{s}" for b in self.body_names for s in _PARAM_SUFFIX]
+            else:
+                names = [f"theta{k}" for k in range(self.p)]
+        names = [str(s) for s in names]
+        if len(names) != self.p:
+            raise ValueError(f"names must have p = {self.p} entries, got {len(names)}")
+        self.param_names = names
+        self._nominal_pi = nominal
+        self._nominal_theta = None
+        g = model.gravity
+        self.ints, self.reals = _chain.pack(jtype, kind, E, t, axis, self.pi0, self.A,
+                                            np.asarray(g.linear, dtype=np.float64),
+                                            np.asarray(g.angular, dtype=np.float64))
+        self.jtype = jtype
+        self._ws = self.new_workspace()
+
+    @staticmethod
+    def _body_name(model, i: int) -> str:
+        import pinocchio as pin
+
+        for f in model.frames:
+            if f.parentJoint == i and f.type == pin.FrameType.BODY:
+                return f.name
+        return model.names[i]
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_pinocchio_all(cls, model, name: str | None = None) -> "SerialChain":
+        """theta = pi: all 10 nb inertial parameters uncertain (pi0 = 0, A = I)."""
+        return cls(model, name=name)
+
+    @classmethod
+    def with_payload_mass(cls, model, joint=None, com=(0.0, 0.0, 0.0), name: str | None = None) -> "SerialChain":
+        """theta = (payload mass,): a point mass at ``com`` (in the frame of ``joint``: a
+        Pinocchio joint name or joint index 1 .. njoints - 1, default the last joint) added to
+        the URDF's inertias (pi0 = nominal pi)."""
+        nb = int(model.njoints) - 1
+        if joint is None:
+            jid = nb
+        elif isinstance(joint, str):
+            jid = int(model.getJointId(joint))
+            if jid <= 0 or jid > nb:
+                raise ValueError(f"no joint named {joint!r} in the model")
+        else:
+            jid = int(joint)
+            if jid != joint or not 1 <= jid <= nb:
+                raise ValueError(f"joint index must be in 1 .. {nb} (Pinocchio joint ids), got {joint!r}")
+        com = np.asarray(com, dtype=np.float64)
+        if com.shape != (3,) or not np.isfinite(com).all():
+            raise ValueError(f"com must be a finite 3-vector, got {com!r}")
+        if nb < 1:
+            raise ValueError("SerialChain needs at least one joint besides the universe")
+        pi0 = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
+                              for i in range(1, nb + 1)])
+        A = np.zeros((10 * nb, 1))
+        A[10 * (jid - 1):10 * jid, 0] = _point_mass_params(com)
+        return cls(model, pi0=pi0, A=A, names=["payload.m"], name=name)
+
+    # ------------------------------------------------------------------ parameters
+    def new_workspace(self) -> np.ndarray:
+        """A fresh workspace for the kernels (contract 11 of ``_chain``)."""
+        return np.zeros(int(self.ints[3]), dtype=np.float64)
+
+    def pi(self, theta) -> np.ndarray:
+        """Full inertial parameters pi0 + A theta (10 nb)."""
+        return self.pi0 + self.A @ self._theta(theta)
+
+    def nominal_theta(self) -> np.ndarray:
+        """theta of the URDF's own inertias (nominal pi for the all-parameters map, [0.0] for a
+        payload); ValueError if the nominal pi is not of the form pi0 + A theta."""
+        if self._nominal_theta is None:
+            target = self._nominal_pi - self.pi0
+            if self.p == 0:
+                theta = np.zeros(0)
+            else:
+                theta = np.linalg.lstsq(self.A, target, rcond=None)[0]
+            scale = max(1.0, float(np.abs(self._nominal_pi).max()))
+            if np.abs(self.A @ theta - target).max() > 1e-9 * scale:
+                raise ValueError("the model's nominal parameters are not pi0 + A theta for any theta")
+            theta[np.abs(theta) < 1e-15 * scale] = 0.0
+            self._nominal_theta = theta
+        return self._nominal_theta.copy()
+
+    def to_pinocchio_model(self, theta):
+        """A copy of the Pinocchio model with inertias pi(theta)."""
+        import pinocchio as pin
+
+        pi = self.pi(theta)
+        m = pin.Model(self.pinocchio_model)
+        for i in range(1, self.nb + 1):
+            m.inertias[i] = pin.Inertia.FromDynamicParameters(pi[10 * (i - 1):10 * i])
+        return m
+
+    # ------------------------------------------------------------------ checks
+    def _q(self, x, what="q"):
+        return _vector(x, self.n, what)
+
+    def _theta(self, theta):
+        return _vector(theta, self.p, "theta")
+
+    def _kin(self, q):
+        _chain.chain_kinematics(self.ints, self.reals, self._ws, self._q(q))
+
+    # ------------------------------------------------------------------ wrappers
+    def regressor(self, q, dq, v, a):
+        """(Y, y0) with Y theta + y0 = M(q) a + C(q, dq) v + g(q) (Slotine-Li, Christoffel C)."""
+        dq, v, a = self._q(dq, "dq"), self._q(v, "v"), self._q(a, "a")
+        self._kin(q)
+        Y = np.zeros((self.n, self.p))
+        y0 = np.zeros(self.n)
+        _chain.chain_regressor(self.ints, self.reals, self._ws, dq, v, a, Y, y0)
+        return Y, y0
+
+    def momentum_regressor(self, q, x):
+        """(W, w0) with W theta + w0 = M(q) x."""
+        x = self._q(x, "x")
+        self._kin(q)
+        W = np.zeros((self.n, self.p))
+        w0 = np.zeros(self.n)
+        _chain.chain_momentum(self.ints, self.reals, self._ws, x, W, w0)
+        return W, w0
+
+    def filter_bias(self, q, dq):
+        """(W2, w20) with W2 theta + w20 = -C(q, dq)^T dq + g(q)."""
+        dq = self._q(dq, "dq")
+        self._kin(q)
+        W = np.zeros((self.n, self.p))
+        w0 = np.zeros(self.n)
+        _chain.chain_filter_bias(self.ints, self.reals, self._ws, dq, W, w0)
+        return W, w0
+
+    def mass_matrix(self, q, theta):
+        """M(q; pi(theta)), n x n (CRBA)."""
+        theta = self._theta(theta)
+        self._kin(q)
+        M = np.zeros((self.n, self.n))
+        _chain.chain_mass(self.ints, self.reals, self._ws, theta, M)
+        return M
+
+    def forward_dynamics(self, q, dq, tau, theta):
+        """ddq = M^-1 (tau - C dq - g) for pi(theta) (ABA)."""
+        q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
+        theta = self._theta(theta)
+        ddq = np.zeros(self.n)
+        _chain.chain_forward(self.ints, self.reals, self._ws, q, dq, tau, theta, ddq)
+        return ddq
+
+    def inverse_dynamics(self, q, dq, ddq, theta):
+        """tau = M ddq + C dq + g for pi(theta)."""
+        theta = self._theta(theta)
+        Y, y0 = self.regressor(q, dq, dq, ddq)
+        return Y @ theta + y0
+
+    def gravity(self, q, theta):
+        """g(q) for pi(theta)."""
+        theta = self._theta(theta)
+        z = np.zeros(self.n)
+        Y, y0 = self.regressor(q, z, z, z)
+        return Y @ theta + y0
+
+    def coriolis_matrix(self, q, dq, theta):
+        """The Christoffel C(q, dq), column j = Y(q, dq, e_j, 0) theta + y0 - g(q)."""
+        theta = self._theta(theta)
+        dq = self._q(dq, "dq")
+        self._kin(q)
+        z = np.zeros(self.n)
+        Y = np.zeros((self.n, self.p))
+        y0 = np.zeros(self.n)
+        _chain.chain_regressor(self.ints, self.reals, self._ws, z, z, z, Y, y0)
+        g = Y @ theta + y0
+        C = np.zeros((self.n, self.n))
+        e = np.zeros(self.n)
+        for j in range(self.n):
+            e[:] = 0.0
+            e[j] = 1.0
+            _chain.chain_regressor(self.ints, self.reals, self._ws, dq, e, z, Y, y0)
+            C[:, j] = Y @ theta + y0 - g
+        return C
+
+    def __repr__(self) -> str:
+        return f"SerialChain({self.name!r}, n={self.n}, p={self.p})"

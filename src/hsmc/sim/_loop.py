@@ -1,0 +1,187 @@
+"""The compiled closed loop: one implementation for every compiled robot and controller.
+
+Generic in n (joints) and p (parameters); the robot enters as a compiled record
+(``models._dynamics``), the controller as its parameter bundles (``control._step``).
+It is the loop of ``sim.simulator.simulate`` (whose module docstring states the timing)
+with every component compiled:
+
+    for k in 0..N-1:
+        apply the events due at the sample's first integration step
+        measure: q + n_q[k], q̇ + n_q̇[k] (or the true state without noise)
+        control_sample (sliding, robot arrays, decide): the torque held over [t_k, t_k + T)
+        log row k (q, q̇, e = q - q_d and V are the plant's true values)
+        m RK4 steps of dt, applying the events due at each
+        stop, marked diverged, when the state is non-finite or leaves the bound
+
+Contract: inputs are bundles checked by the driver (``sim.compiled``), which owns all
+shape checks; this function trusts them.  Returns (samples done, diverged, resets).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .._jit import JIT, LOOP, borrowed, copy_into
+from ..control import _laws as L
+from ..control import _step as S
+from ..models import _dynamics as D
+
+
+class Plant(NamedTuple):
+    theta0: np.ndarray  # p
+    q0: np.ndarray  # n
+    dq0: np.ndarray  # n
+    ev_steps: np.ndarray  # int64, integration step of each event
+    ev_thetas: np.ndarray  # events x p
+
+
+class Run(NamedTuple):
+    dt: float
+    substeps: int
+    state_bound: float
+    full_log: bool
+    noisy: bool
+
+
+class Signals(NamedTuple):
+    qd: np.ndarray  # N x n, the reference on the control grid
+    dqd: np.ndarray
+    ddqd: np.ndarray
+    noise_q: np.ndarray  # N x n (0 x n without noise)
+    noise_dq: np.ndarray
+
+
+class Log(NamedTuple):
+    q: np.ndarray  # N x n (0 rows without full_log)
+    dq: np.ndarray
+    e: np.ndarray  # N x n, always
+    s: np.ndarray
+    tau: np.ndarray  # always
+    theta_hat: np.ndarray  # N x p, always
+    theta: np.ndarray
+    candidate: np.ndarray  # int64 N, always
+    v: np.ndarray
+    q_end: np.ndarray  # n, the state when the loop stopped
+    dq_end: np.ndarray
+
+
+class Switches(NamedTuple):
+    k: np.ndarray  # int64
+    source: np.ndarray  # int64
+    target: np.ndarray  # int64
+    vdot: np.ndarray
+    v: np.ndarray
+    score_from: np.ndarray
+    score_to: np.ndarray
+
+
+class Buffers(NamedTuple):
+    """The loop's own arrays (allocated by the caller, which owns them: ``_jit.borrowed``)."""
+
+    q: np.ndarray  # n, the plant's state
+    dq: np.ndarray
+    theta_now: np.ndarray  # p, the plant's parameters
+    qm: np.ndarray  # n, what the controller measures
+    dqm: np.ndarray
+    tau: np.ndarray  # n, the held torque
+    wv: np.ndarray  # n x p, the momentum regressor at the plant's q (V with noise)
+    wv0: np.ndarray
+    rk: np.ndarray  # 6 x n, RK4 stages
+
+
+def new_buffers(n: int, p: int) -> Buffers:
+    return Buffers(np.zeros(n), np.zeros(n), np.zeros(p), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, p)),
+                   np.zeros(n), np.zeros((6, n)))
+
+
+@njit(**JIT)
+def apply_events(plant, next_ev, step, theta_now):
+    """theta of every event due at integration step ``step``; returns the next event's index."""
+    while next_ev < plant.ev_steps.shape[0] and plant.ev_steps[next_ev] <= step:
+        copy_into(plant.ev_thetas[next_ev], theta_now)
+        next_ev += 1
+    return next_ev
+
+
+@njit(**JIT)
+def out_of_bounds(q, dq, bound):
+    for j in range(q.shape[0]):
+        if not (np.isfinite(q[j]) and np.isfinite(dq[j])) or abs(q[j]) > bound or abs(dq[j]) > bound:
+            return True
+    return False
+
+
+@njit(**JIT)
+def measure(q, dq, noisy, noise_q, noise_dq, k, qm, dqm):
+    """What the controller measures at sample k: q + n_q[k], q̇ + n_q̇[k] (copied, not aliased)."""
+    for j in range(q.shape[0]):
+        qm[j] = q[j] + noise_q[k, j] if noisy else q[j]
+        dqm[j] = dq[j] + noise_dq[k, j] if noisy else dq[j]
+
+
+@njit(**LOOP)
+def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw):
+    """The loop of the module docstring.  Returns (samples done, diverged, resets)."""
+    rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
+    plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
+    n = plant.q0.shape[0]
+    p = plant.theta0.shape[0]
+    n_samples = sig.qd.shape[0]
+    noisy = run_.noisy
+    q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
+    copy_into(plant.q0, q)
+    copy_into(plant.dq0, dq)
+    copy_into(plant.theta0, theta_now)
+    measure(q, dq, noisy, sig.noise_q, sig.noise_dq, 0, qm, dqm)
+    S.start(rob, rws, P, X, W, qm, dqm)
+    log_v = run_.full_log and not noisy
+    next_ev = 0
+    n_sw = 0
+    m = run_.substeps
+    for k in range(n_samples):
+        step0 = k * m
+        next_ev = apply_events(plant, next_ev, step0, theta_now)
+        measure(q, dq, noisy, sig.noise_q, sig.noise_dq, k, qm, dqm)
+        rec = S.control_sample(rob, rws, P, X, W, k, qm, dqm, sig.qd[k], sig.dqd[k], sig.ddqd[k], theta_now, tau,
+                               log_v)
+        if rec[0] == 1:
+            sw.k[n_sw] = k
+            sw.source[n_sw] = rec[1]
+            sw.target[n_sw] = rec[2]
+            sw.vdot[n_sw] = rec[3]
+            sw.v[n_sw] = rec[4]
+            sw.score_from[n_sw] = rec[5]
+            sw.score_to[n_sw] = rec[6]
+            n_sw += 1
+        for j in range(n):
+            log.e[k, j] = q[j] - sig.qd[k, j] if noisy else W.e[j]  # the true tracking error
+            log.tau[k, j] = tau[j]
+        for i in range(p):
+            log.theta_hat[k, i] = W.th_used[i]
+        log.candidate[k] = X.counters[0]
+        if run_.full_log:
+            for j in range(n):
+                log.q[k, j] = q[j]
+                log.dq[k, j] = dq[j]
+                log.s[k, j] = W.s[j]
+            for i in range(p):
+                log.theta[k, i] = theta_now[i]
+            if noisy:  # V with the plant's own q
+                D.kinematics(rob, rws, q)
+                D.momentum(rob, rws, W.s, B.wv, B.wv0)
+                log.v[k] = L.lyapunov_value(W.s, B.wv, B.wv0, theta_now)
+            else:
+                log.v[k] = L.lyapunov_value(W.s, W.wsm, W.wsm0, theta_now)
+        for j in range(m):
+            next_ev = apply_events(plant, next_ev, step0 + j, theta_now)
+            D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk)
+        if out_of_bounds(q, dq, run_.state_bound):
+            copy_into(q, log.q_end)
+            copy_into(dq, log.dq_end)
+            return k + 1, True, n_sw
+    copy_into(q, log.q_end)
+    copy_into(dq, log.dq_end)
+    return n_samples, False, n_sw

@@ -1,0 +1,141 @@
+"""The compiled path's driver: checks the components, hands them to ``sim._loop.run``,
+wraps its output in a :class:`Trajectory`.
+
+Contract:
+
+1. :func:`unsupported_reason` says why a set of components cannot run compiled (None:
+   it can): the plant and the controller's model must be one robot with a compiled form
+   (``Robot.compiled()``), the controller a built-in one (``ComputedTorque``,
+   ``AdaptiveSMC`` / ``ClassicalSMC``, ``HybridSMC``).
+2. :func:`check_shapes` is the boundary of the compiled code: every array that enters it
+   is checked against the robot's n joints and p parameters (theta, events, q0, q̇0, the
+   reference and noise samples, every array of the controller's parameter bundle), with
+   a ``ValueError`` naming the mismatch.  Nothing reaches compiled code unchecked.
+3. :func:`simulate_fast` runs the loop; it gives the same trajectory as
+   :func:`hsmc.simulate` on the same components (tests/test_equivalence.py), because
+   both call the same compiled control sample (``control._step``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, SwitchRecord
+from . import _loop
+from .results import Trajectory
+from .simulator import DivergenceError, divergence_message, event_schedule
+
+__all__ = ["unsupported_reason", "simulate_fast", "check_shapes"]
+
+BUILT_IN_CONTROLLERS = (ComputedTorque, AdaptiveSMC, HybridSMC)
+
+
+def _same_record(a, b) -> bool:
+    return a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+
+
+def unsupported_reason(comp) -> str | None:
+    """None when the compiled loop can run these components, else why not (contract 1)."""
+    plant_form = comp.robot.compiled() if hasattr(comp.robot, "compiled") else None
+    if plant_form is None:
+        return f"the plant {type(comp.robot).__name__} has no compiled form"
+    c = comp.controller
+    if type(c) not in BUILT_IN_CONTROLLERS:
+        return f"controller {type(c).__name__} is not built in"
+    model_form = c.model.compiled()
+    if model_form is None:
+        return f"the controller's model {type(c.model).__name__} has no compiled form"
+    if c.model is not comp.robot and not _same_record(plant_form.record, model_form.record):
+        return "the plant and the controller's model are different robots (the compiled loop runs one)"
+    return None
+
+
+def _shape(name, arr, shape):
+    if np.shape(arr) != shape:
+        raise ValueError(f"{name} must have shape {shape} for this robot (got {np.shape(arr)})")
+
+
+def check_shapes(comp, params, qd, dqd, ddqd, noise_q, noise_dq, ev_thetas) -> None:
+    """Contract 2: ValueError naming the first array whose shape disagrees with n and p."""
+    robot, ctrl = comp.robot, comp.controller
+    n, p = robot.n, robot.p
+    if (ctrl.model.n, ctrl.model.p) != (n, p):
+        raise ValueError(f"the controller's model has n = {ctrl.model.n} joints and p = {ctrl.model.p} parameters, "
+                         f"the plant n = {n} and p = {p}")
+    N = comp.timing.n_samples
+    for name, arr, shape in (("theta", comp.theta, (p,)), ("q0", comp.q0, (n,)), ("dq0", comp.dq0, (n,)),
+                             ("reference q_d", qd, (N, n)), ("reference dq_d", dqd, (N, n)),
+                             ("reference ddq_d", ddqd, (N, n)), ("event thetas", ev_thetas, (len(comp.events), p))):
+        _shape(name, arr, shape)
+    if noise_q.shape[0]:
+        _shape("noise on q", noise_q, (N, n))
+        _shape("noise on dq", noise_dq, (N, n))
+    law, table, sup, crit = params.law, params.table, params.sup, params.crit
+    for name, arr in (("lam", law.lam), ("kd", law.kd), ("tau_max", law.tau_max)):
+        _shape(f"controller {name}", arr, (n,))
+    for name, arr in (("gamma", law.gamma), ("lower", law.lower), ("upper", law.upper), ("delta", law.delta),
+                      ("criterion weight", crit.weight), ("criterion lower", crit.lower),
+                      ("criterion upper", crit.upper)):
+        _shape(f"controller {name}", arr, (p,))
+    rows = table.thetas.shape[0] if table.thetas.ndim == 2 else -1
+    _shape("candidate table thetas", table.thetas, (max(rows, 1), p))
+    _shape("candidate table k", table.k, (max(rows, 1), n))
+    _shape("candidate table phi", table.phi, (max(rows, 1), n))
+
+
+def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None,
+                  metrics_only: bool = False) -> Trajectory:
+    """Run ``comp`` (see :class:`hsmc.Components`) on the compiled loop.
+
+    ``metrics_only`` logs only what :func:`hsmc.compute_metrics` reads (t, e, tau,
+    theta_hat, candidate, switches); the other signals of the returned trajectory are
+    empty (0 rows).  Batches use it when no trajectory is asked for.
+    """
+    reason = unsupported_reason(comp)
+    if reason is not None:
+        raise ValueError(f"the compiled path cannot run this scenario: {reason}")
+    timing = comp.timing
+    T = timing.control_period
+    N, n, p = timing.n_samples, comp.robot.n, comp.robot.p
+    f = lambda x: np.ascontiguousarray(x, dtype=np.float64)  # noqa: E731
+    if reference_samples is None:
+        reference_samples = comp.reference.sample(timing.grid())
+    qd, dqd, ddqd = (f(x) for x in reference_samples)
+    ev_steps, ev_thetas = event_schedule(comp.theta, comp.events, timing)
+    if comp.noise is not None:
+        nq, ndq = (f(x) for x in comp.noise.draw(N, n))
+    else:
+        nq, ndq = np.zeros((0, n)), np.zeros((0, n))
+    params = comp.controller.params(T)
+    check_shapes(comp, params, qd, dqd, ddqd, nq, ndq, ev_thetas)
+    comp.robot.validate_theta(f(comp.theta))
+    form = comp.robot.compiled()
+    plant = _loop.Plant(f(comp.theta), f(comp.q0), f(comp.dq0), np.ascontiguousarray(ev_steps, np.int64),
+                        f(ev_thetas).reshape(len(comp.events), p))
+    run = _loop.Run(float(timing.dt), int(timing.substeps), float(comp.state_bound), not metrics_only,
+                    comp.noise is not None)
+    M = 0 if metrics_only else N
+    log = _loop.Log(np.empty((M, n)), np.empty((M, n)), np.empty((N, n)), np.empty((M, n)), np.empty((N, n)),
+                    np.empty((N, p)), np.empty((M, p)), np.zeros(N, np.int64), np.empty(M), np.empty(n), np.empty(n))
+    max_sw = N + 1
+    sw = _loop.Switches(np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64),
+                        np.empty(max_sw), np.empty(max_sw), np.empty(max_sw), np.empty(max_sw))
+    from ..control import _step
+    X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
+    done, diverged, n_sw = _loop.run(form.record, form.workspace(), params, X, W, B, plant, run,
+                                     _loop.Signals(qd, dqd, ddqd, nq, ndq), log, sw)
+    t = np.arange(N) * T
+    switches = [SwitchRecord(float(t[sw.k[i]]), int(sw.source[i]), int(sw.target[i]), float(sw.vdot[i]),
+                             float(sw.v[i]), float(sw.score_from[i]), float(sw.score_to[i])) for i in range(n_sw)]
+    d = slice(0, done)
+    r = slice(0, 0) if metrics_only else d
+    # copies: the reference samples may be shared by a batch's runs
+    traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=qd[r].copy(), dq_des=dqd[r].copy(),
+                      ddq_des=ddqd[r].copy(), e=log.e[d], s=log.s[d], tau=log.tau[d], theta_hat=log.theta_hat[d],
+                      theta=log.theta[d], candidate=log.candidate[d], V=log.v[d], switches=switches,
+                      status="diverged" if diverged else "ok", path="fast", period=T)
+    if diverged:
+        traj.message = divergence_message(t[done - 1] + T, log.q_end, log.dq_end, comp.state_bound)
+        if raise_on_divergence:
+            raise DivergenceError(traj.message, traj)
+    return traj
