@@ -67,12 +67,17 @@ def test_outputs_do_not_alias_the_controller_state():
     assert not np.any(st.theta_hat == 123.0)
 
 
-def test_auto_path_falls_back_when_the_criterion_omega_differs():
+def test_a_criterion_omega_other_than_the_controllers_runs_compiled_and_matters():
+    """The measured criterion's own Omega (its estimate's clip box) is part of its bundle:
+    it runs on the compiled path, agrees with the general path, and changes the run."""
     sc = Scenario.from_dict({"controller": {"kind": "hybrid"}, "simulation": {"duration": 2.0}})
     c = sc.components().controller
     import dataclasses
     other = sc.with_components(controller=dataclasses.replace(c, criterion=MeasuredCriterion((-5, -5), (5, 5))))
-    assert other.run().path == "general"
+    fast, general = other.run(), other.run(path="general")
+    assert fast.path == "fast"
+    np.testing.assert_allclose(fast.table(), general.table(), rtol=0, atol=1e-9)
+    assert not np.array_equal(fast.table(), sc.run().table())
 
 
 def test_checkpoint_refuses_replaced_components(tmp_path):

@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from hsmc import Scenario, run_batch
-from hsmc.experiments import paper_scenario
+from hsmc.paper.experiments import paper_scenario
 
 
 def _sweep(n=6, seed=3):

@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 
 import hsmc
-from hsmc.candidates import CandidateFamily
-from hsmc.controllers import AdaptiveSMC, HybridSMC
-from hsmc.criteria import MeasuredCriterion, OracleCriterion
-from hsmc.simulator import ParameterJump
-from hsmc.supervisors import Instantaneous, PreRouted
+from hsmc.control.candidates import CandidateFamily
+from hsmc.control.controllers import AdaptiveSMC, HybridSMC
+from hsmc.control.criteria import MeasuredCriterion, OracleCriterion
+from hsmc.sim.simulator import ParameterJump
+from hsmc.control.supervisors import Instantaneous, PreRouted
 
 from helpers import set_toml
 
@@ -68,7 +68,7 @@ BAD = [
     ("asmc_theta8", {"simulation.path": "slow"}, "simulation.path", "'auto', 'fast' or 'general'"),
     ("asmc_theta8", {"plant.robot": "puma"}, "plant.robot", "two_link_planar"),
     ("fig1_alg2", {"controller.supervisor.algorithm": "alg3"}, "controller.supervisor.algorithm", "'alg1' or 'alg2'"),
-    ("fig1_alg2", {"controller.criterion.kind": "magic"}, "controller.criterion.kind", "'measured' or 'oracle'"),
+    ("fig1_alg2", {"controller.criterion.kind": "magic"}, "controller.criterion.kind", "'oracle' or 'measured'"),
     ("fig1_alg2", {"controller.candidates.kind": "spiral"}, "controller.candidates.kind", "'diagonal'"),
     # unknown keys, at every level
     ("asmc_theta8", {"foo": 1}, "foo", "unknown key"),

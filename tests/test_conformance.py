@@ -1,4 +1,4 @@
-"""Conformance of every built-in controller to the contract of hsmc.controllers.
+"""Conformance of every built-in controller to the contract of hsmc.control.controllers.
 
 For each component: ``step`` is pure (same state and observation give the same output and
 the same next state; neither the state nor the observation is modified), outputs have the

@@ -1,6 +1,6 @@
 """The compiled fast path and the general Python path give the same trajectory.
 
-Both call the same kernels in the same order (hsmc._kernels), so the trajectories agree
+Both call the same compiled control sample (hsmc.control._step), so the trajectories agree
 to rounding; the test demands 1e-9 on every logged signal and the same switch log, over
 a matrix of every built-in combination, switching runs and parameter jumps included.
 The general path hands the true theta only to components that declare
@@ -13,7 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hsmc import Robot, Scenario, TwoLinkPlanar, _kernels, fastpath
+import numba
+
+from hsmc import Robot, Scenario, TwoLinkPlanar
+from hsmc.sim import _loop
+from hsmc.sim import compiled as fastpath
 
 BASE = {
     "plant": {"theta": [8.0, 8.0], "q0": [2.0, 2.0], "dq0": [0.0, 0.0]},
@@ -123,11 +127,12 @@ def test_user_components_fall_back_to_the_general_path():
 
 
 def test_compiled_code_is_cached_on_disk():
-    """numba's cache files for the loop exist next to the kernels, so a new process loads
-    them instead of compiling (cache=True)."""
+    """numba's cache files for the loop exist in hsmc's cache folder, keyed on a hash of
+    every compiled source (hsmc._jit), so a new process loads them instead of compiling."""
     Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}}).run()
-    src = Path(_kernels.__file__)
-    index = list((src.parent / "__pycache__").glob("_kernels.run_twolink-*.nbi"))
-    assert index, "no numba cache index for the fast loop"
-    assert max(f.stat().st_mtime for f in index) >= src.stat().st_mtime  # written for this source
-    assert list((src.parent / "__pycache__").glob("_kernels.run_twolink-*.nbc"))
+    root = Path(numba.config.CACHE_DIR)
+    assert root.name.startswith("hsmc-")
+    index = list(root.rglob("_loop.run-*.nbi"))
+    assert index, "no numba cache index for the compiled loop"
+    assert max(f.stat().st_mtime for f in index) >= Path(_loop.__file__).stat().st_mtime  # written for this source
+    assert list(root.rglob("_loop.run-*.nbc"))

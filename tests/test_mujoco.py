@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from hsmc import TwoLinkPlanar
-from hsmc.experiments import paper_scenario
-from hsmc.mujoco_plant import MujocoTwoLink
+from hsmc.paper.experiments import paper_scenario
+from hsmc.models.mujoco_plant import MujocoTwoLink
 
 
 def test_mujoco_arm_has_the_dynamics_of_eq_4():

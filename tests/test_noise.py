@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hsmc import ConfigError, rms
-from hsmc.experiments import paper_scenario
+from hsmc.paper.experiments import paper_scenario
 
 
 def _fig3(noise, run="alg2"):

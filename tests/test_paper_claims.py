@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hsmc import iae, rms
-from hsmc.experiments import FIGURES, check_claims, paper_scenario
+from hsmc.paper.experiments import FIGURES, check_claims, paper_scenario
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """Cross-check against independent implementations of the same closed loop.
 
-hsmc.peers writes the adaptive-SMC loop in plain numpy as a continuous-time system for
+hsmc.paper.peers writes the adaptive-SMC loop in plain numpy as a continuous-time system for
 scipy's solve_ivp and python-control's nlsys.  Our loop is sampled (zero-order hold at
 T = 1 ms), so the two must agree to O(T): the gap must be small and halve with T.
 """
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hsmc import rms
-from hsmc.experiments import paper_scenario
-from hsmc.peers import python_control_asmc, solve_ivp_asmc
+from hsmc.paper.experiments import paper_scenario
+from hsmc.paper.peers import python_control_asmc, solve_ivp_asmc
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 
 import example_robot_data as erd
 import hsmc
-from hsmc.pinocchio_robot import PinocchioRobot
+from hsmc.models.pinocchio_robot import PinocchioRobot
 
 
 @pytest.fixture(scope="module")

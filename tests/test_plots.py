@@ -1,4 +1,4 @@
-"""hsmc.plots: figures built from Trajectory data, returned (never shown), saved atomically."""
+"""hsmc.study.plots: figures built from Trajectory data, returned (never shown), saved atomically."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 import hsmc
-from hsmc.controllers import SwitchRecord
-from hsmc.plots import plot_paper_figure, plot_run, plot_tracking, save_figure
-from hsmc.results import Trajectory
+from hsmc.control.controllers import SwitchRecord
+from hsmc.study.plots import plot_paper_figure, plot_run, plot_tracking, save_figure
+from hsmc.sim.results import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -1,6 +1,6 @@
 """Parameter projection (Section II, adaptive law with Khalil's smooth projection).
 
-``_kernels.projection_flow_inplace`` advances theta_hat over one control period with the
+``hsmc.control._laws.projection_flow_inplace`` advances theta_hat over one control period with the
 rate r = Gamma Psi held, along the ODE of its docstring (per component, Omega = [a, b]):
 
     r                              inside [a, b], or when r points back inside,
@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from numba import njit
 
 import hsmc
-from hsmc import _kernels as K
+from hsmc.control import _laws as K
 
 SETTINGS = settings(deadline=None, max_examples=200)
 

@@ -8,7 +8,7 @@ and on a plant that no candidate fits its search cycles for ever unless bounded 
 import pytest
 
 from hsmc import ConfigError, rms
-from hsmc.experiments import paper_scenario
+from hsmc.paper.experiments import paper_scenario
 
 
 @pytest.mark.parametrize("criterion", ["measured", "oracle"])

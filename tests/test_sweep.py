@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hsmc import ConfigError
-from hsmc.experiments import config_path, paper_scenario
-from hsmc.sweep import monte_carlo, parse_variation, summarize
+from hsmc.paper.experiments import config_path, paper_scenario
+from hsmc.study.sweep import monte_carlo, parse_variation, summarize
 
 
 def _base():

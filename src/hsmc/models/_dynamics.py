@@ -19,6 +19,12 @@ Pinocchio pairs a Model with a Data.  The functions below dispatch on ``form``:
 
 theta is the robot's uncertain parameter vector; the known rest of the dynamics is in
 y0, w0, w20 (zero for the paper's arm, whose every parameter is uncertain).
+
+The two-link kernels are inlined (a few flops each); a serial chain's recursive
+algorithms are called, not inlined: each is compiled once (``_chain_*`` below) instead
+of once per call site, which took the first compile of the loop from minutes to
+seconds, and the callers pass borrowed arrays (``_jit.borrowed``), so a call costs no
+reference counting.
 """
 
 from __future__ import annotations
@@ -26,10 +32,35 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import JIT, fill
+from .._jit import JIT, LOOP, fill
 from ..registry import FORM_TWOLINK
 from . import _chain as C
 from . import _twolink as T
+
+
+@njit(**LOOP)
+def _chain_kinematics(ints, reals, rws, q):
+    C.chain_kinematics(ints, reals, rws, q)
+
+
+@njit(**LOOP)
+def _chain_regressor(ints, reals, rws, dq, v, a, y, y0):
+    C.chain_regressor(ints, reals, rws, dq, v, a, y, y0)
+
+
+@njit(**LOOP)
+def _chain_momentum(ints, reals, rws, x, w, w0):
+    C.chain_momentum(ints, reals, rws, x, w, w0)
+
+
+@njit(**LOOP)
+def _chain_filter_bias(ints, reals, rws, dq, w2, w20):
+    C.chain_filter_bias(ints, reals, rws, dq, w2, w20)
+
+
+@njit(**LOOP)
+def _chain_forward(ints, reals, rws, q, dq, tau, theta, ddq):
+    C.chain_forward(ints, reals, rws, q, dq, tau, theta, ddq)
 
 
 @njit(**JIT)
@@ -38,7 +69,7 @@ def kinematics(rob, rws, q):
         rws[0] = np.cos(q[1])
         rws[1] = np.sin(q[1])
     else:
-        C.chain_kinematics(rob[1], rob[2], rws, q)
+        _chain_kinematics(rob[1], rob[2], rws, q)
 
 
 @njit(**JIT)
@@ -47,7 +78,7 @@ def regressor(rob, rws, dq, v, a, y, y0):
         T._twolink_regressor_cs(rws[0], rws[1], dq, v, a, y)
         fill(y0, 0.0)
     else:
-        C.chain_regressor(rob[1], rob[2], rws, dq, v, a, y, y0)
+        _chain_regressor(rob[1], rob[2], rws, dq, v, a, y, y0)
 
 
 @njit(**JIT)
@@ -56,7 +87,7 @@ def momentum(rob, rws, x, w, w0):
         T._twolink_momentum_c(rws[0], x, w)
         fill(w0, 0.0)
     else:
-        C.chain_momentum(rob[1], rob[2], rws, x, w, w0)
+        _chain_momentum(rob[1], rob[2], rws, x, w, w0)
 
 
 @njit(**JIT)
@@ -65,7 +96,7 @@ def filter_bias(rob, rws, dq, w2, w20):
         T._twolink_bias_s(rws[1], dq, w2)
         fill(w20, 0.0)
     else:
-        C.chain_filter_bias(rob[1], rob[2], rws, dq, w2, w20)
+        _chain_filter_bias(rob[1], rob[2], rws, dq, w2, w20)
 
 
 @njit(**JIT)
@@ -73,7 +104,7 @@ def forward(rob, rws, q, dq, tau, theta, ddq):
     if rob[0] == FORM_TWOLINK:
         T.twolink_forward_into(q, dq, tau, theta, ddq)
     else:
-        C.chain_forward(rob[1], rob[2], rws, q, dq, tau, theta, ddq)
+        _chain_forward(rob[1], rob[2], rws, q, dq, tau, theta, ddq)
 
 
 @njit(**JIT)
@@ -84,18 +115,18 @@ def rk4(rob, rws, q, dq, tau, theta, h, tmp):
         return
     n = q.shape[0]
     a1, a2, a3, a4, qs, vs = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
-    C.chain_forward(rob[1], rob[2], rws, q, dq, tau, theta, a1)
+    _chain_forward(rob[1], rob[2], rws, q, dq, tau, theta, a1)
     for j in range(n):
         qs[j] = q[j] + 0.5 * h * dq[j]
         vs[j] = dq[j] + 0.5 * h * a1[j]
-    C.chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a2)
+    _chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a2)
     # q accumulates h/6 (dq + 2 v2 + 2 v3 + v4), dq accumulates h/6 (a1 + 2 a2 + 2 a3 + a4)
     for j in range(n):
         a4[j] = vs[j]  # v2, kept for the final sum
     for j in range(n):
         qs[j] = q[j] + 0.5 * h * vs[j]
         vs[j] = dq[j] + 0.5 * h * a2[j]
-    C.chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a3)
+    _chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a3)
     w = h / 6.0
     for j in range(n):
         v2 = a4[j]
@@ -104,7 +135,7 @@ def rk4(rob, rws, q, dq, tau, theta, h, tmp):
         vs[j] = dq[j] + h * a3[j]
         a4[j] = dq[j] + 2.0 * v2 + 2.0 * v3  # partial sum of the q increment
         a1[j] = a1[j] + 2.0 * a2[j] + 2.0 * a3[j]  # partial sum of the dq increment
-    C.chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a2)  # a2 now holds a4
+    _chain_forward(rob[1], rob[2], rws, qs, vs, tau, theta, a2)  # a2 now holds a4
     for j in range(n):
         q[j] = q[j] + w * (a4[j] + vs[j])
         dq[j] = dq[j] + w * (a1[j] + a2[j])

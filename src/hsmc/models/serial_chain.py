@@ -14,9 +14,12 @@ Contracts
 3. ``ints``, ``reals`` (contract 12 of ``_chain``) and a workspace from ``new_workspace()``
    are what compiled callers pass to ``chain_kinematics``, ``chain_regressor``,
    ``chain_momentum``, ``chain_filter_bias``, ``chain_mass`` and ``chain_forward``.
-4. The Python wrappers (``regressor``, ``mass_matrix``, ...) check shapes (ValueError),
-   allocate outputs and run the kernels on the instance's own workspace: one call at a
-   time per instance (use ``new_workspace()`` and the kernels for threads).
+4. An :class:`hsmc.Robot` with a known part (contract 5 of ``models.robot``): the Python
+   methods (``affine_regressor``, ``momentum_regressor``, ``bias_regressor``,
+   ``mass_matrix``, ...) check shapes (ValueError), allocate their outputs and a fresh
+   workspace per call (thread-safe), and run the kernels; ``compiled()`` hands the same
+   arrays to the engine (``models._dynamics``), so a SerialChain runs on the compiled loop.
+   ``regressor`` is Y alone (the uncertain columns); Y theta + y0 is the whole dynamics.
 5. ``to_pinocchio_model(theta)``: a copy of the model with inertias pi(theta), for
    cross-checks against Pinocchio (tests/test_serial_chain.py).
 References: Featherstone, "Rigid Body Dynamics Algorithms" (2008); Slotine & Li (1987);
@@ -27,7 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..registry import FORM_CHAIN
 from . import _chain
+from .robot import CompiledForm, Robot
 
 __all__ = ["SerialChain"]
 
@@ -50,7 +55,7 @@ def _vector(x, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
-class SerialChain:
+class SerialChain(Robot):
     """Serial revolute/prismatic chain parsed from a Pinocchio ``Model`` (contracts above)."""
 
     def __init__(self, model, pi0=None, A=None, names=None, name: str | None = None):
@@ -138,7 +143,7 @@ class SerialChain:
                                             np.asarray(g.linear, dtype=np.float64),
                                             np.asarray(g.angular, dtype=np.float64))
         self.jtype = jtype
-        self._ws = self.new_workspace()
+        self._form = CompiledForm((FORM_CHAIN, self.ints, self.reals), int(self.ints[3]))
 
     @staticmethod
     def _body_name(model, i: int) -> str:
@@ -225,42 +230,58 @@ class SerialChain:
         return _vector(theta, self.p, "theta")
 
     def _kin(self, q):
-        _chain.chain_kinematics(self.ints, self.reals, self._ws, self._q(q))
+        ws = self.new_workspace()
+        _chain.chain_kinematics(self.ints, self.reals, ws, self._q(q))
+        return ws
 
     # ------------------------------------------------------------------ wrappers
-    def regressor(self, q, dq, v, a):
+    def compiled(self) -> CompiledForm:
+        """The arrays of ``_chain`` as the engine's robot record (``models._dynamics``)."""
+        return self._form
+
+    def affine_regressor(self, q, dq, v, a):
         """(Y, y0) with Y theta + y0 = M(q) a + C(q, dq) v + g(q) (Slotine-Li, Christoffel C)."""
         dq, v, a = self._q(dq, "dq"), self._q(v, "v"), self._q(a, "a")
-        self._kin(q)
+        ws = self._kin(q)
         Y = np.zeros((self.n, self.p))
         y0 = np.zeros(self.n)
-        _chain.chain_regressor(self.ints, self.reals, self._ws, dq, v, a, Y, y0)
+        _chain.chain_regressor(self.ints, self.reals, ws, dq, v, a, Y, y0)
         return Y, y0
+
+    def regressor(self, q, dq, v, a):
+        """Y alone: the columns of the uncertain parameters (y0 of ``affine_regressor`` is the rest)."""
+        return self.affine_regressor(q, dq, v, a)[0]
 
     def momentum_regressor(self, q, x):
         """(W, w0) with W theta + w0 = M(q) x."""
         x = self._q(x, "x")
-        self._kin(q)
+        ws = self._kin(q)
         W = np.zeros((self.n, self.p))
         w0 = np.zeros(self.n)
-        _chain.chain_momentum(self.ints, self.reals, self._ws, x, W, w0)
+        _chain.chain_momentum(self.ints, self.reals, ws, x, W, w0)
         return W, w0
 
     def filter_bias(self, q, dq):
         """(W2, w20) with W2 theta + w20 = -C(q, dq)^T dq + g(q)."""
         dq = self._q(dq, "dq")
-        self._kin(q)
+        ws = self._kin(q)
         W = np.zeros((self.n, self.p))
         w0 = np.zeros(self.n)
-        _chain.chain_filter_bias(self.ints, self.reals, self._ws, dq, W, w0)
+        _chain.chain_filter_bias(self.ints, self.reals, ws, dq, W, w0)
         return W, w0
+
+    bias_regressor = filter_bias
+
+    def filter_regressors(self, q, dq):
+        """(W1, W2) with M dq = W1 theta + w10 and -C^T dq + g = W2 theta + w20 (exact)."""
+        return self.momentum_regressor(q, dq)[0], self.filter_bias(q, dq)[0]
 
     def mass_matrix(self, q, theta):
         """M(q; pi(theta)), n x n (CRBA)."""
         theta = self._theta(theta)
-        self._kin(q)
+        ws = self._kin(q)
         M = np.zeros((self.n, self.n))
-        _chain.chain_mass(self.ints, self.reals, self._ws, theta, M)
+        _chain.chain_mass(self.ints, self.reals, ws, theta, M)
         return M
 
     def forward_dynamics(self, q, dq, tau, theta):
@@ -268,38 +289,38 @@ class SerialChain:
         q, dq, tau = self._q(q), self._q(dq, "dq"), self._q(tau, "tau")
         theta = self._theta(theta)
         ddq = np.zeros(self.n)
-        _chain.chain_forward(self.ints, self.reals, self._ws, q, dq, tau, theta, ddq)
+        _chain.chain_forward(self.ints, self.reals, self.new_workspace(), q, dq, tau, theta, ddq)
         return ddq
 
     def inverse_dynamics(self, q, dq, ddq, theta):
         """tau = M ddq + C dq + g for pi(theta)."""
         theta = self._theta(theta)
-        Y, y0 = self.regressor(q, dq, dq, ddq)
+        Y, y0 = self.affine_regressor(q, dq, dq, ddq)
         return Y @ theta + y0
 
     def gravity(self, q, theta):
         """g(q) for pi(theta)."""
         theta = self._theta(theta)
         z = np.zeros(self.n)
-        Y, y0 = self.regressor(q, z, z, z)
+        Y, y0 = self.affine_regressor(q, z, z, z)
         return Y @ theta + y0
 
     def coriolis_matrix(self, q, dq, theta):
         """The Christoffel C(q, dq), column j = Y(q, dq, e_j, 0) theta + y0 - g(q)."""
         theta = self._theta(theta)
         dq = self._q(dq, "dq")
-        self._kin(q)
+        ws = self._kin(q)
         z = np.zeros(self.n)
         Y = np.zeros((self.n, self.p))
         y0 = np.zeros(self.n)
-        _chain.chain_regressor(self.ints, self.reals, self._ws, z, z, z, Y, y0)
+        _chain.chain_regressor(self.ints, self.reals, ws, z, z, z, Y, y0)
         g = Y @ theta + y0
         C = np.zeros((self.n, self.n))
         e = np.zeros(self.n)
         for j in range(self.n):
             e[:] = 0.0
             e[j] = 1.0
-            _chain.chain_regressor(self.ints, self.reals, self._ws, dq, e, z, Y, y0)
+            _chain.chain_regressor(self.ints, self.reals, ws, dq, e, z, Y, y0)
             C[:, j] = Y @ theta + y0 - g
         return C
 

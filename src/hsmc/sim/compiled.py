@@ -93,7 +93,7 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
     """
     reason = unsupported_reason(comp)
     if reason is not None:
-        raise ValueError(f"the compiled path cannot run this scenario: {reason}")
+        raise ValueError(f"the fast path cannot run this scenario: {reason}")
     timing = comp.timing
     T = timing.control_period
     N, n, p = timing.n_samples, comp.robot.n, comp.robot.p

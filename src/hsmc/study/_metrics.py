@@ -10,7 +10,7 @@ from .._jit import LOOP
 
 @njit(**LOOP)
 def trajectory_sums(e, tau, cand, i_after, win, e2_w, abs_w, peak_w):
-    """Sums behind hsmc.metrics in one pass.
+    """Sums behind hsmc.study.metrics in one pass.
 
     Returns (sum e^2 per joint, sum |e| per joint, max |e| over rows >= i_after,
     sum tau^T tau, sum |tau_{k+1} - tau_k| per joint, max |tau| per joint, number of

@@ -14,16 +14,35 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic resolves the aliases)
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, JUDGE, PATH, PLANT_ENGINE, REFERENCE,
+                        SUPERVISOR)
 
 __all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 Vector = Union[float, list[float]]
+
+# the allowed names of each kind field: the registry's (hsmc.registry)
+_Boundary_Sat_Sign = BOUNDARY.literal("sat", "sign")
+_Candidates = CANDIDATES.literal()
+_Controller_AdaptiveSmc = CONTROLLER.literal("adaptive_smc")
+_Controller_ComputedTorque = CONTROLLER.literal("computed_torque")
+_Controller_Hybrid = CONTROLLER.literal("hybrid")
+_Controller_Smc = CONTROLLER.literal("smc")
+_Criterion = CRITERION.literal()
+_Judge = JUDGE.literal()
+_Path = PATH.literal()
+_PlantEngine = PLANT_ENGINE.literal()
+_Reference_Sampled = REFERENCE.literal("sampled")
+_Reference_Sinusoid = REFERENCE.literal("sinusoid")
+_Reference_SquarePrefilter = REFERENCE.literal("square_prefilter")
+_Supervisor = SUPERVISOR.literal()
 
 
 class ConfigError(ValueError):
@@ -42,14 +61,14 @@ class _Strict(BaseModel):
 
 class PlantConfig(_Strict):
     robot: Literal["two_link_planar"] = "two_link_planar"
-    engine: Literal["hsmc", "mujoco"] = "hsmc"  # who integrates the plant: our RK4 or MuJoCo
+    engine: _PlantEngine = "hsmc"  # who integrates the plant: our RK4 or MuJoCo
     theta: list[float] = [8.0, 8.0]
     q0: list[float] = [2.0, 2.0]
     dq0: list[float] = [0.0, 0.0]
 
 
 class SquareReference(_Strict):
-    kind: Literal["square_prefilter"] = "square_prefilter"
+    kind: _Reference_SquarePrefilter = "square_prefilter"
     amplitude: float = 1.0
     period: PositiveFloat = 8.0
     wn: PositiveFloat = 2.0
@@ -57,7 +76,7 @@ class SquareReference(_Strict):
 
 
 class SinusoidReference(_Strict):
-    kind: Literal["sinusoid"]
+    kind: _Reference_Sinusoid
     amplitude: Vector = 1.0
     omega: Vector = 1.0
     phase: Vector = 0.0
@@ -65,7 +84,7 @@ class SinusoidReference(_Strict):
 
 
 class SampledReference(_Strict):
-    kind: Literal["sampled"]
+    kind: _Reference_Sampled
     file: str  # CSV with a header: t, q1, ..., qn; relative to the config file
 
 
@@ -74,7 +93,7 @@ ReferenceConfig = Annotated[Union[SquareReference, SinusoidReference, SampledRef
 
 
 class CandidatesConfig(_Strict):
-    kind: Literal["diagonal", "grid", "list"] = "diagonal"
+    kind: _Candidates = "diagonal"
     lower: Vector = -10.0
     upper: Vector = 10.0
     step: Vector = 0.5
@@ -84,16 +103,16 @@ class CandidatesConfig(_Strict):
 
 
 class SupervisorConfig(_Strict):
-    algorithm: Literal["alg1", "alg2"] = "alg2"
+    algorithm: _Supervisor = "alg2"
     dwell: PositiveFloat = 0.03
     sigma: NonNegFloat = 0.0
     dead_zone: NonNegFloat = 0.02
-    judge: Literal["candidate", "estimate"] | None = None  # None: alg1 candidate, alg2 estimate
+    judge: _Judge | None = None  # None: alg1 candidate, alg2 estimate
     max_passes: Annotated[int, Field(ge=1)] | None = None  # alg1 only: give up after this many passes
 
 
 class CriterionConfig(_Strict):
-    kind: Literal["measured", "oracle"] = "measured"
+    kind: _Criterion = "measured"
     filter_bandwidth: PositiveFloat = 20.0
     forgetting: NonNegFloat = 1.0
     regularization: PositiveFloat = 1e-2
@@ -108,18 +127,18 @@ class _Gains(_Strict):
 
 
 class ComputedTorqueConfig(_Gains):
-    kind: Literal["computed_torque"]
+    kind: _Controller_ComputedTorque
 
 
 class SMCConfig(_Gains):
-    kind: Literal["smc"]
-    boundary: Literal["sat", "sign"] = "sat"
+    kind: _Controller_Smc
+    boundary: _Boundary_Sat_Sign = "sat"
     theta_hat: Vector = 0.0
 
 
 class AdaptiveConfig(_Gains):
-    kind: Literal["adaptive_smc"]
-    boundary: Literal["sat", "sign"] = "sat"
+    kind: _Controller_AdaptiveSmc
+    boundary: _Boundary_Sat_Sign = "sat"
     gamma: Vector = 10.0
     theta_hat0: Vector = 0.0
     lower: Vector = -10.0
@@ -128,7 +147,7 @@ class AdaptiveConfig(_Gains):
 
 
 class HybridConfig(AdaptiveConfig):
-    kind: Literal["hybrid"]  # type: ignore[assignment]
+    kind: _Controller_Hybrid  # type: ignore[assignment]
     adapt: bool = True
     candidates: CandidatesConfig = CandidatesConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
@@ -150,7 +169,7 @@ class SimulationConfig(_Strict):
     dt: PositiveFloat = 0.001
     control_period: PositiveFloat = 0.001
     state_bound: PositiveFloat = 1000.0
-    path: Literal["auto", "fast", "general"] = "auto"
+    path: _Path = "auto"
     noise: NoiseConfig = NoiseConfig()
 
 
@@ -190,8 +209,7 @@ def _loc(loc) -> str:
             continue  # pydantic names the union member it tried; not a user-visible key
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
-        elif item in ("square_prefilter", "sinusoid", "sampled", "computed_torque", "smc",
-                      "adaptive_smc", "hybrid") and parts and parts[-1] in ("reference", "controller"):
+        elif item in REFERENCE.names + CONTROLLER.names and parts and parts[-1] in ("reference", "controller"):
             continue  # discriminator tags are not user-visible keys
         else:
             parts.append(str(item))

@@ -1,4 +1,4 @@
-"""Plots of :class:`~hsmc.results.Trajectory` data, kept apart from the results.
+"""Plots of :class:`~hsmc.sim.results.Trajectory` data, kept apart from the results.
 
 As in python-control, the functions here take data and return a
 :class:`matplotlib.figure.Figure`; they never call ``plt.show()`` and never touch

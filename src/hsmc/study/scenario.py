@@ -28,6 +28,7 @@ from ..models.robot import TwoLinkPlanar
 from ..sim.references import PrefilteredSquareWave, Sinusoid
 from ..sim.results import Trajectory
 from ..sim.simulator import MeasurementNoise, ParameterJump, Timing, simulate
+from ..registry import PATH
 from .config import ConfigError, ScenarioConfig, load_config, load_sampled_reference, parse_config
 from .metrics import compute_metrics
 
@@ -184,6 +185,7 @@ class Scenario:
         """Simulate; ``path`` "auto" (config default) picks the compiled fast path when
         every component has one, "fast" requires it, "general" forces the Python path."""
         path = path or self.config.simulation.path
+        PATH.code(path)  # ValueError naming the valid paths
         comp = self.components()
         from ..sim import compiled as fastpath
         if path != "general":
