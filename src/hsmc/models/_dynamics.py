@@ -12,8 +12,9 @@ Pinocchio pairs a Model with a Data.  The functions below dispatch on ``form``:
    the Slotine-Li regressor (Christoffel C) with its known part y0.
 3. ``momentum(rob, rws, x, W, w0)``: W theta + w0 = M(q) x.
 4. ``filter_bias(rob, rws, dq, W2, w20)``: W2 theta + w20 = -C(q, dq)^T dq + g(q).
-5. ``rk4(rob, rws, q, dq, tau, theta, h, tmp)``: one classical RK4 step of the plant with
-   tau held, in place (tmp: 6 x n scratch).  It may overwrite the kinematics of 1.
+5. ``rk4(rob, rws, q, dq, tau, theta, h, tmp, kin_at_q)``: one classical RK4 step of the
+   plant with tau held, in place (tmp: 6 x n scratch); ``kin_at_q`` says the kinematics of 1
+   are this q's.  It may overwrite the kinematics of 1.
 6. ``forward(rob, rws, q, dq, tau, theta, ddq)``: ddq = M^-1 (tau - C dq - g); may
    overwrite the kinematics of 1.
 
@@ -108,10 +109,15 @@ def forward(rob, rws, q, dq, tau, theta, ddq):
 
 
 @njit(**JIT)
-def rk4(rob, rws, q, dq, tau, theta, h, tmp):
-    """Classical RK4 (the two-link arm: its hand-optimised kernel, the same numbers)."""
+def rk4(rob, rws, q, dq, tau, theta, h, tmp, kin_at_q):
+    """Classical RK4 (the two-link arm: its hand-optimised kernel, the same numbers).
+    ``kin_at_q``: the kinematics in ``rws`` are those of this q (the sample's), so the
+    first stage reuses them."""
     if rob[0] == FORM_TWOLINK:
-        T._twolink_rk4_cs(q, dq, tau, theta, h, np.cos(q[1]), np.sin(q[1]))
+        if kin_at_q:
+            T._twolink_rk4_cs(q, dq, tau, theta, h, rws[0], rws[1])
+        else:
+            T._twolink_rk4_cs(q, dq, tau, theta, h, np.cos(q[1]), np.sin(q[1]))
         return
     n = q.shape[0]
     a1, a2, a3, a4, qs, vs = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]

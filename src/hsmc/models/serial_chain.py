@@ -55,6 +55,25 @@ def _vector(x, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(a)
 
 
+EXAMPLE_ROBOTS = ("ur5", "panda")
+
+
+def example_model(robot: str):
+    """The Pinocchio model of a bundled arm (``SerialChain.example``)."""
+    if robot not in EXAMPLE_ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; bundled: {', '.join(EXAMPLE_ROBOTS)}")
+    try:
+        import example_robot_data
+        import pinocchio as pin
+    except ImportError as exc:  # pragma: no cover - the robotics extra is part of hsmc[all]
+        raise ImportError("the bundled robots need hsmc[robotics] (pin, example-robot-data)") from exc
+    model = example_robot_data.load(robot).model
+    if robot == "panda":
+        lock = [model.getJointId(f"panda_finger_joint{i}") for i in (1, 2)]
+        model = pin.buildReducedModel(model, lock, pin.neutral(model))
+    return model
+
+
 class SerialChain(Robot):
     """Serial revolute/prismatic chain parsed from a Pinocchio ``Model`` (contracts above)."""
 
@@ -186,6 +205,20 @@ class SerialChain(Robot):
         A = np.zeros((10 * nb, 1))
         A[10 * (jid - 1):10 * jid, 0] = _point_mass_params(com)
         return cls(model, pi0=pi0, A=A, names=["payload.m"], name=name)
+
+    @classmethod
+    def example(cls, robot: str, uncertain: str = "payload_mass", **kw) -> "SerialChain":
+        """A bundled arm from ``example-robot-data``: "ur5" (6 joints) or "panda" (the 7 arm
+        joints; the fingers are locked at their neutral position with
+        ``pinocchio.buildReducedModel``).  ``uncertain`` = "payload_mass" (theta = the mass
+        of a point load on the last joint, ``with_payload_mass``; keywords ``joint``,
+        ``com``) or "all" (every inertial parameter, ``from_pinocchio_all``)."""
+        model = example_model(robot)
+        if uncertain == "payload_mass":
+            return cls.with_payload_mass(model, name=robot, **kw)
+        if uncertain == "all":
+            return cls.from_pinocchio_all(model, name=robot)
+        raise ValueError(f"uncertain must be 'payload_mass' or 'all' (got {uncertain!r})")
 
     # ------------------------------------------------------------------ parameters
     def new_workspace(self) -> np.ndarray:

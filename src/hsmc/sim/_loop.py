@@ -145,6 +145,7 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw):
         step0 = k * m
         next_ev = apply_events(plant, next_ev, step0, theta_now)
         measure(q, dq, noisy, sig.noise_q, sig.noise_dq, k, qm, dqm)
+        kin_at_q = not noisy  # the sample's kinematics are the plant's own q
         rec = S.control_sample(rob, rws, P, X, W, k, qm, dqm, sig.qd[k], sig.dqd[k], sig.ddqd[k], theta_now, tau,
                                log_v)
         if rec[0] == 1:
@@ -171,13 +172,14 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw):
                 log.theta[k, i] = theta_now[i]
             if noisy:  # V with the plant's own q
                 D.kinematics(rob, rws, q)
+                kin_at_q = True
                 D.momentum(rob, rws, W.s, B.wv, B.wv0)
                 log.v[k] = L.lyapunov_value(W.s, B.wv, B.wv0, theta_now)
             else:
                 log.v[k] = L.lyapunov_value(W.s, W.wsm, W.wsm0, theta_now)
         for j in range(m):
             next_ev = apply_events(plant, next_ev, step0 + j, theta_now)
-            D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk)
+            D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk, kin_at_q and j == 0)
         if out_of_bounds(q, dq, run_.state_bound):
             copy_into(q, log.q_end)
             copy_into(dq, log.dq_end)

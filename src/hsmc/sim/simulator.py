@@ -99,8 +99,15 @@ class Timing:
 def event_schedule(theta0, events, timing: Timing):
     """(step indices, thetas): theta becomes thetas[i] from integration step steps[i] on."""
     events = sorted(events, key=lambda ev: ev.time)
+    p = np.size(theta0)
+    for i, ev in enumerate(events):
+        if np.shape(ev.theta) != (p,):
+            raise ValueError(f"event thetas must have shape ({p},), one value per parameter (event at "
+                             f"t = {ev.time:g} s has shape {np.shape(ev.theta)})")
+        if not (np.isfinite(ev.time) and ev.time >= 0):
+            raise ValueError(f"event times must be finite and >= 0 (got {ev.time})")
     steps = np.array([int(np.ceil(ev.time / timing.dt - 1e-9)) for ev in events], dtype=np.int64)
-    thetas = np.array([np.asarray(ev.theta, float) for ev in events]).reshape(len(events), np.size(theta0))
+    thetas = np.array([np.asarray(ev.theta, float) for ev in events]).reshape(len(events), p)
     return steps, thetas
 
 
@@ -121,6 +128,12 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
     ``raise_on_divergence`` is False.
     """
     T, m, N = timing.control_period, timing.substeps, timing.n_samples
+    model = getattr(controller, "model", None)
+    if model is not None and model.n != plant.n:
+        raise ValueError(f"the controller's model has n = {model.n} joints, the plant n = {plant.n}")
+    if model is not None and controller.requires_plant_truth and model.p != plant.p:
+        raise ValueError(f"the controller uses the plant's theta, but its model has p = {model.p} parameters and "
+                         f"the plant p = {plant.p}")
     for name, val, size in (("theta", theta, plant.p), ("q0", q0, plant.n), ("dq0", dq0, plant.n)):
         if np.shape(val) != (size,):
             raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
