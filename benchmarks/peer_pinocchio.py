@@ -185,7 +185,12 @@ def simulate(comp, duration: float | None = None) -> dict:
     next_ev = 0
 
     def law(y, y0, theta, s, i):
-        return y @ theta + y0 - kd * s - k_tab[i] * np.clip(s / phi_tab[i], -1.0, 1.0)
+        return y @ theta + y0 - kd * s - k_tab[i] * np.minimum(np.maximum(s / phi_tab[i], -1.0), 1.0)
+
+    def estimate(R, b, th):
+        """clip((R + mu I)^-1 (b + mu theta_hat), Omega) (a scalar division when p = 1)."""
+        x = (b + mu * th) / (R[0] + mu) if p == 1 else np.linalg.solve(R + mu * eye_p, b + mu * th)
+        return np.minimum(np.maximum(x, clo), chi)
 
     for k in range(N):
         step0 = k * m
@@ -216,13 +221,15 @@ def simulate(comp, duration: float | None = None) -> dict:
             r = tauf - yf0
             b = beta * b + T * (yf.T @ r)
             R = beta * R + T * (yf.T @ yf)
-        w10p, w20p = w10.copy(), w20.copy()
-        w1p, w2p = w1.copy(), w2.copy()
+        np.copyto(w10p, w10)
+        np.copyto(w20p, w20)
+        np.copyto(w1p, w1)
+        np.copyto(w2p, w2)
         # the law of eq. (5) with the candidate in the loop
         tau = law(y, y0, th, s, idx)
         # Algorithm 2: dwell, dead zone, resetting inequality with the data's model
         if k - last_dec >= dwell and np.abs(s).max() > dead_zone:
-            th_est = np.clip(np.linalg.solve(R + mu * eye_p, b + mu * th), clo, chi)
+            th_est = estimate(R, b, th)
             vdot = s @ (tau - y @ th_est - y0)
             v = 0.5 * (s @ (wsm @ th_est + wsm0))
             if vdot + sigma * v > 0.0:

@@ -213,7 +213,7 @@ def test_payload_mass(name):
     model = MODELS[name]()
     com = np.array([0.02, -0.01, 0.08])
     sc = SerialChain.with_payload_mass(model, com=com)
-    assert sc.p == 1 and sc.param_names == ["payload.m"]
+    assert sc.p == 1 and sc.param_names == ["payload_mass"]
     np.testing.assert_array_equal(sc.nominal_theta(), [0.0])
     j = model.njoints - 1
     rng = np.random.default_rng(3)

@@ -148,7 +148,7 @@ class SerialChain(Robot):
         self.body_names = [self._body_name(model, i) for i in range(1, njoints)]
         if names is None:
             if all_params:
-                names = [f"{b}.{s}" for b in self.body_names for s in _PARAM_SUFFIX]
+                names = [f"{b}_{s}" for b in self.body_names for s in _PARAM_SUFFIX]
             else:
                 names = [f"theta{k}" for k in range(self.p)]
         names = [str(s) for s in names]
@@ -204,7 +204,7 @@ class SerialChain(Robot):
                               for i in range(1, nb + 1)])
         A = np.zeros((10 * nb, 1))
         A[10 * (jid - 1):10 * jid, 0] = _point_mass_params(com)
-        return cls(model, pi0=pi0, A=A, names=["payload.m"], name=name)
+        return cls(model, pi0=pi0, A=A, names=["payload_mass"], name=name)
 
     @classmethod
     def example(cls, robot: str, uncertain: str = "payload_mass", **kw) -> "SerialChain":

@@ -21,14 +21,20 @@ __all__ = ["Trajectory", "csv_columns"]
 _SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des", "e", "s", "tau")
 
 
-def csv_columns(n: int, p: int) -> list[str]:
+def csv_columns(n: int, p: int, param_names=None) -> list[str]:
     """t, q{j}, dq{j}, q_des{j}, dq_des{j}, ddq_des{j}, e{j}, s{j}, tau{j},
-    theta_hat{k}, theta{k}, candidate, V (j = 1..n, k = 1..p)."""
+    theta_hat{k}, theta{k}, candidate, V (j = 1..n, k = 1..p); with ``param_names`` the
+    parameter columns are theta_hat_{name}, theta_{name} (e.g. theta_payload_mass)."""
     cols = ["t"]
     for name in _SIGNALS:
         cols += [f"{name}{j}" for j in range(1, n + 1)]
+    if param_names is not None and len(param_names) != p:
+        raise ValueError(f"param_names must have {p} entries (got {len(param_names)})")
     for name in ("theta_hat", "theta"):
-        cols += [f"{name}{k}" for k in range(1, p + 1)]
+        if param_names is None:
+            cols += [f"{name}{k}" for k in range(1, p + 1)]
+        else:
+            cols += [f"{name}_{k}" for k in param_names]
     return cols + ["candidate", "V"]
 
 
@@ -59,6 +65,14 @@ class Trajectory:
     message: str = ""
     path: str = "general"
     period: float = 0.001
+    #: what each parameter is (e.g. ["payload_mass"]); None: theta1..thetap
+    param_names: list[str] | None = None
+    #: the joints' names (e.g. the URDF's); None: 1..n
+    joint_names: list[str] | None = None
+    #: times of the plant's parameter jumps (markers in plots)
+    event_times: list[float] = field(default_factory=list)
+    #: a one-line description of the run (plot titles)
+    title: str = ""
 
     @property
     def n(self) -> int:
@@ -78,20 +92,30 @@ class Trajectory:
         parts += [self.theta_hat, self.theta, self.candidate[:, None].astype(float), self.V[:, None]]
         return np.hstack(parts)
 
+    def columns(self) -> list[str]:
+        """The CSV's column names (parameters by name when ``param_names`` is set)."""
+        return csv_columns(self.n, self.p, self.param_names)
+
+    def plot(self, **kw):
+        """The run's figure (``hsmc.study.plots.plot_run``): errors per joint, torques, the
+        uncertain parameters' estimate against the truth, the candidate and the resets."""
+        from ..study.plots import plot_run  # plotting is a study concern; results stay free of it
+        return plot_run(self, **kw)
+
     def to_dataframe(self):
         """A pandas DataFrame with the CSV's columns (needs pandas)."""
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - pandas ships with the extras
             raise ImportError("Trajectory.to_dataframe needs pandas: pip install 'hsmc[dataframe]'") from exc
-        df = pd.DataFrame(self.table(), columns=csv_columns(self.n, self.p))
+        df = pd.DataFrame(self.table(), columns=self.columns())
         df["candidate"] = self.candidate.astype(np.int64)
         return df
 
     def write_csv(self, path) -> None:
         """Write the CSV (header row, one row per control step) atomically."""
         path = os.fspath(path)
-        cols = csv_columns(self.n, self.p)
+        cols = self.columns()
         cand = cols.index("candidate")
         fmt = ["%.10g"] * len(cols)
         fmt[cand] = "%d"
