@@ -233,3 +233,220 @@ def test_sampled_trajectory_rejects_bad_shapes():
         hsmc.SampledTrajectory(np.arange(3.0), np.zeros((3, 2)))
     with pytest.raises(ValueError):
         hsmc.SampledTrajectory(np.arange(5.0), np.zeros((4, 2)))
+
+
+# ---------------------------------------------------------------------------------------- per-joint square wave
+
+from hsmc.sim.references import PointToPoint, PrefilteredSquareWave  # noqa: E402
+
+PER_JOINT = dict(amplitude=(1.0, 0.5, -0.3), period=(8.0, 4.0, 6.0), wn=(2.0, 5.0, 1.0), initial=(0.0, 0.2, -0.1))
+
+
+def test_square_wave_per_joint_is_independent_scalar_ones():
+    """Per-joint amplitude / period / wn / initial: column j is bit for bit the scalar
+    reference with joint j's values (its own filter coefficients), and q̈d satisfies joint
+    j's prefilter ODE with joint j's square wave."""
+    ref = PrefilteredSquareWave(**PER_JOINT)
+    assert ref.n == 3 and not ref.uniform
+    t = np.arange(16000) * DT
+    got = ref.sample(t)
+    r = ref.square(t)
+    assert r.shape == (t.size, 3)
+    for j in range(3):
+        one = PrefilteredSquareWave(n=1, **{k: v[j] for k, v in PER_JOINT.items()})
+        for g, w in zip(got, one.sample(t)):
+            np.testing.assert_array_equal(g[:, j], w[:, 0])
+        np.testing.assert_array_equal(r[:, j], one.square(t))
+        wn = PER_JOINT["wn"][j]
+        np.testing.assert_allclose(got[2][:, j], wn ** 2 * (r[:, j] - got[0][:, j]) - 2 * wn * got[1][:, j],
+                                   rtol=0, atol=1e-12)
+    # joint 2 (wn = 5, period 4, from 0.2 to 0.5) is the step response with its own wn on [0, 2)
+    m = t < 2.0
+    y, dy, _ = step_response(t[m], wn=5.0)
+    np.testing.assert_allclose(got[0][m, 1], 0.2 + 0.3 * y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[1][m, 1], 0.3 * dy, rtol=0, atol=1e-12)
+
+
+def test_square_wave_mixed_scalars_and_lists():
+    """Scalars broadcast over the joints; lists become tuples; n comes from the lengths."""
+    ref = PrefilteredSquareWave(amplitude=[1.0, 2.0], wn=3.0)
+    assert ref.n == 2 and ref.amplitude == (1.0, 2.0) and ref.wn == 3.0
+    np.testing.assert_array_equal(ref.joint_values("wn"), [3.0, 3.0])
+    hash(ref)  # stays hashable (frozen, tuples)
+    t = np.arange(3000) * DT
+    qd = ref.sample(t)[0]
+    np.testing.assert_allclose(qd[:, 1], 2.0 * qd[:, 0], rtol=0, atol=1e-12)
+    # explicit n broadcasts scalars; all-scalar default is the paper's 2 joints
+    assert PrefilteredSquareWave(n=6, wn=(1.0,) * 6).n == 6
+    assert PrefilteredSquareWave().n == 2
+    assert PrefilteredSquareWave().sample(t)[0].shape == (t.size, 2)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(n=3, amplitude=(1.0, 2.0)), r"amplitude has 2 values but the reference has 3 joints"),
+    (dict(amplitude=(1.0, 2.0), period=(8.0, 8.0, 8.0)), r"period has 3 values .* 2 joints"),
+    (dict(wn=(2.0, -1.0)), r"wn must be > 0"),
+    (dict(period=0.0), r"period must be > 0"),
+    (dict(initial=(0.0, np.nan)), r"initial must be finite"),
+    (dict(amplitude=np.inf), r"amplitude must be finite"),
+    (dict(amplitude=[[1.0, 2.0]]), r"amplitude must be a number or one number per joint"),
+    (dict(amplitude=()), r"amplitude must be a number or one number per joint"),
+    (dict(n=0), r"n must be a positive integer"),
+])
+def test_square_wave_validation_names_the_field(kw, match):
+    with pytest.raises(ValueError, match=match):
+        PrefilteredSquareWave(**kw)
+
+
+# ---------------------------------------------------------------------------------------- point to point
+
+P2P_POINTS = np.array([[0.0, -1.0, 1.0], [0.8, -0.5, 1.0], [0.2, -1.2, 1.6], [0.2, 0.0, 0.9]])
+P2P_TIMES = (0.0, 1.5, 2.7, 4.0)
+
+
+def minjerk(t, q0, q1, T):
+    """The textbook quintic: q0 + (q1 - q0)(10 u^3 - 15 u^4 + 6 u^5), u = t / T, and derivatives."""
+    u = np.asarray(t)[:, None] / T
+    d = np.asarray(q1) - np.asarray(q0)
+    return (q0 + d * (10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5), d * (30 * u ** 2 - 60 * u ** 3 + 30 * u ** 4) / T,
+            d * (60 * u - 180 * u ** 2 + 120 * u ** 3) / T ** 2)
+
+
+@pytest.fixture(scope="module")
+def p2p():
+    return PointToPoint(P2P_POINTS, P2P_TIMES)
+
+
+def test_p2p_exact_at_via_points_and_at_rest(p2p):
+    """At each via time q_d is the via-point exactly and q̇_d = q̈_d = 0; before 0 and after
+    the last time the end points are held at rest."""
+    assert p2p.n == 3 and p2p.duration == 4.0
+    np.testing.assert_array_equal(p2p.durations, np.diff(P2P_TIMES))
+    qd, dqd, ddqd = p2p.sample(np.array(P2P_TIMES))
+    np.testing.assert_array_equal(qd, P2P_POINTS)
+    assert not dqd.any() and not ddqd.any()
+    qd, dqd, ddqd = p2p.sample(np.array([-1.0, -1e-9, 4.0 + 1e-9, 10.0, 1e6]))
+    np.testing.assert_array_equal(qd, P2P_POINTS[[0, 0, -1, -1, -1]])
+    assert not dqd.any() and not ddqd.any()
+    assert not np.signbit(dqd).any()  # no -0.0 at rest
+
+
+def test_p2p_is_the_minimum_jerk_quintic(p2p):
+    """Inside segment i the samples equal the textbook quintic from p_{i-1} to p_i."""
+    for i in range(1, 4):
+        t0, t1 = P2P_TIMES[i - 1], P2P_TIMES[i]
+        t = np.linspace(t0, t1, 301)[1:-1]
+        for g, w in zip(p2p.sample(t), minjerk(t - t0, P2P_POINTS[i - 1], P2P_POINTS[i], t1 - t0)):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-12)
+
+
+def test_p2p_continuity_at_via_points(p2p):
+    """q_d, q̇_d and q̈_d are continuous across each via time (C^2): the one-sided values an
+    epsilon either side agree to O(eps) (q̈: O(jerk eps)), and both tend to (p_i, 0, 0)."""
+    eps = 1e-7
+    for i, tv in enumerate(P2P_TIMES):
+        left = p2p.sample(np.array([tv - eps]))
+        right = p2p.sample(np.array([tv + eps]))
+        for k, (a, b) in enumerate(zip(left, right)):
+            np.testing.assert_allclose(a, b, rtol=0, atol=[1e-12, 1e-10, 1e-4][k])
+        np.testing.assert_allclose(left[0][0], P2P_POINTS[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(left[2][0], 0.0, atol=1e-4)
+
+
+def test_p2p_derivatives_match_finite_differences(p2p):
+    """Central differences (step h) of q_d and q̇_d agree with q̇_d and q̈_d: to h^2/6 sup|d^3 q|
+    and h^2/6 sup|d^4 q| inside the segments (|d^3 q| <= 60 |Δq| / T^3, |d^4 q| <= 360 |Δq| / T^4),
+    and at a via time, where only the jerk jumps (q̈ is continuous), the difference of q̇ is
+    off by h/4 times the jerk jump, at most h/4 * 2 * 60 |Δq| / T^3 (first order, as it must)."""
+    h = 1e-4
+    t = np.linspace(-0.5, 4.5, 2001)
+    qd, dqd, ddqd = p2p.sample(t)
+    qp, dqp, _ = p2p.sample(t + h)
+    qm, dqm, _ = p2p.sample(t - h)
+    dq = np.abs(np.diff(P2P_POINTS, axis=0)).max()
+    T = p2p.durations.min()
+    jerk, snap = 60 * dq / T ** 3, 360 * dq / T ** 4
+    near = (np.abs(t[:, None] - np.array(P2P_TIMES)) <= h).any(axis=1)
+    ev = np.abs((qp - qm) / (2 * h) - dqd)
+    ea = np.abs((dqp - dqm) / (2 * h) - ddqd)
+    assert ev.max() < 1.05 * h ** 2 / 6 * jerk + 1e-10
+    assert ea[~near].max() < 1.05 * h ** 2 / 6 * snap + 1e-10
+    assert ea.max() < 1.05 * h / 4 * 2 * jerk
+    assert ea[near].max() > 10 * ea[~near].max()  # the grid hits a via time: the first-order kink shows
+
+
+def test_p2p_peaks_are_the_closed_form(p2p):
+    """Sampled max |q̇| and |q̈| per segment equal 15/8 |Δq| / T and 10/sqrt(3) |Δq| / T^2."""
+    pv, pa = p2p.peaks()
+    for i in range(3):
+        t = np.linspace(P2P_TIMES[i], P2P_TIMES[i + 1], 20001)
+        _, dqd, ddqd = p2p.sample(t)
+        dq = np.abs(P2P_POINTS[i + 1] - P2P_POINTS[i])
+        T = P2P_TIMES[i + 1] - P2P_TIMES[i]
+        np.testing.assert_allclose(pv[i], 15 / 8 * dq / T, rtol=1e-14)
+        np.testing.assert_allclose(pa[i], 10 / np.sqrt(3) * dq / T ** 2, rtol=1e-14)
+        np.testing.assert_allclose(np.abs(dqd).max(axis=0), pv[i], rtol=1e-6, atol=1e-15)
+        np.testing.assert_allclose(np.abs(ddqd).max(axis=0), pa[i], rtol=1e-6, atol=1e-15)
+
+
+def test_p2p_limit_violations_name_segment_joint_peak_limit():
+    """Segment 2 of P2P (1.2 s): joint 2 moves 0.7 rad, peak |q̇| = 15/8 * 0.7 / 1.2 = 1.09375."""
+    with pytest.raises(ValueError, match=r"segment 2 \(points\[1\] -> points\[2\].*joint 2 peak velocity "
+                                         r"\|dq/dt\| = 1\.09375 exceeds vmax = 1\b"):
+        PointToPoint(P2P_POINTS, P2P_TIMES, vmax=(2.0, 1.0, 2.0))
+    # acceleration: segment 3 (1.3 s), joint 2 moves 1.2 rad: 10/sqrt(3) * 1.2 / 1.69 = 4.09952...
+    peak = 10 / np.sqrt(3) * 1.2 / 1.3 ** 2
+    with pytest.raises(ValueError, match=rf"segment 3 .*joint 2 peak acceleration \|d2q/dt2\| = "
+                                         rf"{peak:.6g} exceeds amax = 4\b"):
+        PointToPoint(P2P_POINTS, P2P_TIMES, amax=(10.0, 4.0, 10.0))
+    # the scalar limit is every joint's; a satisfied limit passes
+    with pytest.raises(ValueError, match="joint 1 peak velocity"):
+        PointToPoint(P2P_POINTS, P2P_TIMES, vmax=0.5)
+    PointToPoint(P2P_POINTS, P2P_TIMES, vmax=2.0, amax=5.0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(points=[[0.0, 1.0]], times=[0.0]), r"points must be K x n with K >= 2"),
+    (dict(points=P2P_POINTS, times=(0.0, 1.0, 2.0)), r"times must have K = 4 values"),
+    (dict(points=P2P_POINTS, times=(0.5, 1.0, 2.0, 3.0)), r"times must start at 0"),
+    (dict(points=P2P_POINTS, times=(0.0, 1.0, 1.0, 3.0)), r"strictly increasing \(times\[1\] = 1, times\[2\] = 1\)"),
+    (dict(points=P2P_POINTS, times=P2P_TIMES, vmax=(1.0, 2.0)), r"vmax must be a number or 3 numbers"),
+    (dict(points=P2P_POINTS, times=P2P_TIMES, amax=0.0), r"amax must be > 0"),
+    (dict(points=[[0.0], [np.nan]], times=[0.0, 1.0]), r"points must be finite"),
+    (dict(points=P2P_POINTS), r"needs times, or vmax and/or amax"),
+    (dict(points=[[0.0], [0.0]], vmax=1.0), r"segment 1 .* zero duration"),
+])
+def test_p2p_validation(kw, match):
+    with pytest.raises(ValueError, match=match):
+        PointToPoint(**kw)
+
+
+def test_p2p_durations_from_limits():
+    """Without times each segment gets the shortest T meeting vmax and amax for every joint:
+    the binding joint reaches its limit exactly, no joint exceeds one; with ``grid`` the
+    durations are rounded up to whole multiples of it."""
+    vmax, amax = (1.0, 0.5, 2.0), (3.0, 2.0, 1.0)
+    ref = PointToPoint(P2P_POINTS, vmax=vmax, amax=amax)
+    dq = np.abs(np.diff(P2P_POINTS, axis=0))
+    want = np.maximum(15 / 8 * dq / vmax, np.sqrt(10 / np.sqrt(3) * dq / amax)).max(axis=1)
+    np.testing.assert_allclose(ref.durations, want, rtol=1e-14)
+    assert ref.times[0] == 0.0
+    pv, pa = ref.peaks()
+    assert np.all(pv <= np.array(vmax) * (1 + 1e-12)) and np.all(pa <= np.array(amax) * (1 + 1e-12))
+    binding = np.maximum(pv / vmax, pa / amax).max(axis=1)
+    np.testing.assert_allclose(binding, 1.0, rtol=1e-12)
+    # the class method: the same, rounded up to the control grid
+    g = PointToPoint.from_limits(P2P_POINTS, vmax=vmax, amax=amax, grid=1e-3)
+    k = g.durations / 1e-3
+    np.testing.assert_allclose(k, np.round(k), rtol=0, atol=1e-9)
+    assert np.all(g.durations >= ref.durations) and np.all(g.durations < ref.durations + 1e-3 + 1e-12)
+    # only vmax: T = 15/8 max_j |Δq_j| / vmax
+    v = PointToPoint(P2P_POINTS, vmax=1.0)
+    np.testing.assert_allclose(v.durations, 15 / 8 * dq.max(axis=1), rtol=1e-14)
+
+
+def test_p2p_is_hashable_and_one_joint_from_1d():
+    ref = PointToPoint([0.0, 1.0, -1.0], [0.0, 1.0, 2.0])
+    assert ref.n == 1 and ref == PointToPoint([[0.0], [1.0], [-1.0]], (0.0, 1.0, 2.0))
+    hash(ref)
+    np.testing.assert_allclose(ref.sample(np.array([0.5]))[0], [[0.5]], atol=1e-15)

@@ -2,13 +2,24 @@
 
 Everything is measured in this one process, one after the other, so the ratios compare
 like with like on a noisy machine; times are medians of repeated runs after a warm-up
-(compilation excluded; the compile cache is on disk).  Results go to
-``benchmarks/results.json`` (the folder is created in the working directory) and a table.
+(compilation excluded; the compile cache is on disk).  The two sides of a ratio are
+timed interleaved (A, B, A, B, ...), so a change of the machine's speed during the
+measurement hits both.  Results go to ``benchmarks/results.json`` (the folder is created
+in the working directory) and a table.  docs/performance.md explains every row.
 
-Targets (issue #4): Fig. 3 fast run <= 10 ms (4000x real time); >= 100x python-control
-and >= 20x solve_ivp on the same adaptive-SMC loop; 1681 candidates <= 3x the cost of 41;
->= 300 runs/s over 1000 runs on all cores; ``hsmc run configs/fig3.toml`` < 3 s as a
-whole process with a warm cache.
+Targets:
+
+* Fig. 3 (Algorithm 2): one 40 s run <= 10 ms; the compiled loop no slower than the
+  previous two-link-only loop (``benchmarks/legacy``: new / old <= 1.1, same trajectory);
+  ``Scenario.run()`` <= 1.3x the bare compiled loop;
+* >= 100x python-control and >= 20x solve_ivp on the same adaptive-SMC loop; 1681
+  candidates <= 3x the cost of 41; >= 300 Fig. 3 runs/s over 1000 runs on all cores;
+  ``hsmc run configs/fig3.toml`` < 3 s as a whole process with a warm cache;
+* UR5 with a payload (Algorithm 2, measured criterion, 21 candidates, 20 s at 1 kHz RK4):
+  <= 200 ms per run (>= 100x real time); >= 10x a lean Python loop calling Pinocchio's
+  C++ at every step (``benchmarks/peer_pinocchio.py``), whose tracking error must agree
+  within 20 %; 1000 runs on 2 cores < 120 s;
+* Panda (7 joints), the same controller structure: >= 60x real time.
 """
 
 from __future__ import annotations
@@ -25,7 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_suite", "main"]
+__all__ = ["run_suite", "main", "ur5_components", "panda_components", "robot_scenario"]
+
+#: the payload scenario of the serial-chain rows: payload 0 -> 3 kg at 5 s -> 1 kg at 12 s
+PAYLOAD_EVENTS = ((5.0, 3.0), (12.0, 1.0))
 
 
 def _median_time(fn, repeat):
@@ -38,6 +52,21 @@ def _median_time(fn, repeat):
     return statistics.median(times)
 
 
+def _interleaved(fns, repeat, warm=True):
+    """Median time of each of ``fns``, timed in turns (A, B, ..., A, B, ...) after one
+    warm-up call of each, so a change of machine speed during the measurement hits all."""
+    if warm:
+        for fn in fns:
+            fn()
+    times = [[] for _ in fns]
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
+
+
 def _machine() -> dict:
     import numba
     cpu = platform.processor() or ""
@@ -48,26 +77,137 @@ def _machine() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+    info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
             "numba": numba.__version__, "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M")}
+    try:
+        import pinocchio
+        info["pinocchio"] = pinocchio.__version__
+    except ImportError:
+        pass
+    return info
 
 
 def _row(name, value, unit, target=None, relation=None, note=""):
     meets = None
     if target is not None:
-        meets = bool(value <= target) if relation == "<=" else bool(value >= target)
+        meets = {"<=": value <= target, "<": value < target, ">=": value >= target}[relation]
+        meets = bool(meets)
     return {"name": name, "value": float(value), "unit": unit, "target": target, "relation": relation,
             "meets": meets, "note": note}
 
 
-def run_suite(quick: bool = False, log=print) -> dict:
-    """Run every benchmark; returns {"machine": ..., "quick": ..., "results": [rows]}."""
-    from .paper import peers
-    from .study.batch import run_batch
-    from .paper.experiments import config_path, paper_scenario
+# ---- the serial-chain scenarios ------------------------------------------------------------
 
-    rep = 3 if quick else 15
-    rows = []
+def _hybrid(robot, kd, k, phi, lam=5.0, gamma=5.0):
+    """Adaptive SMC base + Algorithm 2 with the measured criterion over 21 payload candidates
+    0, 0.25, ..., 5 kg (Omega = [0, 5] kg)."""
+    import hsmc
+    base = hsmc.AdaptiveSMC(robot, lam=lam, kd=kd, k=k, phi=phi, gamma=gamma, theta_hat0=0.0, lower=0.0, upper=5.0,
+                            delta=0.25)
+    fam = hsmc.CandidateFamily.from_list(np.linspace(0.0, 5.0, 21)[:, None], robot.n, k=k, phi=phi)
+    return hsmc.HybridSMC(base, fam, hsmc.Instantaneous(dwell=0.03, dead_zone=0.0),
+                          hsmc.MeasuredCriterion((0.0,), (5.0,)))
+
+
+def _serial_components(robot, controller, reference, q0, duration, theta0, events):
+    import hsmc
+    from .study.scenario import Components
+    dq0 = reference.sample(np.zeros(1))[1][0]
+    evs = tuple(hsmc.ParameterJump(t, (m,)) for t, m in events)
+    return Components(robot, np.array([float(theta0)]), np.asarray(q0, float), dq0, reference, controller,
+                      hsmc.Timing(float(duration), 1e-3, 1e-3), evs, 1e3, None)
+
+
+_ROBOTS: dict = {}
+
+
+def _robot(name):
+    """The bundled arm (parsed once per process: parsing calls Pinocchio)."""
+    from .models.serial_chain import SerialChain
+    if name not in _ROBOTS:
+        _ROBOTS[name] = SerialChain.example(name)
+    return _ROBOTS[name]
+
+
+def ur5_components(duration: float = 20.0, theta0: float = 0.0, events=PAYLOAD_EVENTS, gamma: float = 5.0):
+    """UR5, theta = (payload mass on the last joint, kg): Kd = (40, 40, 20, 5, 5, 2),
+    K = 0.2 Kd, phi = 0.05, lambda = 5, Gamma = 5; a sinusoid of 0.5 rad on every joint
+    around (0, -1, 1, 0, 0, 0); payload ``theta0`` then the (time, mass) ``events``."""
+    import hsmc
+    robot = _robot("ur5")
+    kd = np.array([40.0, 40.0, 20.0, 5.0, 5.0, 2.0])
+    offset = (0.0, -1.0, 1.0, 0.0, 0.0, 0.0)
+    ref = hsmc.Sinusoid((0.5,) * 6, (1.0, 0.8, 1.2, 1.5, 1.1, 0.9), (0.0,) * 6, offset)
+    return _serial_components(robot, _hybrid(robot, kd, 0.2 * kd, 0.05, gamma=gamma), ref, offset, duration, theta0,
+                              events)
+
+
+#: Panda gains: sized to the arm so that T lambda_max(M^-1 (Kd + K/phi)) ~ 0.8 along the
+#: reference, as for the UR5's gains (joints 1 and 3 are nearly parallel around q2 = -0.8:
+#: the pair's relative inertia is small, so their gains are smaller than joint 2's)
+PANDA_KD = (20.0, 40.0, 10.0, 20.0, 4.0, 4.0, 1.0)
+PANDA_OFFSET = (0.0, -0.8, 0.0, -2.2, 0.0, 1.6, 0.8)
+
+
+def panda_components(duration: float = 20.0, theta0: float = 0.0, events=PAYLOAD_EVENTS):
+    """Panda (7 arm joints, fingers locked), theta = (payload mass on joint 7, kg):
+    Kd = PANDA_KD, K = 0.2 Kd, phi = 0.1, lambda = 5, Gamma = 5; 0.4 rad sinusoids around
+    PANDA_OFFSET; the UR5's payload events."""
+    import hsmc
+    robot = _robot("panda")
+    kd = np.array(PANDA_KD)
+    ref = hsmc.Sinusoid((0.4,) * 7, (1.0, 0.8, 1.2, 1.5, 1.1, 0.9, 1.3), (0.0,) * 7, PANDA_OFFSET)
+    return _serial_components(robot, _hybrid(robot, kd, 0.2 * kd, 0.1), ref, PANDA_OFFSET, duration, theta0, events)
+
+
+def robot_scenario(comp):
+    """An :class:`hsmc.Scenario` carrying serial-chain components (``with_components``),
+    with the components' duration, so ``run_batch`` can run it."""
+    from .study.scenario import Scenario
+    sc = Scenario.from_dict({"controller": {"kind": "hybrid"},
+                             "simulation": {"duration": comp.timing.duration, "dt": comp.timing.dt,
+                                            "control_period": comp.timing.control_period}})
+    return sc.with_components(robot=comp.robot, theta=comp.theta, q0=comp.q0, dq0=comp.dq0,
+                              reference=comp.reference, controller=comp.controller, events=comp.events)
+
+
+def _rms(e):
+    return float(np.sqrt(np.mean(np.square(e))))
+
+
+# ---- benchmarks/ (the peer and the legacy loop live in the repository, not the package) ----
+
+def _benchmarks_dir() -> Path | None:
+    for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
+        if (root / "benchmarks" / "peer_pinocchio.py").is_file():
+            return root / "benchmarks"
+    return None
+
+
+def _load(name: str):
+    """Import a module of benchmarks/ by its own name (``peer_pinocchio``,
+    ``legacy.fastpath``), with benchmarks/ on sys.path; None outside the repository.
+
+    Always the same module name: numba's on-disk cache of ``legacy._kernels`` records the
+    module it was compiled in, and a cache written under one name does not load under
+    another."""
+    import importlib
+    bdir = _benchmarks_dir()
+    if bdir is None:
+        return None
+    if str(bdir) not in sys.path:
+        sys.path.insert(0, str(bdir))
+    return importlib.import_module(name)
+
+
+def _legacy_fastpath():
+    return _load("legacy.fastpath")
+
+
+# ---- the suite ---------------------------------------------------------------------------------
+
+def _fig3_speed(rows, log, quick, rep):
+    from .paper.experiments import paper_scenario
     fig3 = paper_scenario("fig3", "alg2")
     log("fig3 (Algorithm 2, measured, 41 candidates): fast vs general path ...")
     t_fast = _median_time(lambda: fig3.run(path="fast"), rep)
@@ -77,6 +217,49 @@ def run_suite(quick: bool = False, log=print) -> dict:
     rows.append(_row("fig3_alg2 general path, one 40 s run", t_gen * 1e3, "ms"))
     rows.append(_row("fast vs general path", t_gen / t_fast, "x"))
 
+
+def _fig3_overhead(rows, log, quick, rep):
+    from .paper.experiments import paper_scenario
+    from .sim import compiled as fastpath
+    fig3 = paper_scenario("fig3", "alg2")
+    comp = fig3.components()
+    ref = comp.reference.sample(comp.timing.grid())
+    log("fig3: Scenario.run() vs the bare compiled loop ...")
+    t_run, t_bare = _interleaved([lambda: fig3.run(), lambda: fastpath.simulate_fast(comp, reference_samples=ref)],
+                                 rep)
+    rows.append(_row("fig3_alg2 bare compiled loop (simulate_fast, reference pre-sampled)", t_bare * 1e3, "ms"))
+    rows.append(_row("Scenario.run() vs bare compiled loop (fig3_alg2)", t_run / t_bare, "x", 1.3, "<=",
+                     f"Scenario.run() {t_run * 1e3:.2f} ms"))
+
+
+def _fig3_legacy(rows, log, quick, rep):
+    from .paper.experiments import paper_scenario
+    from .sim import compiled as fastpath
+    legacy = _legacy_fastpath()
+    if legacy is None:
+        rows.append(_row("fig3_alg2 new vs legacy loop", float("nan"), "x", note="benchmarks/legacy not found"))
+        return
+    log("fig3: today's compiled loop vs the legacy two-link loop (45cae70) ...")
+    comp = paper_scenario("fig3", "alg2").components()
+    ref = comp.reference.sample(comp.timing.grid())
+    old = legacy.simulate_fast(comp, reference_samples=ref)
+    new = fastpath.simulate_fast(comp, reference_samples=ref)
+    dq = float(np.max(np.abs(old.q - new.q)))
+    same = (dq == 0.0 and np.array_equal(old.theta_hat, new.theta_hat)
+            and [tuple(s[:3]) for s in old.switches] == [tuple(s[:3]) for s in new.switches])
+    t_new, t_old = _interleaved([lambda: fastpath.simulate_fast(comp, reference_samples=ref),
+                                 lambda: legacy.simulate_fast(comp, reference_samples=ref)], rep)
+    rows.append(_row("fig3_alg2 legacy loop (benchmarks/legacy, 45cae70)", t_old * 1e3, "ms"))
+    rows.append(_row("fig3_alg2 today's loop vs legacy loop (new / old)", t_new / t_old, "x", 1.1, "<=",
+                     f"new {t_new * 1e3:.2f} ms in the same turns"))
+    rows.append(_row("fig3_alg2 legacy vs today: max |q_old - q_new|", dq, "rad", 0.0, "<=",
+                     f"{len(new.switches)} resets; theta_hat and resets "
+                     + ("identical" if same else "DIFFER")))
+
+
+def _asmc_peers(rows, log, quick, rep):
+    from .paper import peers
+    from .paper.experiments import paper_scenario
     log("adaptive SMC loop: ours vs solve_ivp vs python-control ...")
     asmc = paper_scenario("fig3", "asmc")
     t_ours = _median_time(lambda: asmc.run(path="fast"), rep)
@@ -91,7 +274,11 @@ def run_suite(quick: bool = False, log=print) -> dict:
     except ImportError:
         rows.append(_row("ours vs python-control", float("nan"), "x", note="python-control not installed"))
 
+
+def _candidates(rows, log, quick, rep):
+    from .paper.experiments import paper_scenario
     log("cost vs candidate count ...")
+    fig3 = paper_scenario("fig3", "alg2")
     fams = {41: {"kind": "diagonal"},
             441: {"kind": "grid", "lower": [-10, -10], "upper": [10, 10], "step": [1.0, 1.0]},
             1681: {"kind": "grid", "lower": [-10, -10], "upper": [10, 10], "step": [0.5, 0.5]},
@@ -105,6 +292,11 @@ def run_suite(quick: bool = False, log=print) -> dict:
     rows.append(_row("cost ratio 1681 / 41 candidates", cost[1681] / cost[41], "x", 3.0, "<="))
     rows.append(_row("cost ratio 6561 / 41 candidates", cost[6561] / cost[41], "x"))
 
+
+def _fig3_batch(rows, log, quick, rep):
+    from .paper.experiments import paper_scenario
+    from .study.batch import run_batch
+    fig3 = paper_scenario("fig3", "alg2")
     n_batch = 200 if quick else 1000
     log(f"batch: {n_batch} runs of fig3 with random theta in [0.5, 10]^2 on {os.cpu_count()} cores ...")
     rng = np.random.default_rng(2024)
@@ -112,21 +304,143 @@ def run_suite(quick: bool = False, log=print) -> dict:
     results = []
     t_batch = _median_time(lambda: results.append(run_batch(scs)), 1 if quick else 3)
     res = results[-1]
-    rows.append(_row(f"batch throughput ({n_batch} runs, {os.cpu_count()} threads)", n_batch / t_batch, "runs/s",
-                     300.0, ">=", f"median of {len(results) - 1}; {sum(m['diverged'] for m in res.metrics)} diverged"))
+    rows.append(_row(f"batch throughput ({n_batch} fig3 runs, {os.cpu_count()} threads)", n_batch / t_batch,
+                     "runs/s", 300.0, ">=",
+                     f"median of {len(results) - 1}; {sum(m['diverged'] for m in res.metrics)} diverged"))
     t0 = time.perf_counter()
     run_batch(scs[:100], workers=1)
-    rows.append(_row("batch throughput, 1 thread (100 runs)", 100 / (time.perf_counter() - t0), "runs/s"))
+    rows.append(_row("batch throughput, 1 thread (100 fig3 runs)", 100 / (time.perf_counter() - t0), "runs/s"))
 
+
+def _ur5(rows, log, quick, rep):
+    from .sim import compiled as fastpath
+    log("UR5 payload (Algorithm 2, measured criterion, 21 candidates), 20 s at 1 kHz RK4 ...")
+    ur5 = ur5_components(20.0)
+    t_ur5 = _median_time(lambda: fastpath.simulate_fast(ur5), rep)
+    traj = fastpath.simulate_fast(ur5)
+    rows.append(_row("UR5 payload, Alg. 2 + measured, 21 candidates: one 20 s run", t_ur5 * 1e3, "ms", 200.0, "<=",
+                     f"{len(traj.switches)} resets; RMS error {_rms(traj.e):.3g} rad"))
+    rows.append(_row("UR5 payload run: real-time factor", 20.0 / t_ur5, "x", 100.0, ">="))
+
+
+def _ur5_peer(rows, log, quick, rep):
+    from .sim import compiled as fastpath
+    peer = _load("peer_pinocchio")
+    if peer is None:
+        rows.append(_row("UR5: ours vs lean Pinocchio loop", float("nan"), "x", note="benchmarks/ not found"))
+        return
+    log("UR5: the same loop in Python + Pinocchio (benchmarks/peer_pinocchio.py) ...")
+    ur5, short = ur5_components(20.0), ur5_components(2.0)
+    t_ours, t_peer2 = _interleaved([lambda: fastpath.simulate_fast(ur5), lambda: peer.simulate(short)],
+                                   3 if quick else 5)
+    t_peer = t_peer2 * 10.0
+    rows.append(_row("lean Python + Pinocchio loop, 20 s (timed on 2 s, x 10)", t_peer * 1e3, "ms",
+                     note=f"{t_peer2 * 1e3:.0f} ms per 2 s run"))
+    rows.append(_row("UR5: ours vs lean Pinocchio loop", t_peer / t_ours, "x", 10.0, ">=",
+                     f"ours {t_ours * 1e3:.0f} ms per 20 s run, in the same turns"))
+    # validation on the full 20 s scenario (both jumps)
+    traj = fastpath.simulate_fast(ur5)
+    t0 = time.perf_counter()
+    out = peer.simulate(ur5)
+    t_full = time.perf_counter() - t0
+    r_ours, r_peer = _rms(traj.e), _rms(out["e"])
+    rows.append(_row("peer validation: RMS error, peer / ours (20 s UR5 run)", r_peer / r_ours, "x", 1.2, "<=",
+                     f"ours {r_ours:.5g} rad, peer {r_peer:.5g} rad; max|dq| {np.abs(out['q'] - traj.q).max():.2g}; "
+                     f"resets {len(traj.switches)} / {len(out['switches'])}; one full 20 s peer run {t_full:.2f} s"))
+    # the same with slow adaptation (Gamma = 0.5): the resets of Algorithm 2 do happen
+    slow = ur5_components(20.0, gamma=0.5)
+    tr_s, out_s = fastpath.simulate_fast(slow), peer.simulate(slow)
+    sw_ours = [(round(s.t, 6), s.source, s.target) for s in tr_s.switches]
+    sw_peer = [(round(t, 6), a, b) for t, a, b in out_s["switches"]]
+    rows.append(_row("peer validation with resets (Gamma 0.5): RMS error, peer / ours",
+                     _rms(out_s["e"]) / _rms(tr_s.e), "x", 1.2, "<=",
+                     f"ours {_rms(tr_s.e):.5g} rad, peer {_rms(out_s['e']):.5g} rad; resets ours {len(sw_ours)}, "
+                     f"peer {len(sw_peer)}, {'identical' if sw_ours == sw_peer else 'DIFFERENT'}; "
+                     f"max|dq| {np.abs(out_s['q'] - tr_s.q).max():.2g}"))
+
+
+def _panda(rows, log, quick, rep):
+    from .sim import compiled as fastpath
+    log("Panda (7 joints), the same controller structure ...")
+    panda = panda_components(20.0)
+    t_panda = _median_time(lambda: fastpath.simulate_fast(panda), rep)
+    tp = fastpath.simulate_fast(panda)
+    rows.append(_row("Panda payload, same controller: one 20 s run", t_panda * 1e3, "ms",
+                     note=f"{len(tp.switches)} resets; RMS error {_rms(tp.e):.3g} rad"))
+    rows.append(_row("Panda payload run: real-time factor", 20.0 / t_panda, "x", 60.0, ">="))
+
+
+def _ur5_batch(rows, log, quick, rep):
+    from .study.batch import run_batch
+    n_full, workers = 1000, 2
+    n_batch = 100 if quick else n_full
+    log(f"batch: {n_batch} UR5 runs (random payloads and jumps) on {workers} threads ...")
+    rng = np.random.default_rng(2024)
+    scs = []
+    for _ in range(n_batch):
+        m0, m1, m2 = rng.uniform(0.0, 5.0, 3)
+        scs.append(robot_scenario(ur5_components(20.0, m0, ((5.0, m1), (12.0, m2)))))
+    run_batch(scs[:workers], workers=workers)  # warm-up
+    t0 = time.perf_counter()
+    res = run_batch(scs, workers=workers)
+    t_batch = time.perf_counter() - t0
+    scale = n_full / n_batch
+    note = (f"{n_batch / t_batch:.1f} runs/s; {sum(m['diverged'] for m in res.metrics)} diverged; "
+            f"paths {sorted(set(res.paths))}")
+    if scale != 1:
+        note += f"; measured on {n_batch} runs ({t_batch:.1f} s), x {scale:g} (--quick)"
+    rows.append(_row(f"batch: {n_full} UR5 runs (20 s each) on {workers} threads, run_batch", t_batch * scale, "s",
+                     120.0, "<", note))
+
+
+def _process(rows, log, quick, rep):
+    from .paper.experiments import config_path
     log("hsmc run configs/fig3.toml as a whole process ...")
     cfg = str(config_path("fig3", "alg2"))
 
     def process():
         with tempfile.TemporaryDirectory() as tmp:
             subprocess.run([sys.executable, "-m", "hsmc.cli", "run", cfg, "--out", tmp], check=True,
-                           stdout=subprocess.DEVNULL)
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     t_proc = _median_time(process, 1 if quick else 3)
     rows.append(_row("`hsmc run configs/fig3.toml` process, warm cache", t_proc, "s", 3.0, "<="))
+
+
+def _needs_pinocchio(section):
+    def run(rows, log, quick, rep):
+        try:
+            import pinocchio  # noqa: F401
+        except ImportError:
+            rows.append(_row(section.__name__.strip("_"), float("nan"), "",
+                             note="pinocchio not installed (hsmc[robotics])"))
+            return
+        section(rows, log, quick, rep)
+    run.__name__ = section.__name__
+    return run
+
+
+#: the suite, in order; each section appends its rows
+SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch,
+            _needs_pinocchio(_ur5), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
+            _needs_pinocchio(_ur5_batch), _process)
+
+
+def run_suite(quick: bool = False, log=print) -> dict:
+    """Run every benchmark; returns {"machine": ..., "quick": ..., "results": [rows]}.
+
+    A section that raises is reported as one row (value NaN, the error in its note) and
+    the suite goes on."""
+    rep = 3 if quick else 15
+    rows = []
+    for section in SECTIONS:
+        try:
+            section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda") else (3 if quick else 9))
+        except Exception as exc:  # noqa: BLE001 - reported, not hidden
+            detail = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if getattr(exc, "stderr", None) \
+                else []
+            msg = f"{type(exc).__name__}: {exc}" + (f" ({detail[0]})" if detail else "")
+            log(f"  section {section.__name__} FAILED: {msg}")
+            rows.append(_row(f"section {section.__name__.strip('_')}", float("nan"), "", note=f"FAILED: {msg}"))
     return {"machine": _machine(), "quick": quick, "results": rows}
 
 
@@ -142,17 +456,29 @@ def _table(report):
     return t
 
 
+def _strict(x):
+    """NaN is not JSON: null."""
+    if isinstance(x, dict):
+        return {k: _strict(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_strict(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
 def main(json_out: bool = False, quick: bool = False) -> dict:
     """``hsmc bench``: run the suite, write benchmarks/results.json, print a table (or JSON)."""
     from rich.console import Console
     stream = sys.stderr if json_out else sys.stdout
-    console = Console(stderr=json_out, width=None if stream.isatty() else 120)
+    console = Console(stderr=json_out, width=None if stream.isatty() else 160)
     report = run_suite(quick=quick, log=lambda msg: console.print(msg, markup=False))
     out = Path("benchmarks")
     out.mkdir(exist_ok=True)
-    (out / "results.json").write_text(json.dumps(report, indent=2))
+    text = json.dumps(_strict(report), indent=2)
+    (out / "results.json").write_text(text)
     if json_out:
-        print(json.dumps(report, indent=2))
+        print(text)
     else:
         console.print(_table(report))
         console.print(f"written: {out / 'results.json'}")

@@ -54,13 +54,41 @@ def run(config: Path = typer.Argument(..., help="scenario TOML file"),
         path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
     """Run one scenario: writes trajectory.csv, metrics.json and trajectory.png into OUT."""
     from .study.config import ConfigError
-    from .paper.experiments import write_json
     from .study.scenario import Scenario
 
     try:
         sc = Scenario.from_toml(config)
     except ConfigError as exc:
         _fail(str(exc))
+    _run_scenario(sc, out, path)
+
+
+@app.command()
+def example(name: str = typer.Argument(None, help="a bundled scenario, e.g. ur5_payload (see --list)"),
+            out: Path = typer.Option(None, "--out", help="output folder (created)"),
+            list_: bool = typer.Option(False, "--list", help="list the bundled scenarios and exit"),
+            path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
+    """Run a scenario bundled with hsmc (the configs/ folder of the package), as `run` does."""
+    from importlib import resources
+
+    from .study.scenario import Scenario
+
+    folder = Path(str(resources.files("hsmc") / "configs"))
+    names = sorted(p.stem for p in folder.glob("*.toml"))
+    if list_:
+        for n in names:
+            out_console.print(n, markup=False, emoji=False)
+        return
+    if name is None or name not in names:
+        _fail(f"example: unknown scenario {name!r}; bundled: {', '.join(names)}" if name else
+              "example: give a scenario name (hsmc example --list shows them)")
+    if out is None:
+        _fail("example: --out DIR is required")
+    _run_scenario(Scenario.from_toml(folder / f"{name}.toml"), out, path)
+
+
+def _run_scenario(sc, out: Path, path):
+    from .paper.experiments import write_json
     _check_out(out)
     from .sim.simulator import DivergenceError
     try:
@@ -75,7 +103,7 @@ def run(config: Path = typer.Argument(..., help="scenario TOML file"),
     m = sc.metrics(traj)
     m["switch_log"] = traj.switch_table()
     write_json(out / "metrics.json", m)
-    save_figure(plot_run(traj, title=f"{sc.name} ({traj.path} path)"), out / "trajectory.png")
+    save_figure(plot_run(traj, title=f"{traj.title or sc.name} ({traj.path} path)"), out / "trajectory.png")
     table = Table(title=f"{sc.name}: {traj.status}, {traj.path} path")
     for col in ("RMS error [rad]", "peak error", "IAE", "peak |tau| [N m]", "switches", "final candidate"):
         table.add_column(col, justify="right")
@@ -83,8 +111,10 @@ def run(config: Path = typer.Argument(..., help="scenario TOML file"),
                   str(m["switches"]), str(m["final_candidate"]))
     out_console.print(table)
     for name, w in m["windows"].items():
-        out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {w['rms_error']:.4g} rad")
-    out_console.print(f"outputs: {out / 'trajectory.csv'}, {out / 'metrics.json'}, {out / 'trajectory.png'}")
+        out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {w['rms_error']:.4g} rad",
+                          markup=False, emoji=False)
+    out_console.print(f"outputs: {out / 'trajectory.csv'}, {out / 'metrics.json'}, {out / 'trajectory.png'}",
+                      markup=False, emoji=False)
     if traj.diverged:
         _fail(traj.message, 1)
 

@@ -18,7 +18,7 @@ from types import MappingProxyType
 from typing import Literal
 
 __all__ = ["Choices", "CONTROLLER", "BOUNDARY", "SUPERVISOR", "JUDGE", "CRITERION", "REFERENCE", "CANDIDATES",
-           "ROBOT_FORM", "PLANT_ENGINE", "PATH"]
+           "ROBOT_FORM", "PLANT_ENGINE", "ROBOT", "PAYLOAD_PARAMETERS", "PATH", "GAINS"]
 
 
 class Choices:
@@ -71,8 +71,14 @@ REFERENCE = Choices("reference kind", "square_prefilter", "sinusoid", "sampled")
 CANDIDATES = Choices("candidate family kind", "diagonal", "grid", "list")
 #: compiled robot dynamics the engine can run: the analytic arm of eq. (4), a serial chain
 ROBOT_FORM = Choices("compiled robot form", "two_link_planar", "serial_chain")
-#: who integrates the plant
-PLANT_ENGINE = Choices("plant engine", "hsmc", "mujoco")
+#: who integrates the plant: hsmc's compiled dynamics, or MuJoCo ("hsmc" is the old name of "analytic")
+PLANT_ENGINE = Choices("plant engine", "analytic", "mujoco", "hsmc")
+#: robots by name (a URDF path is the other way to give one)
+ROBOT = Choices("robot", "two_link_planar", "ur5", "panda")
+#: what is unknown about a payload
+PAYLOAD_PARAMETERS = Choices("payload parameters", "mass", "mass_com", "inertia")
+#: how the config's gains are read: as given (N m s/rad ...) or per unit of inertia
+GAINS = Choices("gains", "given", "scaled")
 #: simulation paths
 PATH = Choices("simulation path", "auto", "fast", "general")
 

@@ -58,6 +58,57 @@ def _vector(x, n: int, what: str) -> np.ndarray:
 EXAMPLE_ROBOTS = ("ur5", "panda")
 
 
+def inertial_transform(R, t) -> np.ndarray:
+    """The 10 x 10 matrix mapping a body's inertial parameters in a frame F to those in a
+    frame J, where F sits at t with rotation R in J (Pinocchio's order: m, h = m c, then
+    the inertia about the origin, xx, xy, yy, xz, yz, zz).  With r' = R r + t for every
+    point: h' = R h + m t and I' = R I R^T + 2 (t . R h) 1 - (R h t^T + t (R h)^T) +
+    m (|t|^2 1 - t t^T); linear in (m, h, I), so it also maps affine parameter maps."""
+    R = np.asarray(R, float)
+    t = np.asarray(t, float)
+    out = np.zeros((10, 10))
+    idx = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
+    for k in range(10):
+        e = np.zeros(10)
+        e[k] = 1.0
+        m, h = e[0], e[1:4]
+        inertia = np.zeros((3, 3))
+        for (i, j), v in zip(idx, e[4:]):
+            inertia[i, j] = inertia[j, i] = v
+        rh = R @ h
+        new = R @ inertia @ R.T + 2.0 * (t @ rh) * np.eye(3) - (np.outer(rh, t) + np.outer(t, rh)) \
+            + m * ((t @ t) * np.eye(3) - np.outer(t, t))
+        out[0, k] = m
+        out[1:4, k] = rh + m * t
+        out[4:, k] = [new[i, j] for i, j in idx]
+    return out
+
+
+def load_urdf(path, joints=None):
+    """A Pinocchio model of the URDF at ``path``; with ``joints`` (names), every other joint
+    is locked at its neutral position (``pinocchio.buildReducedModel``)."""
+    import os
+
+    import pinocchio as pin
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"no such URDF file: {path}")
+    try:
+        model = pin.buildModelFromUrdf(path)
+    except Exception as exc:  # Pinocchio raises its own types for malformed files
+        raise ValueError(f"{path}: not a URDF Pinocchio can read ({type(exc).__name__}: {exc})") from None
+    if joints is not None:
+        names = [model.names[i] for i in range(1, model.njoints)]
+        unknown = [j for j in joints if j not in names]
+        if unknown:
+            raise ValueError(f"no joint named {', '.join(map(repr, unknown))} in {path} (joints: {', '.join(names)})")
+        lock = [model.getJointId(j) for j in names if j not in joints]
+        if lock:
+            model = pin.buildReducedModel(model, lock, pin.neutral(model))
+    return model
+
+
 def example_model(robot: str):
     """The Pinocchio model of a bundled arm (``SerialChain.example``)."""
     if robot not in EXAMPLE_ROBOTS:
@@ -162,6 +213,7 @@ class SerialChain(Robot):
                                             np.asarray(g.linear, dtype=np.float64),
                                             np.asarray(g.angular, dtype=np.float64))
         self.jtype = jtype
+        self.payload = None  # set by with_payload: frame, joint, parameters, com
         self._form = CompiledForm((FORM_CHAIN, self.ints, self.reals), int(self.ints[3]))
 
     @staticmethod
@@ -220,6 +272,81 @@ class SerialChain(Robot):
             return cls.from_pinocchio_all(model, name=robot)
         raise ValueError(f"uncertain must be 'payload_mass' or 'all' (got {uncertain!r})")
 
+    @classmethod
+    def with_payload(cls, model, frame=None, parameters: str = "mass", com=(0.0, 0.0, 0.0),
+                     name: str | None = None) -> "SerialChain":
+        """An unknown load on ``frame`` (a Pinocchio frame name, e.g. "tool0", or None: the last
+        joint's frame, the tool flange), added to the URDF's nominal model.  ``parameters``:
+
+        * "mass": theta = (m,), a point mass at ``com`` (metres, in ``frame``);
+        * "mass_com": theta = (m, m c_x, m c_y, m c_z) (kg, kg m; in ``frame``), a point mass
+          with unknown centre of mass (linear in theta: c = (m c) / m);
+        * "inertia": theta = the load's 10 inertial parameters in ``frame`` (Pinocchio's order,
+          inertia about the frame's origin).
+
+        The load's parameters are mapped to the parent joint's frame exactly
+        (``inertial_transform``)."""
+        nb = int(model.njoints) - 1
+        if frame is None:
+            jid, R, t = nb, np.eye(3), np.zeros(3)
+        else:
+            if not isinstance(frame, str) or not model.existFrame(frame):
+                names = sorted({f.name for f in model.frames})
+                raise ValueError(f"no frame named {frame!r} in the model (frames: {', '.join(names)})")
+            f = model.frames[model.getFrameId(frame)]
+            jid = int(f.parentJoint)
+            if jid < 1:
+                raise ValueError(f"frame {frame!r} is attached to the universe, not to a joint of the arm")
+            R, t = np.asarray(f.placement.rotation, float), np.asarray(f.placement.translation, float)
+        com = np.asarray(com, dtype=np.float64)
+        if com.shape != (3,) or not np.isfinite(com).all():
+            raise ValueError(f"com must be a finite 3-vector, got {com!r}")
+        X = inertial_transform(R, t)  # load parameters in the frame -> in the joint frame
+        if parameters == "mass":
+            cols, names = X @ _point_mass_params(com)[:, None], ["payload_mass"]
+        elif parameters == "mass_com":
+            basis = np.zeros((10, 4))
+            basis[0, 0] = 1.0
+            basis[1:4, 1:4] = np.eye(3)
+            cols, names = X @ basis, ["payload_mass", "payload_mcx", "payload_mcy", "payload_mcz"]
+        elif parameters == "inertia":
+            cols, names = X, [f"payload_{s}" for s in _PARAM_SUFFIX]
+        else:
+            raise ValueError(f"parameters must be 'mass', 'mass_com' or 'inertia' (got {parameters!r})")
+        pi0 = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
+                              for i in range(1, nb + 1)])
+        A = np.zeros((10 * nb, cols.shape[1]))
+        A[10 * (jid - 1):10 * jid, :] = cols
+        chain = cls(model, pi0=pi0, A=A, names=names, name=name)
+        chain.payload = {"frame": frame, "joint": jid, "parameters": parameters, "com": com.tolist()}
+        return chain
+
+    @classmethod
+    def with_links(cls, model, links, name: str | None = None) -> "SerialChain":
+        """theta = the full inertial parameters (10 each) of the bodies ``links`` (body or joint
+        names); every other body keeps the URDF's values: the paper's setting generalised."""
+        nb = int(model.njoints) - 1
+        probe = cls(model)
+        ids = []
+        for link in links:
+            if link in probe.body_names:
+                ids.append(probe.body_names.index(link) + 1)
+            elif link in probe.joint_names:
+                ids.append(probe.joint_names.index(link) + 1)
+            else:
+                raise ValueError(f"no link named {link!r} (links: {', '.join(probe.body_names)})")
+        if len(set(ids)) != len(ids) or not ids:
+            raise ValueError("links must name at least one link, each once")
+        pi0 = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
+                              for i in range(1, nb + 1)])
+        A = np.zeros((10 * nb, 10 * len(ids)))
+        names = []
+        for c, jid in enumerate(ids):
+            pi0[10 * (jid - 1):10 * jid] = 0.0
+            A[10 * (jid - 1):10 * jid, 10 * c:10 * (c + 1)] = np.eye(10)
+            names += [f"{probe.body_names[jid - 1]}_{s}" for s in _PARAM_SUFFIX]
+        return cls(model, pi0=pi0, A=A, names=names, name=name)
+
     # ------------------------------------------------------------------ parameters
     def new_workspace(self) -> np.ndarray:
         """A fresh workspace for the kernels (contract 11 of ``_chain``)."""
@@ -244,6 +371,20 @@ class SerialChain(Robot):
             theta[np.abs(theta) < 1e-15 * scale] = 0.0
             self._nominal_theta = theta
         return self._nominal_theta.copy()
+
+    def validate_theta(self, theta) -> None:
+        """A load's mass must be >= 0 (``with_payload``); then M(q; theta) positive definite
+        at sampled configurations within the joint limits."""
+        theta = self._theta(theta)
+        if getattr(self, "payload", None) is not None and theta[0] < 0:
+            raise ValueError(f"the payload's mass must be >= 0 kg (got {theta[0]:g})")
+        model = self.pinocchio_model
+        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+        rng = np.random.default_rng(0)
+        for q in rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), size=(32, self.n)):
+            if np.linalg.eigvalsh(self.mass_matrix(q, theta)).min() <= 0:
+                raise ValueError(f"M(q) is not positive definite at q = {np.round(q, 3).tolist()}")
 
     def to_pinocchio_model(self, theta):
         """A copy of the Pinocchio model with inertias pi(theta)."""

@@ -19,8 +19,8 @@ from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic r
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, JUDGE, PATH, PLANT_ENGINE, REFERENCE,
-                        SUPERVISOR)
+from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
+                        PLANT_ENGINE, REFERENCE, ROBOT, SUPERVISOR)
 
 __all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
 
@@ -39,6 +39,9 @@ _Criterion = CRITERION.literal()
 _Judge = JUDGE.literal()
 _Path = PATH.literal()
 _PlantEngine = PLANT_ENGINE.literal()
+_Robot = ROBOT.literal()
+_PayloadParameters = PAYLOAD_PARAMETERS.literal()
+_GainsMode = GAINS.literal()
 _Reference_Sampled = REFERENCE.literal("sampled")
 _Reference_Sinusoid = REFERENCE.literal("sinusoid")
 _Reference_SquarePrefilter = REFERENCE.literal("square_prefilter")
@@ -59,12 +62,25 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
+class URDFRobotConfig(_Strict):
+    urdf: str  # relative to the config file
+    joints: list[str] | None = None  # keep these joints, lock the others at neutral
+
+
+class PayloadConfig(_Strict):
+    frame: str | None = None  # a frame of the URDF; None: the last joint's (the tool flange)
+    parameters: _PayloadParameters = "mass"  # mass | mass_com | inertia
+    com: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]  # m, in frame (mass only)
+
+
 class PlantConfig(_Strict):
-    robot: Literal["two_link_planar"] = "two_link_planar"
-    engine: _PlantEngine = "hsmc"  # who integrates the plant: our RK4 or MuJoCo
-    theta: list[float] = [8.0, 8.0]
-    q0: list[float] = [2.0, 2.0]
-    dq0: list[float] = [0.0, 0.0]
+    robot: Union[_Robot, URDFRobotConfig] = "two_link_planar"
+    engine: _PlantEngine = "analytic"  # who integrates the plant: hsmc's compiled dynamics or MuJoCo
+    payload: PayloadConfig | None = None  # URDF arms: the unknown load (default: its mass, on the flange)
+    links: list[str] | None = None  # URDF arms: or these links' inertial parameters
+    theta: list[float] | None = None  # the uncertain parameters' true values at t = 0 (None: the robot's own)
+    q0: list[float] | None = None  # None: the paper's (2, 2) for its arm, zeros for URDF arms
+    dq0: list[float] | None = None
 
 
 class SquareReference(_Strict):
@@ -98,8 +114,8 @@ class CandidatesConfig(_Strict):
     upper: Vector = 10.0
     step: Vector = 0.5
     thetas: list[list[float]] | None = None
-    k: Vector = 15.0
-    phi: Vector = 0.7
+    k: Vector | None = None  # None: the base controller's own (per-joint) K
+    phi: Vector | None = None  # None: the base controller's phi
 
 
 class SupervisorConfig(_Strict):
@@ -119,6 +135,7 @@ class CriterionConfig(_Strict):
 
 
 class _Gains(_Strict):
+    gains: _GainsMode = "given"  # "scaled": kd and k are per unit of M_jj(q0) (docs/robots.md)
     lam: Vector = 2.0
     kd: Vector = 15.0
     k: Vector = 15.0
@@ -194,9 +211,28 @@ class ScenarioConfig(_Strict):
     metrics: MetricsConfig = MetricsConfig()
 
 
-def _robot_dims(name: str) -> tuple[int, int]:
-    from ..models.robot import TwoLinkPlanar
-    return {"two_link_planar": (TwoLinkPlanar.n, TwoLinkPlanar.p)}[name]
+def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):
+    """The robot of a ``[plant]`` table (``models.catalog.make_robot``), errors as ConfigError."""
+    from ..models.catalog import RobotSpecError, make_robot
+    robot = plant.robot if isinstance(plant.robot, str) else plant.robot.model_dump()
+    payload = None if plant.payload is None else plant.payload.model_dump()
+    try:
+        return make_robot(robot, payload=payload, links=plant.links, base_dir=base_dir)
+    except RobotSpecError as exc:
+        raise ConfigError(f"plant.{exc.field}", exc.problem, source) from None
+
+
+def plant_defaults(robot) -> dict:
+    """theta, q0, dq0 of a plant table that leaves them out."""
+    if robot.name == "two_link_planar":
+        return {"theta": [8.0, 8.0], "q0": [2.0, 2.0], "dq0": [0.0, 0.0]}
+    return {"theta": robot.nominal_theta().tolist(), "q0": [0.0] * robot.n, "dq0": [0.0] * robot.n}
+
+
+def plant_values(cfg, robot) -> dict:
+    """The plant's theta, q0, dq0 with the robot's defaults filled in."""
+    d = plant_defaults(robot)
+    return {k: (getattr(cfg.plant, k) if getattr(cfg.plant, k) is not None else d[k]) for k in d}
 
 
 _UNION_MEMBERS = {"float", "int", "str", "bool", "list[float]", "list[list[float]]", "function-after[check(), float]"}
@@ -205,7 +241,8 @@ _UNION_MEMBERS = {"float", "int", "str", "bool", "list[float]", "list[list[float
 def _loc(loc) -> str:
     parts = []
     for item in loc:
-        if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-"))):
+        if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-", "literal["))
+                                      or item == "URDFRobotConfig"):
             continue  # pydantic names the union member it tried; not a user-visible key
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
@@ -288,15 +325,17 @@ def _length(field, value, size, source, what):
 
 def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     """Cross-field checks of the module docstring (stage 2)."""
-    n, p = _robot_dims(cfg.plant.robot)
-    pl = cfg.plant
+    robot = build_plant_robot(cfg.plant, source, base_dir)
+    n, p = robot.n, robot.p
+    pl = plant_values(cfg, robot)
     for name, size, what in (("theta", p, "parameter"), ("q0", n, "joint"), ("dq0", n, "joint")):
-        if len(getattr(pl, name)) != size:
-            raise ConfigError(f"plant.{name}", f"must have {size} values for {pl.robot} (got {len(getattr(pl, name))})", source)
-    from ..models.robot import TwoLinkPlanar
-    robot = TwoLinkPlanar()
+        if len(pl[name]) != size:
+            raise ConfigError(f"plant.{name}", f"must have {size} values for {robot.name} "
+                              f"(one per {what}; got {len(pl[name])})", source)
+    if cfg.plant.engine == "mujoco" and robot.name != "two_link_planar" and cfg.plant.links is not None:
+        raise ConfigError("plant.engine", "the MuJoCo plant supports a payload, not uncertain links", source)
     try:
-        robot.validate_theta(np.asarray(pl.theta))
+        robot.validate_theta(np.asarray(pl["theta"]))
     except ValueError as exc:
         raise ConfigError("plant.theta", f"not a physical plant: {exc}", source) from None
     sim = cfg.simulation
@@ -363,6 +402,8 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     if c.kind == "hybrid":
         cc = c.candidates
         for name in ("k", "phi"):
+            if getattr(cc, name) is None:
+                continue  # the base controller's own
             _length(f"controller.candidates.{name}", getattr(cc, name), n, source, "joint")
             if np.any(np.asarray(getattr(cc, name)) <= 0):
                 raise ConfigError(f"controller.candidates.{name}", f"must be > 0 (got {getattr(cc, name)})", source)

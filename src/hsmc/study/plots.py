@@ -13,26 +13,29 @@ cell.
   estimator resets (candidate switches).
 * :func:`plot_tracking` - the paper's Fig. 3 layout: desired (dashed) and actual
   (solid) joint positions, and a row of torques.
-* :func:`plot_run` - everything about one run (``hsmc run``): positions, errors,
-  torques and, for a hybrid run, the candidate in the loop and the estimate.
+* :func:`plot_run` - everything about one run of an n-joint arm (``hsmc run``,
+  ``Trajectory.plot``): per-joint error and torque grids, the uncertain parameters'
+  estimate against the truth, the candidate in the loop and the resets, the plant's
+  parameter jumps.
 * :func:`save_figure` - write a figure (PNG by default) atomically.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import string
 from collections.abc import Mapping
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from .._io import atomic_open
 from ..sim.results import Trajectory
 
-__all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure"]
+__all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure", "parameter_unit", "shown_parameters"]
 
 COL_WIDTH = 4.2   # inches per column
 ROW_HEIGHT = 1.9  # inches per row
@@ -195,90 +198,337 @@ def plot_tracking(runs: Mapping[str, Trajectory], title: str | None = None) -> F
     return fig
 
 
-def plot_run(traj: Trajectory, title: str | None = None) -> Figure:
-    """Everything about one run: one column per joint, rows q_j vs q_dj, e_j, tau_j.
+# ----------------------------------------------------------------------------- one run, n joints
 
-    If the run has candidates (``traj.candidate`` not all 0) a last row holds, side by
-    side, the candidate index in the loop (step plot, 0 = none) and theta_hat (solid)
-    vs the true theta (dashed).  Axes are ``fig.axes`` in this order: positions of
-    joints 1..n, errors, torques, then candidate and parameters; lines as in
-    :func:`plot_tracking` ([q_j, q_dj]) and :func:`plot_paper_figure` ([e_j], [tau_j]);
-    the parameter axis holds [theta_hat_1, theta_1, ..., theta_hat_p, theta_p].
+GRID_COL_WIDTH = 4.0   # inches per column of plot_run's joint grids (3 columns or fewer)
+GRID_COL_WIDTH_4 = 3.5  # ... with 4 columns (7 or 8 joints)
+GRID_ROW_HEIGHT = 1.55  # inches per row of plot_run
+EVENT_COLOR = "tab:purple"
+ESTIMATE_COLOR = "tab:blue"
+MAX_PARAMETER_PANELS = 6
+FEW_PARAMETERS = 4  # up to this many, every parameter gets a panel
+CHANGE_RTOL = 1e-9  # a parameter "changes" if its range exceeds this times its size (or 1e-12)
+
+
+def _grid_columns(n: int) -> int:
+    """Columns of the per-joint grids: every joint side by side up to 3; 2 x 2 for 4; 3 wide
+    for 5, 6 and 9; 4 wide for 7, 8 and more (at most one empty cell for 5 .. 8 joints)."""
+    if n <= 3:
+        return max(n, 1)
+    if n == 4:
+        return 2
+    if n in (5, 6, 9):
+        return 3
+    return 4
+
+
+_UNIT_SUFFIX = {"m": "kg", "mass": "kg", "mcx": "kg·m", "mcy": "kg·m", "mcz": "kg·m",
+                "ixx": "kg·m²", "ixy": "kg·m²", "ixz": "kg·m²", "iyy": "kg·m²", "iyz": "kg·m²", "izz": "kg·m²"}
+
+
+def parameter_unit(name: str | None) -> str:
+    """The unit a parameter's name implies ("" if none): mass / ..._m -> kg, ..._mcx -> kg·m
+    (first moments), ..._Ixx .. _Izz -> kg·m² (inertias), e.g. payload_mass -> "kg",
+    upper_arm_link_Izz -> "kg·m²"."""
+    if not name:
+        return ""
+    low = str(name).lower()
+    last = re.split(r"[_\s.]+", low)[-1]
+    if last in _UNIT_SUFFIX:
+        return _UNIT_SUFFIX[last]
+    if "mass" in low:
+        return "kg"
+    return ""
+
+
+def _param_label(traj: Trajectory, k: int) -> str:
+    """Parameter k's display name: its ``param_names`` entry, or θ_{k+1} (mathtext) for unnamed
+    or generic ("theta3") parameters."""
+    names = traj.param_names
+    name = str(names[k]) if names is not None and k < len(names) else ""
+    generic = re.fullmatch(r"theta_?(\d+)", name)
+    if not name or generic:
+        return fr"$\theta_{{{k + 1}}}$"
+    return name
+
+
+def _joint_label(traj: Trajectory, j: int) -> str:
+    names = traj.joint_names
+    if names is not None and j < len(names) and str(names[j]):
+        return str(names[j])
+    return f"joint {j + 1}"
+
+
+def _changes(x: np.ndarray) -> np.ndarray:
+    """Per column: its range (max - min), 0 where it is constant up to rounding."""
+    if x.shape[0] == 0:
+        return np.zeros(x.shape[1])
+    finite = np.where(np.isfinite(x), x, np.nan)
+    rng = np.nanmax(finite, axis=0) - np.nanmin(finite, axis=0) if np.isfinite(finite).any() else np.zeros(x.shape[1])
+    rng = np.nan_to_num(rng, nan=0.0)
+    size = np.nan_to_num(np.nanmax(np.abs(finite), axis=0), nan=0.0)
+    return np.where(rng > np.maximum(CHANGE_RTOL * size, 1e-12), rng, 0.0)
+
+
+def shown_parameters(traj: Trajectory, limit: int = MAX_PARAMETER_PANELS) -> tuple[list[int], str]:
+    """Which parameters :func:`plot_run` draws, and a note saying so ("" when all are shown).
+
+    Up to ``FEW_PARAMETERS`` (4), all of them.  Otherwise those whose truth or estimate
+    changes during the run, at most ``limit``: first those whose true value changes (largest
+    change first), then those whose estimate moves most (by its range max - min)."""
+    p = traj.p
+    if p <= FEW_PARAMETERS:
+        return list(range(p)), ""
+    truth, est = _changes(np.asarray(traj.theta)), _changes(np.asarray(traj.theta_hat))
+    jumping = [k for k in np.argsort(-truth, kind="stable") if truth[k] > 0]
+    moving = [k for k in np.argsort(-est, kind="stable") if est[k] > 0 and truth[k] == 0]
+    changing = len(jumping) + len(moving)
+    chosen = [int(k) for k in (jumping + moving)[:limit]]
+    if not changing:
+        return [], f"none of the {p} parameters changes"
+    what = "changes" if changing == 1 else "change"
+    if len(chosen) < changing:
+        note = f"showing {len(chosen)} of {p} parameters: of the {changing} that {what}, those that {what} most"
+    else:
+        note = f"showing {len(chosen)} of {p} parameters: those that {what}"
+    return chosen, note
+
+
+_PREFIXES = ((1.0, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n"))
+
+
+def _error_scale(e: np.ndarray) -> tuple[float, str]:
+    """(factor, prefix) that puts the largest |e| in [1, 1000) rad, mrad, µrad or nrad."""
+    finite = np.abs(e[np.isfinite(e)]) if e.size else np.zeros(0)
+    peak = float(finite.max()) if finite.size else 0.0
+    for factor, prefix in _PREFIXES:
+        if peak * factor >= 1.0:
+            return factor, prefix
+    return (1.0, "") if peak == 0.0 else _PREFIXES[-1]
+
+
+def _scaled_ticks(ax, factor: float) -> None:
+    """Tick labels in units of 1/factor (the data stay in SI units), no offset text."""
+    if factor == 1.0:
+        ax.ticklabel_format(axis="y", useOffset=False)
+        return
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v * factor:.6g}"))
+
+
+def _no_offset(ax) -> None:
+    """Plain tick labels: an offset / multiplier text would sit on the panel title."""
+    ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+
+
+def _event_lines(ax, traj: Trajectory) -> None:
+    """Vertical dash-dot lines at the plant's parameter jumps (``traj.event_times``)."""
+    times = np.asarray([float(x) for x in (traj.event_times or [])], dtype=float)
+    if times.size:
+        ax.vlines(times, 0.0, 1.0, transform=ax.get_xaxis_transform(), colors=EVENT_COLOR,
+                  linestyles="-.", linewidths=1.0, alpha=0.75, zorder=2.5, label="_events")
+
+
+def _event_handle() -> Line2D:
+    return Line2D([], [], color=EVENT_COLOR, linestyle="-.", linewidth=1.0, label="parameter jump (plant)")
+
+
+def _default_title(traj: Trajectory, hybrid: bool) -> str:
+    """A description built from the run: joints, parameters, controller type, path, duration."""
+    n, p = traj.n, traj.p
+    parts = [f"{n}-joint arm"]
+    if p:
+        named = traj.param_names is not None and p <= 3 and not any(
+            re.fullmatch(r"theta_?\d+", str(x)) for x in traj.param_names)
+        what = ", ".join(str(x) for x in traj.param_names) if named else f"{p} uncertain parameter" + ("s" if p > 1 else "")
+        parts.append(f"unknown {what}" if named else what)
+    parts.append("hybrid (estimate resets)" if hybrid else "single model")
+    if len(traj.t):
+        parts.append(f"{traj.t[-1] + traj.period:.3g} s, {traj.path} path")
+    return ", ".join(parts)
+
+
+def _hide_inner_ticks(axes_grid: list[list], n_used: int, ncols: int) -> None:
+    """In a grid filled row by row with ``n_used`` panels, time tick labels only on the lowest
+    panel of each column."""
+    for idx in range(n_used):
+        below = idx + ncols
+        ax = axes_grid[idx]
+        ax.tick_params(labelbottom=below >= n_used)
+
+
+def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False,
+             zoom_after: float | None = None) -> Figure:
+    """Everything about one run of an n-joint arm, readable for 6-7 joints.
+
+    Sections, top to bottom, all on one shared time axis:
+
+    * (``positions=True`` only) q_j (solid) vs q_dj (dashed), one panel per joint;
+    * tracking errors e_j = q_j - q_dj (red, rad), one small panel per joint in a grid of
+      up to 4 columns (titled "e_j · <joint name>", ``traj.joint_names`` or "joint j");
+    * torques tau_j (N·m), the same grid;
+    * the uncertain parameters: theta_hat (solid) against the true theta (black dashed), one
+      panel per parameter, its y label the parameter's name and unit (payload_mass -> kg).
+      For p <= 4 every parameter; for more, only those whose truth or estimate changes,
+      at most 6 (see :func:`shown_parameters`), and the first panel's title says so;
+    * for a hybrid run (``traj.candidate`` not all 0), the candidate in the loop (step
+      plot, 0 = none) with a marker at each reset (``traj.switches``, at the new index).
+
+    Every time panel has dash-dot lines at ``traj.event_times`` (the plant's parameter
+    jumps); the error, parameter and candidate panels faint dotted lines at the resets.  The
+    figure title is ``title``, else ``traj.title``, else one built from n, p, the kind of
+    run and the path; "(diverged at t = ...)" is appended for a diverged run.  One figure
+    legend (below) explains the line styles; it never lists the joints or parameters.
+
+    ``zoom_after``: the error panels' y-limits fit |e_j| for t >= zoom_after (the initial
+    transient runs off the axes).
+
+    ``fig.axes`` order: [positions 1..n], errors 1..n, torques 1..n, parameter panels, then
+    the candidate panel.  Lines: error panel [e_j], torque panel [tau_j], parameter panel
+    [theta_hat_k, theta_k], candidate panel [candidate (steps-post), reset markers], position
+    panel [q_j, q_dj].  Each axes' ``hsmc_role`` attribute is "position", "error", "torque",
+    "parameter" or "candidate" (and ``hsmc_index`` the joint or parameter index, 0-based).
     """
     if not isinstance(traj, Trajectory):
         raise TypeError("plot_run takes one Trajectory; use plot_paper_figure for a dict of runs")
     n = traj.n
     hybrid = bool(np.any(np.asarray(traj.candidate) != 0))
-    nrows = 3 + (1 if hybrid else 0)
-    ncols = max(n, 2) if hybrid else n
-    fig = Figure(figsize=(COL_WIDTH * ncols, ROW_HEIGHT * nrows), layout="constrained")
-    # 2 grid columns per joint so that the last row can split in halves for any n
-    gs = fig.add_gridspec(nrows, 2 * ncols)
-    width = 2 * ncols // n if n else 2
+    shown, note = shown_parameters(traj)
+    ncols = _grid_columns(n)
+    jrows = -(-n // ncols) if n else 0
+    nbottom = len(shown) + (1 if hybrid else 0)
+    bcols = min(max(nbottom, 1), max(ncols, 3))
+    brows = -(-nbottom // bcols) if nbottom else 0
+    sections = ([("position", jrows)] if positions else []) + [("error", jrows), ("torque", jrows)]
+    if brows:
+        sections.append(("bottom", brows))
+    total_rows = sum(r for _, r in sections)
+    width = (GRID_COL_WIDTH_4 if ncols >= 4 else GRID_COL_WIDTH) * max(ncols, 2 if nbottom >= 2 else 1)
+    fig = Figure(figsize=(width, GRID_ROW_HEIGHT * total_rows + 0.9), layout="constrained")
+    outer = fig.add_gridspec(len(sections), 1, height_ratios=[r for _, r in sections])
 
     first = None
-    grid = []
-    for r in range(3):
-        row = []
-        for j in range(n):
-            ax = fig.add_subplot(gs[r, j * width:(j + 1) * width], sharex=first)
-            first = first or ax
-            row.append(ax)
-        grid.append(row)
-    for j in range(n):
-        ax = grid[0][j]
-        ax.plot(traj.t, traj.q[:, j], color="black", linewidth=0.9, label=f"$q_{j + 1}$")
-        ax.plot(traj.t, traj.q_des[:, j], color="black", linestyle="--", linewidth=0.9,
-                label=f"$q_{{d{j + 1}}}$")
-        ax.set_ylabel(f"$q_{j + 1}$, $q_{{d{j + 1}}}$ (rad)")
-        ax.set_title(f"joint {j + 1}", fontsize=10)
-        ax = grid[1][j]
-        ax.plot(traj.t, traj.e[:, j], color=ERROR_COLOR, linewidth=0.9, label=f"$e_{j + 1}$")
-        _switch_lines(ax, traj)
-        ax.axhline(0.0, color="0.6", linewidth=0.5, zorder=0.6)
-        ax.set_ylabel(f"$e_{j + 1}$ (rad)")
-        ax = grid[2][j]
-        ax.plot(traj.t, traj.tau[:, j], color="black", linewidth=0.7, label=fr"$\tau_{j + 1}$")
-        ax.set_ylabel(fr"$\tau_{j + 1}$ (N·m)")
-    bottom = list(grid[2])
-    handles = _position_handles()
 
-    if hybrid:
-        half = ncols
-        ax_c = fig.add_subplot(gs[3, :half], sharex=first)
-        ax_c.step(traj.t, traj.candidate, where="post", color="tab:blue", linewidth=0.9, label="candidate")
-        _switch_lines(ax_c, traj)
-        ax_c.yaxis.set_major_locator(MaxNLocator(integer=True))
-        ax_c.set_ylabel("candidate i")
-        ax_t = fig.add_subplot(gs[3, half:], sharex=first)
-        for k in range(traj.p):
-            ax_t.plot(traj.t, traj.theta_hat[:, k], color=f"C{k}", linewidth=0.9,
-                      label=fr"$\hat\theta_{k + 1}$")
-            ax_t.plot(traj.t, traj.theta[:, k], color=f"C{k}", linestyle="--", linewidth=0.9,
-                      label=fr"$\theta_{k + 1}$")
-        ax_t.set_ylabel(r"$\hat\theta$, $\theta$")
-        for ax in grid[2]:
-            ax.tick_params(labelbottom=True)
-        bottom = [ax_c, ax_t]
-        handles += [h for k in range(traj.p) for h in (
-            Line2D([], [], color=f"C{k}", linewidth=1.0, label=fr"estimate $\hat\theta_{k + 1}$"),
-            Line2D([], [], color=f"C{k}", linestyle="--", linewidth=1.0, label=fr"true $\theta_{k + 1}$"))]
-
-    for ax in fig.axes:
+    def panel(spec, role, index):
+        nonlocal first
+        ax = fig.add_subplot(spec, sharex=first)
+        first = first or ax
+        ax.hsmc_role, ax.hsmc_index = role, index
         _style(ax)
-        if ax not in bottom:
-            ax.tick_params(labelbottom=False)
-    for ax in bottom:
-        ax.set_xlabel("t (s)")
-    _finish_time_axis(first, traj)
+        _event_lines(ax, traj)
+        return ax
+
+    zoom = None
+    shown_e = np.asarray(traj.e)
+    if zoom_after is not None and len(traj.t):
+        shown_e = shown_e[traj.window_slice(zoom_after, np.inf)]
+        zoom = 1.1 * np.maximum(np.abs(shown_e).max(axis=0, initial=0.0), 1e-12)
+    e_factor, e_prefix = _error_scale(shown_e)
+
+    bottom_axes = []
+    for s_idx, (role, rows) in enumerate(sections):
+        if role == "bottom":
+            continue
+        sub = outer[s_idx].subgridspec(rows, ncols)
+        grid = []
+        for j in range(n):
+            ax = panel(sub[j // ncols, j % ncols], role, j)
+            name = _joint_label(traj, j)
+            if role == "position":
+                ax.plot(traj.t, traj.q[:, j], color="black", linewidth=0.9, label=f"$q_{{{j + 1}}}$")
+                ax.plot(traj.t, traj.q_des[:, j], color="black", linestyle="--", linewidth=0.9,
+                        label=f"$q_{{d{j + 1}}}$")
+                ax.set_title(f"$q_{{{j + 1}}}$ · {name}", fontsize=9)
+                _no_offset(ax)
+                unit = "position (rad)"
+            elif role == "error":
+                ax.plot(traj.t, traj.e[:, j], color=ERROR_COLOR, linewidth=0.8, label=f"$e_{{{j + 1}}}$")
+                _switch_lines(ax, traj)
+                ax.axhline(0.0, color="0.6", linewidth=0.5, zorder=0.6)
+                if zoom is not None:
+                    ax.set_ylim(-zoom[j], zoom[j])
+                ax.set_title(f"$e_{{{j + 1}}}$ · {name}", fontsize=9)
+                _scaled_ticks(ax, e_factor)
+                unit = f"error ({e_prefix}rad)" + ("" if zoom is None else f", t ≥ {zoom_after:g} s")
+            else:
+                ax.plot(traj.t, traj.tau[:, j], color="black", linewidth=0.6, label=fr"$\tau_{{{j + 1}}}$")
+                _no_offset(ax)
+                ax.set_title(fr"$\tau_{{{j + 1}}}$ · {name}", fontsize=9)
+                unit = "torque (N·m)"
+            if j % ncols == 0:
+                ax.set_ylabel(unit, fontsize=8)
+            grid.append(ax)
+        _hide_inner_ticks(grid, n, ncols)
+        if role == sections[-1][0]:
+            bottom_axes += [grid[j] for j in range(n) if j + ncols >= n]
+
+    if brows:
+        sub = outer[len(sections) - 1].subgridspec(brows, bcols)
+        cells = [sub[i // bcols, i % bcols] for i in range(nbottom)]
+        bottom_panels = []
+        for i, k in enumerate(shown):
+            ax = panel(cells[i], "parameter", k)
+            ax.plot(traj.t, traj.theta_hat[:, k], color=ESTIMATE_COLOR, linewidth=1.0,
+                    label=fr"$\hat\theta$ {_param_label(traj, k)}")
+            ax.plot(traj.t, traj.theta[:, k], color="black", linestyle="--", linewidth=1.0,
+                    label=fr"$\theta$ {_param_label(traj, k)}")
+            _switch_lines(ax, traj)
+            _no_offset(ax)
+            label = _param_label(traj, k)
+            unit = parameter_unit(traj.param_names[k] if traj.param_names is not None else None)
+            # the name is the title; the y label only the unit (long names would run into the
+            # neighbouring panel); a short name (payload_mass) is repeated there with its unit
+            short = len(label) <= 16
+            ax.set_ylabel((f"{label} ({unit})" if unit else label) if short else (unit or "value"), fontsize=8)
+            heading = label
+            if i == 0 and note:
+                heading = f"{note}\n{label}"
+            ax.set_title(heading, fontsize=9, loc="left" if (i == 0 and note) else "center")
+            bottom_panels.append(ax)
+        if hybrid:
+            ax = panel(cells[len(shown)], "candidate", 0)
+            ax.step(traj.t, traj.candidate, where="post", color=ESTIMATE_COLOR, linewidth=0.9, label="candidate")
+            recs = traj.switches or []
+            ax.plot([r.t for r in recs], [r.target for r in recs], linestyle="none", marker="o", markersize=3.5,
+                    markerfacecolor="white", markeredgecolor="tab:orange", markeredgewidth=1.0, label="resets")
+            _switch_lines(ax, traj)
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=5))
+            ax.set_ylabel("candidate i", fontsize=8)
+            ax.set_title(f"candidate in the loop (0 = none), {len(recs)} reset{'s' if len(recs) != 1 else ''}",
+                         fontsize=9)
+            bottom_panels.append(ax)
+        _hide_inner_ticks(bottom_panels, nbottom, bcols)
+        bottom_axes = [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
+    else:
+        # the torque grid is last: its lowest panels carry the time labels
+        pass
+
+    for ax in bottom_axes:
+        ax.set_xlabel("t (s)", fontsize=8)
+    if first is not None:
+        _finish_time_axis(first, traj)
+
+    handles = [Line2D([], [], color=ERROR_COLOR, linewidth=1.0, label="tracking error $e_j$")]
+    if positions:
+        handles = _position_handles() + handles
+    if shown:
+        handles += [Line2D([], [], color=ESTIMATE_COLOR, linewidth=1.0, label=r"estimate $\hat\theta$"),
+                    Line2D([], [], color="black", linestyle="--", linewidth=1.0, label=r"true $\theta$")]
+    if hybrid:
+        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=4, markerfacecolor="white",
+                              markeredgecolor="tab:orange", label="reset to candidate"))
     if traj.switches:
         handles.append(_switch_handle())
+    if traj.event_times:
+        handles.append(_event_handle())
     _figure_legend(fig, handles)
-    heading = title if title is not None else ""
-    if traj.diverged:
-        heading = f"{heading} (diverged at t = {traj.t[-1]:.3g} s)".strip() if len(traj.t) else heading
+
+    heading = title if title is not None else (traj.title or _default_title(traj, hybrid))
+    if traj.diverged and len(traj.t):
+        heading = f"{heading} (diverged at t = {traj.t[-1]:.3g} s)".strip()
+    if not brows and note:
+        heading = f"{heading}\n({note})"
     if heading:
-        fig.suptitle(heading)
+        fig.suptitle(heading, fontsize=11)
     return fig
 
 

@@ -24,15 +24,57 @@ from ..control.candidates import CandidateFamily
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC
 from ..control.criteria import MeasuredCriterion, OracleCriterion
 from ..control.supervisors import Instantaneous, PreRouted
-from ..models.robot import TwoLinkPlanar
 from ..sim.references import PrefilteredSquareWave, Sinusoid
 from ..sim.results import Trajectory
-from ..sim.simulator import MeasurementNoise, ParameterJump, Timing, simulate
-from ..registry import PATH
-from .config import ConfigError, ScenarioConfig, load_config, load_sampled_reference, parse_config
+from ..sim.simulator import DivergenceError, MeasurementNoise, ParameterJump, Timing, simulate
+from ..registry import CONTROLLER, PATH, REFERENCE
+from .config import (ConfigError, ScenarioConfig, build_plant_robot, load_config, load_sampled_reference,
+                     parse_config, plant_values)
 from .metrics import compute_metrics
 
-__all__ = ["Scenario", "Components"]
+__all__ = ["Scenario", "Components", "inertia_scale"]
+
+
+def inertia_scale(robot, q0, theta) -> np.ndarray:
+    """M_jj(q0; theta), the joints' own inertias at the initial configuration: with
+    ``gains = "scaled"`` the config's kd and k are multiplied by it, so that each joint's
+    sliding variable decays at about kd (1/s) whatever its inertia (docs/robots.md)."""
+    m = robot.mass_matrix(np.asarray(q0, float), np.asarray(np.broadcast_to(theta, (robot.p,)), float))
+    return np.diag(m).copy()
+
+
+def _mujoco_plant(robot):
+    from ..models import mujoco_plant
+    if robot.name == "two_link_planar":
+        return mujoco_plant.MujocoTwoLink()
+    return mujoco_plant.MujocoArm(robot)
+
+
+def _square(sc, r, n):
+    return PrefilteredSquareWave(n=n, amplitude=r.amplitude, period=r.period, wn=r.wn, initial=r.initial)
+
+
+def _sinusoid(sc, r, n):
+    b = lambda x: tuple(np.broadcast_to(np.asarray(x, float), (n,)).tolist())  # noqa: E731
+    return Sinusoid(b(r.amplitude), b(r.omega), b(r.phase), b(r.offset))
+
+
+def _sampled(sc, r, n):
+    f = Path(r.file)
+    return load_sampled_reference(f if f.is_absolute() else sc.base_dir / f, n)
+
+
+#: one builder per registry.REFERENCE name
+_REFERENCES = {"square_prefilter": _square, "sinusoid": _sinusoid, "sampled": _sampled}
+#: one builder per registry.CONTROLLER name
+_CONTROLLERS = {
+    "computed_torque": lambda sc, c, robot, gains: ComputedTorque(robot, **gains),
+    "smc": lambda sc, c, robot, gains: AdaptiveSMC(robot, boundary=c.boundary, gamma=0.0, theta_hat0=c.theta_hat,
+                                                   lower=-np.inf, upper=np.inf, **gains),
+    "adaptive_smc": lambda sc, c, robot, gains: sc._base(c, robot, gains),
+    "hybrid": lambda sc, c, robot, gains: sc._hybrid(c, robot, gains),
+}
+assert set(_REFERENCES) == set(REFERENCE.names) and set(_CONTROLLERS) == set(CONTROLLER.names)
 
 
 @dataclass(frozen=True)
@@ -107,36 +149,22 @@ class Scenario:
         """Build the Python objects of the run (robot, reference, controller, timing,
         events), with any :meth:`with_components` replacements applied."""
         cfg = self.config
-        robot = TwoLinkPlanar()
+        robot = build_plant_robot(cfg.plant, None, self.base_dir)
         n, p = robot.n, robot.p
-        ref_cfg = cfg.reference
-        if ref_cfg.kind == "square_prefilter":
-            reference = PrefilteredSquareWave(n=n, amplitude=ref_cfg.amplitude, period=ref_cfg.period,
-                                              wn=ref_cfg.wn, initial=ref_cfg.initial)
-        elif ref_cfg.kind == "sinusoid":
-            b = lambda x: tuple(np.broadcast_to(np.asarray(x, float), (n,)).tolist())  # noqa: E731
-            reference = Sinusoid(b(ref_cfg.amplitude), b(ref_cfg.omega), b(ref_cfg.phase), b(ref_cfg.offset))
-        else:
-            f = Path(ref_cfg.file)
-            reference = load_sampled_reference(f if f.is_absolute() else self.base_dir / f, n)
+        pv = plant_values(cfg, robot)
+        reference = _REFERENCES[cfg.reference.kind](self, cfg.reference, n)
         plant = robot
-        if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps the analytic model
-            from ..models.mujoco_plant import MujocoTwoLink
-            plant = MujocoTwoLink()
+        if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps hsmc's model
+            plant = _mujoco_plant(robot)
         c = cfg.controller
         gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
-        if c.kind == "computed_torque":
-            controller = ComputedTorque(robot, **gains)
-        elif c.kind == "smc":
-            controller = AdaptiveSMC(robot, boundary=c.boundary, gamma=0.0, theta_hat0=c.theta_hat,
-                                     lower=-np.inf, upper=np.inf, **gains)
-        else:
-            base = AdaptiveSMC(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0,
-                               lower=c.lower, upper=c.upper, delta=c.delta, **gains)
-            controller = base
-            if c.kind == "hybrid":
-                controller = HybridSMC(base, self._family(c, n, p), self._supervisor(c.supervisor),
-                                       self._criterion(c, p), adapt=c.adapt)
+        if c.gains == "scaled":
+            theta_ref = {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(
+                c.kind, lambda: c.theta_hat0)()
+            scale = inertia_scale(robot, pv["q0"], theta_ref)
+            gains["kd"] = np.asarray(c.kd, float) * scale
+            gains["k"] = np.asarray(c.k, float) * scale
+        controller = _CONTROLLERS[c.kind](self, c, robot, gains)
         sim = cfg.simulation
         timing = Timing(sim.duration, sim.dt, sim.control_period)
         events = tuple(ParameterJump(ev.time, tuple(ev.theta)) for ev in cfg.events)
@@ -145,20 +173,33 @@ class Scenario:
         if np.any(np.asarray(nz.q) > 0) or np.any(np.asarray(nz.dq) > 0):
             noise = MeasurementNoise(tuple(np.broadcast_to(np.asarray(nz.q, float), (n,)).tolist()),
                                      tuple(np.broadcast_to(np.asarray(nz.dq, float), (n,)).tolist()), nz.seed)
-        comp = Components(plant, np.asarray(cfg.plant.theta, float), np.asarray(cfg.plant.q0, float),
-                          np.asarray(cfg.plant.dq0, float), reference, controller, timing, events, sim.state_bound,
+        comp = Components(plant, np.asarray(pv["theta"], float), np.asarray(pv["q0"], float),
+                          np.asarray(pv["dq0"], float), reference, controller, timing, events, sim.state_bound,
                           noise)
         return dataclasses.replace(comp, **self._replaced) if self._replaced else comp
 
+    def _base(self, c, robot, gains) -> AdaptiveSMC:
+        return AdaptiveSMC(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0, lower=c.lower,
+                           upper=c.upper, delta=c.delta, **gains)
+
+    def _hybrid(self, c, robot, gains) -> HybridSMC:
+        base = self._base(c, robot, gains)
+        return HybridSMC(base, self._family(c, base), self._supervisor(c.supervisor), self._criterion(c, robot.p),
+                         adapt=c.adapt)
+
     @staticmethod
-    def _family(c, n, p) -> CandidateFamily:
+    def _family(c, base) -> CandidateFamily:
         cc = c.candidates
+        n, p = base.model.n, base.model.p
+        # candidate gains default to the base controller's own (per joint, scaled if it is)
+        k = base.k if cc.k is None else cc.k
+        phi = base.phi if cc.phi is None else cc.phi
         if cc.kind == "diagonal":
-            return CandidateFamily.diagonal(cc.lower, cc.upper, cc.step, p, n, k=cc.k, phi=cc.phi)
+            return CandidateFamily.diagonal(cc.lower, cc.upper, cc.step, p, n, k=k, phi=phi)
         if cc.kind == "grid":
             return CandidateFamily.grid(np.broadcast_to(cc.lower, (p,)), np.broadcast_to(cc.upper, (p,)),
-                                        np.broadcast_to(cc.step, (p,)), n, k=cc.k, phi=cc.phi)
-        return CandidateFamily.from_list(cc.thetas, n, k=cc.k, phi=cc.phi)
+                                        np.broadcast_to(cc.step, (p,)), n, k=k, phi=phi)
+        return CandidateFamily.from_list(cc.thetas, n, k=k, phi=phi)
 
     @staticmethod
     def _supervisor(s):
@@ -191,11 +232,33 @@ class Scenario:
         if path != "general":
             reason = fastpath.unsupported_reason(comp)
             if reason is None:
-                return fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence)
+                try:
+                    return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence), comp)
+                except DivergenceError as exc:
+                    self.describe(exc.trajectory, comp)
+                    raise
             if path == "fast":
                 raise ValueError(f"the fast path cannot run this scenario: {reason}")
-        return simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
-                        comp.timing, comp.events, comp.state_bound, raise_on_divergence, comp.noise)
+        try:
+            return self.describe(simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
+                                          comp.timing, comp.events, comp.state_bound, raise_on_divergence,
+                                          comp.noise), comp)
+        except DivergenceError as exc:
+            self.describe(exc.trajectory, comp)
+            raise
+
+    def describe(self, traj: Trajectory, comp: Components | None = None) -> Trajectory:
+        """Label ``traj`` with what its parameters and joints are, the events' times and a
+        title from the config (for CSV columns and plots); returns it."""
+        comp = comp or self.components()
+        model = getattr(comp.controller, "model", comp.robot)
+        names = getattr(model, "param_names", None)
+        traj.param_names = list(names) if names is not None and len(names) == traj.theta_hat.shape[1] else None
+        joints = getattr(comp.robot, "joint_names", None)
+        traj.joint_names = list(joints) if joints is not None else None
+        traj.event_times = [float(ev.time) for ev in comp.events]
+        traj.title = self.config.description or self.config.name
+        return traj
 
     def metrics(self, traj: Trajectory) -> dict:
         """:func:`hsmc.compute_metrics` of ``traj`` with this config's transient and windows."""
