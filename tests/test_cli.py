@@ -152,7 +152,7 @@ def test_validate_accepts_bundled_config(name):
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip() == ""
     said = " ".join(proc.stdout.split())  # rich wraps stdout at the terminal width
-    assert f"valid ({cfg.controller.kind} controller, 40 s)" in said
+    assert f"valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)" in said
 
 
 # ----------------------------------------------------------------------------- a good run

@@ -173,8 +173,8 @@ def test_parameter_bookkeeping(chain):
     assert chain.p == 10 * chain.nb == 10 * chain.n
     np.testing.assert_array_equal(chain.nominal_theta(), nominal)
     np.testing.assert_array_equal(chain.pi(nominal), nominal)
-    assert len(chain.param_names) == chain.p and chain.param_names[0].endswith(".m")
-    assert chain.param_names[9].endswith(".Izz")
+    assert len(chain.param_names) == chain.p and chain.param_names[0].endswith("_m")
+    assert chain.param_names[9].endswith("_Izz")
     assert chain.new_workspace().shape == (_chain.workspace_size(chain.n),)
 
 

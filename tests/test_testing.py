@@ -212,6 +212,15 @@ def test_robots_conform(name):
     assert "slotine_li" in str(report)
 
 
+def test_mujoco_plant_conforms():
+    """advance by another integrator (MuJoCo's RK4) agrees with RK4 of forward_dynamics."""
+    pytest.importorskip("mujoco")
+    from hsmc.models.mujoco_plant import MujocoTwoLink
+
+    report = check_robot(MujocoTwoLink())
+    assert "advance" in report.checks_run and report["advance"].max_error < 1e-6
+
+
 def test_report_is_deterministic_in_the_seed():
     a, b = check_robot(RegressorOnly(), seed=3), check_robot(RegressorOnly(), seed=3)
     assert a.max_errors == b.max_errors

@@ -13,10 +13,11 @@ of the checker as a traceback.
 Rules
 -----
 1. Inputs.  ``n_states`` states (robots) or ``n_steps`` observations (controllers) are
-   drawn from ``numpy.random.default_rng(seed``).  q is uniform within the joint limits
+   drawn from ``numpy.random.default_rng(seed)``.  q is uniform within the joint limits
    when the robot exposes a Pinocchio model (``pinocchio_model``, or ``model`` with
    position limits) and the limit is finite; otherwise q is uniform in [-pi, pi].  dq, v,
-   a, x and the reference are standard normal.  theta is drawn per state as
+   a and x are standard normal.  An observation has q and qd drawn as q, and dq, dqd and
+   ddqd standard normal; the controller starts from q0 drawn as q and dq0 = 0.1 N(0, 1).  theta is drawn per state as
    ``base * (1 + 0.05 u)``, u ~ U(-1, 1)^p, where base is ``robot.nominal_theta()`` when the
    robot has one and ones otherwise.  When base is all zero (a payload), theta is
    ``0.05 U(0, 1)^p``.  Give your robot a ``nominal_theta()`` if M is not positive
@@ -34,13 +35,15 @@ Rules
    ``ADVANCE_TOL`` = 5e-2 of the step's increment (rule R16).
 
 check_robot(robot, *, seed=0, n_states=8, rtol=1e-8)
-    R1  ``attributes``: ``n`` is an integer >= 1 and ``p`` an integer >= 0 (robot contract
-        1).  If this fails, nothing else is run.
+    R1  ``attributes``: the robot is an ``hsmc.Robot`` (the built-in controllers reject
+        anything else), ``n`` is an integer >= 1 and ``p`` an integer >= 0 (robot contract
+        1), and ``nominal_theta()``, if defined, returns p finite values.  If n or p is
+        wrong, nothing else is run.
     R2  ``outputs.<method>``: every method returns a finite float array of its documented
         shape.  These are regressor / affine_regressor (n x p; n), mass_matrix and
         coriolis_matrix (n x n), gravity / inverse_dynamics / forward_dynamics (n),
         momentum_regressor / bias_regressor ((n x p, n)), filter_regressors ((n x p,
-        n x p)) and advance ((n, n)).  A check that needs a failed output is not run at
+        n x p)) and advance ((q, dq), n each).  A check that needs a failed output is not run at
         that state.
     R3  ``inputs_untouched``: no method modifies its array arguments.
     R4  ``affine_regressor_y``: affine_regressor's Y is ``regressor`` (robot contract 5:
@@ -67,8 +70,8 @@ check_robot(robot, *, seed=0, n_states=8, rtol=1e-8)
         normalised by max(|dM/dt|, 2|C|, |dq| |M|).  This is the closing paragraph of the
         robot contract, on which the adaptive and Lyapunov arguments rely.
     R15 ``validate_theta``: it accepts the first sampled theta, at which M was positive
-        definite (robot contract 3).  When the robot has no known part (w0 = 0 at every
-        state, p >= 1), M(-theta) = -M(theta) is negative definite, so
+        definite (robot contract 3).  When the robot has no known part (y0 = w0 = 0 at
+        every state, p >= 1), M(-theta) = -M(theta) is negative definite, so
         validate_theta(-theta) must raise ValueError.
     R16 ``advance`` (only if the robot defines it; robot contract 4): one step of h = 1e-3
         agrees with one classical RK4 step of forward_dynamics to ADVANCE_TOL, separately
@@ -85,9 +88,10 @@ check_robot(robot, *, seed=0, n_states=8, rtol=1e-8)
     R18 ``compiled.<kernel>``: the engine's kernels (``models._dynamics`` 1-6), called
         after ``kinematics(rob, rws, q)``, agree with the Python methods.  regressor
         matches affine_regressor, momentum matches momentum_regressor, filter_bias matches
-        bias_regressor (rtol), forward matches forward_dynamics, and rk4 matches classical
-        RK4 of forward_dynamics (solve tolerance).  This holds on the compiled loop and
-        on the general path alike.
+        bias_regressor (rtol; FD_TOL when bias_regressor is the base class's
+        central difference), forward matches forward_dynamics, and rk4 matches classical
+        RK4 of forward_dynamics (solve tolerance).  So the compiled loop and the general
+        path run the same dynamics.
 
 check_controller(controller, *, seed=0, n_steps=150, period=1e-3)
     Observations are ``hsmc.Observation`` with n = controller.model.n joints.
@@ -123,8 +127,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import inspect
+import re
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -252,6 +256,7 @@ class _Check:
         self.tol = None
         self.where = ""
         self.messages: dict[str, list] = {}  # message -> [first place, count]
+        self.keys: dict[str, str] = {}  # the message without its numbers -> message
         self.skip = None
         self.label = "max error"
         self.strict = False
@@ -299,9 +304,11 @@ class _Ledger:
         c = self._get(name)
         c.count += 1
         c.n_bad += 1
-        if message in c.messages:
-            c.messages[message][1] += 1
+        key = re.sub(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|nan|inf", "#", message)  # same message, other numbers
+        if key in c.keys:
+            c.messages[c.keys[key]][1] += 1
         elif len(c.messages) < _MAX_MESSAGES:
+            c.keys[key] = message
             c.messages[message] = [where, 1]
 
     def skip(self, name, reason):
@@ -322,7 +329,8 @@ class _Ledger:
             parts = []
             if c.key is not None:
                 rel = (">=" if c.strict else ">") if c.key[0] else ("<" if c.strict else "<=")
-                parts.append(f"{c.label} {c.err:.3g} {rel} tolerance {c.tol:.3g}" + (f" at {c.where}" if c.where else ""))
+                at = f" at {c.where}" if c.where else ""
+                parts.append(f"{c.label} {c.err:.3g} {rel} tolerance {c.tol:.3g}{at}")
             for msg, (where, count) in c.messages.items():
                 at = f" at {where}" if where else ""
                 parts.append(msg + at + (f" (and {count - 1} more)" if count > 1 else ""))
@@ -384,7 +392,6 @@ class _Sampler:
         self.n, self.p = n, p
         self.limits = _pinocchio_limits(robot, n)
         self.base = np.ones(p)
-        self.has_nominal = False
         nominal = getattr(robot, "nominal_theta", None)
         if callable(nominal):
             try:
@@ -395,7 +402,7 @@ class _Sampler:
                 if base.shape != (p,) or not np.all(np.isfinite(base)):
                     ledger.fail(check, f"nominal_theta() must return {p} finite values (got shape {base.shape})")
                 else:
-                    self.base, self.has_nominal = base, True
+                    self.base = base
 
     def q(self):
         if self.limits is None:
@@ -436,7 +443,7 @@ _ARGS = {
 }
 
 _ROBOT_CHECKS = (
-    ("attributes", (), "robot.n is an integer >= 1 and robot.p an integer >= 0 (robot contract 1)"),
+    ("attributes", (), "the robot is an hsmc.Robot with an integer n >= 1 and an integer p >= 0 (robot contract 1)"),
     ("inputs_untouched", (), "no robot method modifies its array arguments"),
     ("affine_regressor_y", ("regressor", "affine_regressor"), "affine_regressor's Y is regressor (robot contract 5)"),
     ("slotine_li", ("affine_regressor", "mass_matrix", "coriolis_matrix", "gravity"),
@@ -458,7 +465,8 @@ _ROBOT_CHECKS = (
     ("validate_theta", ("validate_theta",),
      "validate_theta accepts a theta with M positive definite and raises ValueError for -theta "
      "when there is no known part (robot contract 3)"),
-    ("advance", ("advance", "forward_dynamics"), "advance agrees with one RK4 step of forward_dynamics (robot contract 4)"),
+    ("advance", ("advance", "forward_dynamics"),
+     "advance agrees with one RK4 step of forward_dynamics (robot contract 4)"),
     ("compiled.form", ("compiled",), "compiled() is None or a well-formed CompiledForm (robot contract 6)"),
     ("compiled.regressor", ("compiled", "affine_regressor"), "the compiled regressor kernel equals affine_regressor"),
     ("compiled.momentum", ("compiled", "momentum_regressor"), "the compiled momentum kernel equals momentum_regressor"),
@@ -577,11 +585,16 @@ def check_robot(robot, *, seed: int = 0, n_states: int = 8, rtol: float = 1e-8) 
     led = _Ledger(subject)
     has_advance = hasattr(robot, "advance")
     for i, (name, methods, meaning) in enumerate(_ROBOT_CHECKS):
-        led.declare(name, methods, meaning, "-lambda_min/lambda_max" if name == "mass_positive_definite" else "max error")
+        label = "-lambda_min/lambda_max" if name == "mass_positive_definite" else "max error"
+        led.declare(name, methods, meaning, label)
         if i == 0:  # R2 right after R1
             for method in _SHAPES:
                 if method != "advance" or has_advance:
-                    led.declare(f"outputs.{method}", (method,), f"{method} returns finite values of the documented shape")
+                    led.declare(f"outputs.{method}", (method,),
+                                f"{method} returns finite values of the documented shape")
+    if not isinstance(robot, Robot):
+        led.fail("attributes", f"the robot must be an hsmc.Robot (got {type(robot).__name__}); the built-in "
+                               f"controllers reject anything else")
     dims = _dims(robot, led)
     if dims is None:
         return led.finish()
@@ -642,12 +655,13 @@ def _robot_state(robot, call, led, n, p, q, dq, v, a, x, v2, a2, alpha, beta, th
         S0, S1, S2, S12 = (np.column_stack([m[0], m[1]]) for m in (A0, aff, A2, A12))
         pred = S0 + alpha * (S1 - S0) + beta * (S2 - S0)
         scale = _amax(S12) + (1 + abs(alpha) + abs(beta)) * _amax(S0) + abs(alpha) * _amax(S1) + abs(beta) * _amax(S2)
-        led.value("regressor_linearity", _score(S12, pred, scale), rtol, w + f", alpha = {alpha:.3g}, beta = {beta:.3g}")
+        led.value("regressor_linearity", _score(S12, pred, scale), rtol,
+                  w + f", alpha = {alpha:.3g}, beta = {beta:.3g}")
     if M is not None:
         led.value("mass_symmetric", _score(M, M.T, M), rtol, w)
         lam = np.linalg.eigvalsh(0.5 * (M + M.T))
         lmax = max(float(np.max(np.abs(lam))), _TINY)
-        st["pd"] = led.value("mass_positive_definite", -lam[0] / lmax, 0.0, w, strict=True,
+        st["pd"] = led.value("mass_positive_definite", 0.0 - lam[0] / lmax + 0.0, 0.0, w, strict=True,
                              note=f"lambda_min = {lam[0]:.3g}, lambda_max = {lam[-1]:.3g}")
     have_mcg = M is not None and C is not None and g is not None
     cond = None
@@ -680,7 +694,8 @@ def _robot_state(robot, call, led, n, p, q, dq, v, a, x, v2, a2, alpha, beta, th
     ndq = _amax(dq)
     if bias is not None and C is not None and g is not None:
         W2, w20 = bias
-        scales = (np.abs(W2) @ np.abs(theta) + np.abs(w20), np.abs(C).T @ np.abs(dq) + np.abs(C) @ np.abs(dq) + np.abs(g))
+        scales = (np.abs(W2) @ np.abs(theta) + np.abs(w20),
+                  np.abs(C).T @ np.abs(dq) + np.abs(C) @ np.abs(dq) + np.abs(g))
         if M is not None:
             scales += (_amax(M) * ndq * ndq,)
         led.value("bias_regressor", _score(W2 @ theta + w20, -C.T @ dq + g, *scales),
@@ -849,7 +864,7 @@ def _kernel_checks(form, led, n, p, q, dq, v, a, x, theta, tau, ref, aff, mom, b
             D.kinematics(rob, rws, q)
             return body(rws)
         except Exception as e:  # noqa: BLE001
-            led.fail(check, f"the kernel raised {_exc(e)} at {w}")
+            led.fail(check, f"the kernel raised {_exc(e)}", where=w)
             return None
 
     if aff is not None:
@@ -875,7 +890,8 @@ def _kernel_checks(form, led, n, p, q, dq, v, a, x, theta, tau, ref, aff, mom, b
             return W, w0
         out = run("compiled.filter_bias", fb)
         if out is not None:
-            led.value("compiled.filter_bias", _pair_score(*out, *bias, theta), max(rtol, FD_TOL) if fd_bias else rtol, w)
+            led.value("compiled.filter_bias", _pair_score(*out, *bias, theta),
+                      max(rtol, FD_TOL) if fd_bias else rtol, w)
     if tau is not None:
         tau = f64(tau)
         ddq_py = call("forward_dynamics", q, dq, tau, theta, where=w)
@@ -905,7 +921,8 @@ def _kernel_checks(form, led, n, p, q, dq, v, a, x, theta, tau, ref, aff, mom, b
 _CONTROLLER_CHECKS = (
     ("attributes", (), "controller.model has integer n >= 1 and p >= 0, requires_plant_truth is a bool, and init "
                        "and step are callable (controller contract 1)"),
-    ("init", ("init",), "init(q0, dq0, period) returns a state and leaves its inputs untouched (controller contract 2)"),
+    ("init", ("init",),
+     "init(q0, dq0, period) returns a state and leaves its inputs untouched (controller contract 2)"),
     ("init_pure", ("init",), "two calls of init with the same inputs give equal states"),
     ("step_output", ("step",), "step returns (output, state) with tau (n), theta_hat (p), e (n), s (n) and a "
                                "non-negative int candidate (controller contract 3)"),
@@ -988,8 +1005,9 @@ def _difference(a_leaves, b_leaves) -> str | None:
 
 
 def _output_leaves(out):
+    fields = ("tau", "theta_hat", "candidate", "e", "s", "switch")
     return [(p, np.array(v, copy=True) if isinstance(v, np.ndarray) else copy.copy(v))
-            for f in ("tau", "theta_hat", "candidate", "e", "s", "switch") for p, v in _leaves(getattr(out, f, None), f)]
+            for f in fields for p, v in _leaves(getattr(out, f, None), f)]
 
 
 def _check_output(led, res, n, p, where):
@@ -1130,7 +1148,8 @@ def check_controller(controller, *, seed: int = 0, n_steps: int = 150, period: f
             if diff:
                 led.fail("step_pure", f"two calls of step on equal inputs differ: {diff}", where=where)
             else:
-                pure = led.ok("step_pure") or True
+                led.ok("step_pure")
+                pure = True
         if not needs_truth and pure:  # (an impure step differs anyway: C6 says so)
             try:
                 out3, _ = controller.step(_clone(state_copy), _clone(obs_copy)._replace(theta_true=theta_true.copy()),

@@ -34,9 +34,13 @@ computes M(q), the bias forces and the RK4 step.  Contracts:
      pi_b(theta).
    They are written into ``model.body_mass/ipos/iquat/inertia`` when theta changes (a
    parameter jump); ``body_subtreemass`` is kept consistent and ``body_sameframe`` is
-   cleared for those bodies so MuJoCo recomputes their inertial frames.  A theta whose
-   bodies are not physical (negative mass, non-PSD inertia about the centre of mass, a
-   first moment without mass) is a ValueError from ``validate_theta``.
+   cleared for those bodies so MuJoCo recomputes their inertial frames.  ``validate_theta``:
+   the chain's check, then a ValueError for a body of negative mass (a payload mass < 0)
+   or with a first moment but no mass (nothing MuJoCo can hold).  An inertia about the
+   centre of mass that is not positive semidefinite is kept as it is (MuJoCo's run-time
+   dynamics take any diagonal inertia), so the plant stays exactly pi(theta): the
+   ``with_payload(parameters="mass_com")`` map is one (its inertia about the frame origin
+   is zero, not m (|c|^2 1 - c c^T), so about the centre of mass it is negative).
 3. What MuJoCo's URDF import sets and what is zeroed (``urdf_import`` records, per joint,
    the imported values).  The importer turns ``<limit>`` into limited joints with that
    range (UR5: all six, +-2 pi / +-pi; Panda: all, and joint 4's range [-3.07, -0.07]
@@ -159,7 +163,8 @@ def example_urdf_path(robot: str) -> str:
     if robot not in ROBOTS:
         raise ValueError(f"{robot!r} is not an example-robot-data robot")
     loader = ROBOTS[robot]
-    return os.path.join(getModelPath(loader.path), loader.path, loader.urdf_subpath, loader.urdf_filename)
+    return os.path.normpath(os.path.join(getModelPath(loader.path), loader.path, loader.urdf_subpath,
+                                         loader.urdf_filename))
 
 
 def _sym(pi) -> np.ndarray:
@@ -229,7 +234,6 @@ class MujocoArm(Robot):
         want = [mujoco.mjtJoint.mjJNT_HINGE if t == 0 else mujoco.mjtJoint.mjJNT_SLIDE for t in chain.jtype]
         if list(m.jnt_type) != [int(w) for w in want]:
             raise ValueError(f"{self.urdf_path}: joint types differ from the chain's (revolute/prismatic)")
-        self._ids = []
         for entry in self._bodies:
             entry["id"] = m.body(entry["body"]).id
             m.body_sameframe[entry["id"]] = 0  # mjSAMEFRAME_NONE: ipos/iquat change with theta
@@ -237,7 +241,6 @@ class MujocoArm(Robot):
                 raise ValueError(f"MuJoCo compiled {entry['body']} as a simple body")
         self.data = mujoco.MjData(m)
         self._theta = None
-        self._M = np.zeros((self.n, self.n))
         if check:
             self._check()
 
@@ -417,7 +420,8 @@ class MujocoArm(Robot):
         self._theta = theta.copy()
 
     def validate_theta(self, theta) -> None:
-        """The chain's check (payload mass >= 0, M positive definite) and physical MuJoCo bodies."""
+        """The chain's check (M positive definite; a payload mass >= 0), then MuJoCo's bodies
+        (contract 2: no negative mass, no first moment without mass)."""
         theta = self._theta_vec(theta)
         self.chain.validate_theta(theta)
         self._inertials(theta)

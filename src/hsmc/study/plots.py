@@ -402,7 +402,7 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     if brows:
         sections.append(("bottom", brows))
     total_rows = sum(r for _, r in sections)
-    width = (GRID_COL_WIDTH_4 if ncols >= 4 else GRID_COL_WIDTH) * max(ncols, 2 if nbottom >= 2 else 1)
+    width = (GRID_COL_WIDTH_4 if max(ncols, bcols) >= 4 else GRID_COL_WIDTH) * max(ncols, bcols)
     fig = Figure(figsize=(width, GRID_ROW_HEIGHT * total_rows + 0.9), layout="constrained")
     outer = fig.add_gridspec(len(sections), 1, height_ratios=[r for _, r in sections])
 
@@ -475,10 +475,10 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
             _no_offset(ax)
             label = _param_label(traj, k)
             unit = parameter_unit(traj.param_names[k] if traj.param_names is not None else None)
-            # the name is the title; the y label only the unit (long names would run into the
-            # neighbouring panel); a short name (payload_mass) is repeated there with its unit
-            short = len(label) <= 16
-            ax.set_ylabel((f"{label} ({unit})" if unit else label) if short else (unit or "value"), fontsize=8)
+            # the name is the title; with many panels the y label is only the unit (long names
+            # would run into the neighbouring panel), with few (payload_mass) name and unit
+            if unit:
+                ax.set_ylabel(unit if note else f"{label} ({unit})", fontsize=8)
             heading = label
             if i == 0 and note:
                 heading = f"{note}\n{label}"
@@ -492,9 +492,8 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
                     markerfacecolor="white", markeredgecolor="tab:orange", markeredgewidth=1.0, label="resets")
             _switch_lines(ax, traj)
             ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=5))
-            ax.set_ylabel("candidate i", fontsize=8)
-            ax.set_title(f"candidate in the loop (0 = none), {len(recs)} reset{'s' if len(recs) != 1 else ''}",
-                         fontsize=9)
+            ax.set_ylabel("candidate i (0 = none)", fontsize=8)
+            ax.set_title(f"candidate in the loop, {len(recs)} reset{'s' if len(recs) != 1 else ''}", fontsize=9)
             bottom_panels.append(ax)
         _hide_inner_ticks(bottom_panels, nbottom, bcols)
         bottom_axes = [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
@@ -520,7 +519,8 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
         handles.append(_switch_handle())
     if traj.event_times:
         handles.append(_event_handle())
-    _figure_legend(fig, handles)
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(width // 1.9))),
+               fontsize=8, frameon=False)
 
     heading = title if title is not None else (traj.title or _default_title(traj, hybrid))
     if traj.diverged and len(traj.t):
