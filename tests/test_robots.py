@@ -161,3 +161,19 @@ def test_hsmc_example_runs_a_bundled_config(tmp_path):
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["final_candidate"] == 5 and m["path"] == "fast"
     assert (tmp_path / "run" / "trajectory.png").stat().st_size > 10_000
+
+
+def test_mujoco_plant_and_the_compiled_plant_agree_on_the_shipped_scenario():
+    """ur5_payload_mujoco: MuJoCo integrates the same URDF (armature, damping, friction and
+    limits zeroed, RK4 at dt); with the oracle both plants give the same closed loop to
+    rounding (measured: 2.2e-16 rad over 20 s), as they share the controller's kernels."""
+    pytest.importorskip("mujoco")
+    over = {"controller.criterion.kind": "oracle", "simulation.duration": 1.5,
+            "events": [{"time": 0.5, "theta": [3.0]}, {"time": 1.0, "theta": [1.0]}], "metrics.windows": {}}
+    mj = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload_mujoco.toml").with_overrides(over)
+    an = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(over)
+    a, b = mj.run(), an.run()
+    assert (a.path, b.path) == ("general", "fast")
+    assert type(mj.components().robot).__name__ == "MujocoArm"
+    assert np.abs(a.q - b.q).max() < 1e-12
+    assert [s.target for s in a.switches] == [s.target for s in b.switches] and 13 in {s.target for s in a.switches}

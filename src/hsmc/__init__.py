@@ -20,6 +20,8 @@ from .sim import (DivergenceError, MeasurementNoise, ParameterJump, PrefilteredS
 from .study import (BatchResult, Components, ConfigError, Scenario, ScenarioConfig, compute_metrics, iae,
                     load_config, rms, run_batch)
 
+from . import testing  # noqa: E402  (hsmc.testing.check_robot, check_controller)
+
 __version__ = "0.2.0"
 
 __all__ = [
@@ -28,5 +30,5 @@ __all__ = [
     "MeasurementNoise", "Observation", "OracleCriterion", "ParameterJump", "PreRouted", "PrefilteredSquareWave",
     "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing",
     "Trajectory", "TwoLinkPlanar", "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch",
-    "simulate",
+    "simulate", "testing",
 ]

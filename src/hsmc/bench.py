@@ -432,6 +432,7 @@ def run_suite(quick: bool = False, log=print) -> dict:
     the suite goes on."""
     rep = 3 if quick else 15
     rows = []
+    load_before = _loadavg()
     for section in SECTIONS:
         try:
             section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda") else (3 if quick else 9))
@@ -441,12 +442,25 @@ def run_suite(quick: bool = False, log=print) -> dict:
             msg = f"{type(exc).__name__}: {exc}" + (f" ({detail[0]})" if detail else "")
             log(f"  section {section.__name__} FAILED: {msg}")
             rows.append(_row(f"section {section.__name__.strip('_')}", float("nan"), "", note=f"FAILED: {msg}"))
-    return {"machine": _machine(), "quick": quick, "results": rows}
+    machine = _machine()
+    # other work on the machine slows every absolute number (less so the ratios): the
+    # 1-minute load average when the suite started (0 on an idle machine)
+    machine["load_average_at_start"] = load_before
+    return {"machine": machine, "quick": quick, "results": rows}
+
+
+def _loadavg():
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:  # pragma: no cover - not on every platform
+        return None
 
 
 def _table(report):
     from rich.table import Table
-    t = Table(title=f"hsmc benchmarks on {report['machine']['cpu']} ({report['machine']['cores']} cores)")
+    m = report["machine"]
+    t = Table(title=f"hsmc benchmarks on {m['cpu']} ({m['cores']} cores; load average at start "
+                    f"{m.get('load_average_at_start')})")
     for col in ("benchmark", "value", "target", "meets", "note"):
         t.add_column(col)
     for r in report["results"]:

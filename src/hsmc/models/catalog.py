@@ -82,16 +82,20 @@ def _cached(spec: str) -> Robot:
         except ValueError as exc:
             raise RobotSpecError("robot.joints" if "no joint named" in str(exc) else "robot.urdf", str(exc)) from None
         name = Path(robot["urdf"]).stem
+    urdf_path = None if isinstance(robot, str) else robot["urdf"]
     try:
         if links is not None:
-            return SerialChain.with_links(model, links, name=name)
-        payload = payload or {}
-        parameters = payload.get("parameters", "mass")
-        if parameters not in PAYLOAD_PARAMETERS:
-            raise RobotSpecError("payload.parameters", f"expected one of {', '.join(PAYLOAD_PARAMETERS.names)} "
-                                                       f"(got {parameters!r})")
-        return SerialChain.with_payload(model, frame=payload.get("frame"), parameters=parameters,
-                                        com=payload.get("com", (0.0, 0.0, 0.0)), name=name)
+            chain = SerialChain.with_links(model, links, name=name)
+        else:
+            payload = payload or {}
+            parameters = payload.get("parameters", "mass")
+            if parameters not in PAYLOAD_PARAMETERS:
+                raise RobotSpecError("payload.parameters", f"expected one of {', '.join(PAYLOAD_PARAMETERS.names)} "
+                                                           f"(got {parameters!r})")
+            chain = SerialChain.with_payload(model, frame=payload.get("frame"), parameters=parameters,
+                                             com=payload.get("com", (0.0, 0.0, 0.0)), name=name)
+        chain.urdf_path = urdf_path  # MuJoCo plants load the same file (None: a bundled robot)
+        return chain
     except RobotSpecError:
         raise
     except ValueError as exc:

@@ -66,33 +66,38 @@ class Robot(ABC):
         """Y(q, dq, v, a), n x p, with Y theta = M(q) a + C(q, dq) v + g(q)."""
 
     # ----- derived quantities (exact: the dynamics are linear in theta) -----------------
+    def _full(self, q, dq, v, a, theta) -> np.ndarray:
+        """Y theta + y0 (the whole dynamics, known part included: contract 5)."""
+        y, y0 = self.affine_regressor(q, dq, v, a)
+        return y @ np.asarray(theta, float) + y0
+
     def mass_matrix(self, q, theta) -> np.ndarray:
-        """M(q; theta), column j = Y(q, 0, 0, e_j) theta - g(q; theta)."""
+        """M(q; theta), column j = (Y theta + y0)(q, 0, 0, e_j) - g(q; theta)."""
         z = np.zeros(self.n)
-        g = self.regressor(q, z, z, z) @ theta
+        g = self._full(q, z, z, z, theta)
         eye = np.eye(self.n)
-        return np.column_stack([self.regressor(q, z, z, eye[j]) @ theta - g for j in range(self.n)])
+        return np.column_stack([self._full(q, z, z, eye[j], theta) - g for j in range(self.n)])
 
     def coriolis_matrix(self, q, dq, theta) -> np.ndarray:
-        """C(q, dq; theta), column j = Y(q, dq, e_j, 0) theta - g(q; theta)."""
+        """C(q, dq; theta), column j = (Y theta + y0)(q, dq, e_j, 0) - g(q; theta)."""
         z = np.zeros(self.n)
-        g = self.regressor(q, z, z, z) @ theta
+        g = self._full(q, z, z, z, theta)
         eye = np.eye(self.n)
-        return np.column_stack([self.regressor(q, dq, eye[j], z) @ theta - g for j in range(self.n)])
+        return np.column_stack([self._full(q, dq, eye[j], z, theta) - g for j in range(self.n)])
 
     def gravity(self, q, theta) -> np.ndarray:
-        """g(q; theta) = Y(q, 0, 0, 0) theta."""
+        """g(q; theta) = (Y theta + y0)(q, 0, 0, 0)."""
         z = np.zeros(self.n)
-        return self.regressor(q, z, z, z) @ theta
+        return self._full(q, z, z, z, theta)
 
     def inverse_dynamics(self, q, dq, ddq, theta) -> np.ndarray:
-        """tau = M(q) ddq + C(q, dq) dq + g(q) = Y(q, dq, dq, ddq) theta."""
-        return self.regressor(q, dq, dq, ddq) @ theta
+        """tau = M(q) ddq + C(q, dq) dq + g(q) = (Y theta + y0)(q, dq, dq, ddq)."""
+        return self._full(q, dq, dq, ddq, theta)
 
     def forward_dynamics(self, q, dq, tau, theta) -> np.ndarray:
         """ddq = M(q)^-1 (tau - C(q, dq) dq - g(q))."""
         z = np.zeros(self.n)
-        bias = self.regressor(q, dq, dq, z) @ theta
+        bias = self._full(q, dq, dq, z, theta)
         return np.linalg.solve(self.mass_matrix(q, theta), np.asarray(tau, float) - bias)
 
     def filter_regressors(self, q, dq) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import re
 import string
+import textwrap
 from collections.abc import Mapping
 
 import numpy as np
@@ -288,9 +289,9 @@ def shown_parameters(traj: Trajectory, limit: int = MAX_PARAMETER_PANELS) -> tup
         return [], f"none of the {p} parameters changes"
     what = "changes" if changing == 1 else "change"
     if len(chosen) < changing:
-        note = f"showing {len(chosen)} of {p} parameters: of the {changing} that {what}, those that {what} most"
+        note = f"showing {len(chosen)} of {p} parameters, those that {what} most ({changing} {what})"
     else:
-        note = f"showing {len(chosen)} of {p} parameters: those that {what}"
+        note = f"showing {len(chosen)} of {p} parameters, those that {what}"
     return chosen, note
 
 
@@ -480,8 +481,8 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
             if unit:
                 ax.set_ylabel(unit if note else f"{label} ({unit})", fontsize=8)
             heading = label
-            if i == 0 and note:
-                heading = f"{note}\n{label}"
+            if i == 0 and note:  # wrapped to the panel's width: it must not run over its neighbour
+                heading = textwrap.fill(note, width=max(20, int(12 * width / bcols))) + "\n" + label
             ax.set_title(heading, fontsize=9, loc="left" if (i == 0 and note) else "center")
             bottom_panels.append(ax)
         if hybrid:
@@ -519,7 +520,7 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
         handles.append(_switch_handle())
     if traj.event_times:
         handles.append(_event_handle())
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(width // 1.9))),
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(width // 1.7))),
                fontsize=8, frameon=False)
 
     heading = title if title is not None else (traj.title or _default_title(traj, hybrid))

@@ -44,10 +44,11 @@ def inertia_scale(robot, q0, theta) -> np.ndarray:
 
 
 def _mujoco_plant(robot):
+    """A fresh MuJoCo plant per run (one MjData each: not shared between threads)."""
     from ..models import mujoco_plant
     if robot.name == "two_link_planar":
         return mujoco_plant.MujocoTwoLink()
-    return mujoco_plant.MujocoArm(robot)
+    return mujoco_plant.MujocoArm(robot, urdf_path=getattr(robot, "urdf_path", None))
 
 
 def _square(sc, r, n):
