@@ -9,12 +9,15 @@ import numpy as np
 import pytest
 
 from hsmc import iae, rms
-from hsmc.paper.experiments import FIGURES, check_claims, paper_scenario
+from hsmc.paper.experiments import FIGURES, VARIANTS, check_claims, paper_scenario, transient_table, variant_scenario
 
 
 @pytest.fixture(scope="module")
 def runs():
-    return {fig: {run: paper_scenario(fig, run).run() for run in FIGURES[fig]} for fig in FIGURES}
+    out = {fig: {run: paper_scenario(fig, run).run() for run in FIGURES[fig]} for fig in FIGURES}
+    for fig, name in VARIANTS:
+        out[fig][name] = variant_scenario(fig, name).run()
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +57,15 @@ def test_fig2_ratios(runs):
     assert r["alg2"] <= 2 * r["asmc_gamma100"]
 
 
+def test_fig2_the_paper_claim_against_gamma_100_is_inverted_and_says_so(runs):
+    """The paper: Algorithm 2 beats adaptive SMC with Gamma 100.  Ours: 1.62x worse; the
+    machine-readable claim says the paper's claim does not hold while our weaker one does."""
+    c = next(c for c in check_claims("fig2", runs["fig2"]) if "Gamma 100" in c.tested)
+    d = c.as_dict()
+    assert d["paper_claim_holds"] is False and d["holds"] is True
+    assert 1.4 < c.value < 1.9 and d["margin"] == pytest.approx(2.0 / c.value)
+
+
 def test_fig3_between_and_after_jumps(runs):
     a, h = runs["fig3"]["asmc"], runs["fig3"]["alg2"]
     assert rms(a, 16, 30) >= 10 * rms(h, 16, 30)
@@ -77,10 +89,69 @@ def test_fig3_oracle_identifies_each_plant(runs):
 
 
 def test_check_claims_agrees(runs):
-    """experiments.check_claims (used by `hsmc reproduce`) reports every claim as holding."""
+    """experiments.check_claims (used by `hsmc reproduce`) reports every tested claim as
+    holding, and each paper claim as holding except the one it says is inverted."""
     for fig in FIGURES:
-        failing = [c.text for c in check_claims(fig, runs[fig]) if not c.holds]
-        assert failing == []
+        claims = check_claims(fig, runs[fig])
+        assert [c.tested for c in claims if not c.holds] == []
+        assert [c.paper for c in claims if not c.as_dict()["paper_claim_holds"]] == (
+            ["Algorithm 2 tracks better than adaptive SMC with learning gains ten times larger"] if fig == "fig2" else [])
+        for c in claims:
+            d = c.as_dict()
+            assert set(d) >= {"paper_claim", "paper_claim_holds", "tested_claim", "margin", "holds", "credits"}
+            assert d["margin"] is None or d["margin"] > 1.0
+
+
+# ----------------------------------------------------------------------------- mechanisms removed
+# Every claim credits a mechanism (Claim.credits); with it removed the claim must fail.
+
+def _without_resets(fig, run="alg2"):
+    return paper_scenario(fig, run).with_overrides({"controller.supervisor.dwell": 1.0e6}).run()
+
+
+def test_fig3_claims_fail_without_resets(runs):
+    """Fig. 3's three claims credit the resets: with the supervisor never checking (dwell
+    longer than the run) the ratios fall to 1 and the final candidate is the initial 0."""
+    nr = runs["fig3"]["alg2_no_resets"]
+    claims = check_claims("fig3", {**runs["fig3"], "alg2": nr, "alg2_no_resets": nr})
+    assert not any(c.holds for c in claims)
+    assert nr.candidate[-1] == 0 and not nr.switches
+
+
+def test_fig2_claims_fail_without_resets(runs):
+    nr = runs["fig2"]["alg2_no_resets"]
+    claims = check_claims("fig2", {**runs["fig2"], "alg2": nr, "alg2_no_resets": nr})
+    held = {c.tested: c.holds for c in claims}
+    assert held["RMS error [10, 40) s: adaptive SMC (Gamma 10) / Algorithm 2 >= 3"] is False
+    assert held["RMS error [10, 40) s: Algorithm 2 without resets / Algorithm 2 >= 3"] is False
+
+
+def test_fig1_final_candidate_claims_fail_without_resets():
+    for run in ("alg1", "alg2"):
+        assert _without_resets("fig1", run).candidate[-1] == 0
+
+
+def test_fig1_switch_bound_fails_when_candidates_are_judged_by_the_estimate(runs):
+    """The bound i* + 5 on Algorithm 1's switches credits judging each candidate by its own
+    law: judged by the adapting estimate it passes i* and wraps around (78 resets)."""
+    tr = runs["fig1"]["alg1_judge_estimate"]
+    c = next(c for c in check_claims("fig1", {**runs["fig1"], "alg1": tr}) if "switches" in c.tested)
+    assert not c.holds and len(tr.switches) > 60
+
+
+def test_fig1_transient_claims_credit_the_dwell_and_the_resets(runs):
+    """Algorithm 2 over Algorithm 1 credits Algorithm 1's one-dwell-per-candidate search: with
+    a 1 ms dwell Algorithm 1's IAE [0, 8) falls from 4.21 to 2.81, to within 1.4 % of
+    Algorithm 2's 2.77; Algorithm 2 over adaptive SMC credits the resets: without them the
+    ratio is exactly 1 (the claim < 1 fails)."""
+    r = runs["fig1"]
+    assert iae(r["alg1"], 0, 8) > 1.4 * iae(r["alg1_dwell_1ms"], 0, 8)
+    assert iae(r["alg1_dwell_1ms"], 0, 8) / iae(r["alg2"], 0, 8) < 1.02
+    no = _without_resets("fig1", "alg2")
+    c = next(c for c in check_claims("fig1", {**r, "alg2": no}) if "adaptive SMC" in c.tested)
+    assert not c.holds and c.value == pytest.approx(1.0, abs=1e-12)
+    rows = {row["run"]: row for row in transient_table(r)}
+    assert rows["alg2"]["iae_0_8"] < rows["asmc"]["iae_0_8"] < rows["alg1"]["iae_0_8"]
 
 
 def test_measured_criterion_never_sees_the_plant(runs):

@@ -15,7 +15,7 @@ components).  See README.md and docs/.
 from .control import (AdaptiveSMC, CandidateFamily, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC,
                       Instantaneous, MeasuredCriterion, Observation, OracleCriterion, PreRouted, SwitchRecord)
 from .models import CompiledForm, Robot, TwoLinkPlanar
-from .sim import (DivergenceError, MeasurementNoise, ParameterJump, PrefilteredSquareWave, Reference,
+from .sim import (DivergenceError, MeasurementNoise, ParameterJump, PointToPoint, PrefilteredSquareWave, Reference,
                   SampledTrajectory, Sinusoid, Timing, Trajectory, csv_columns, simulate)
 from .study import (BatchResult, Components, ConfigError, Scenario, ScenarioConfig, compute_metrics, iae,
                     load_config, rms, run_batch)
@@ -27,7 +27,8 @@ __version__ = "0.2.0"
 __all__ = [
     "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CompiledForm", "Components", "ComputedTorque",
     "ConfigError", "ControlOutput", "DivergenceError", "HybridSMC", "Instantaneous", "MeasuredCriterion",
-    "MeasurementNoise", "Observation", "OracleCriterion", "ParameterJump", "PreRouted", "PrefilteredSquareWave",
+    "MeasurementNoise", "Observation", "OracleCriterion", "ParameterJump", "PointToPoint", "PreRouted",
+    "PrefilteredSquareWave",
     "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing",
     "Trajectory", "TwoLinkPlanar", "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch",
     "simulate", "testing",

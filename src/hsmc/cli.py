@@ -155,13 +155,24 @@ def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fi
             table.add_row(f"{fig}/{run}", f"{m['rms_error']:.3g}", wtxt, "" if i8 is None else f"{i8:.3g}",
                           str(m["switches"]), str(m["final_candidate"]))
     out_console.print(table)
-    ct = Table(title="The paper's claims")
-    for col in ("figure", "claim", "value", "needs", "holds"):
+    ct = Table(title="The paper's claims, and the number we test for each")
+    for col in ("figure", "the paper says", "paper holds", "we test", "value", "needs", "holds", "margin"):
         ct.add_column(col)
     for c in res["claims"]:
-        ct.add_row(c["figure"], c["claim"], f"{c['value']:.4g}", f"{c['relation']} {c['threshold']:g}",
-                   "yes" if c["holds"] else "NO")
+        paper = ("yes" if c["paper_claim_holds"] else "NO") + (" (our reading)" if c["paper_claim_quantified_by_us"] else "")
+        margin = "" if c["margin"] is None else f"{c['margin']:.3g}x"
+        ct.add_row(c["figure"], c["paper_claim"], paper, c["tested_claim"], f"{c['value']:.4g}",
+                   f"{c['relation']} {c['threshold']:g}", "yes" if c["holds"] else "NO", margin)
     out_console.print(ct)
+    tr = Table(title="Transients on Fig. 1's plant (IAE, rad s)")
+    for col in ("run", "IAE [0, 2)", "IAE [0, 8)", "resets"):
+        tr.add_column(col, justify="right")
+    transient = out / "transient.json"
+    if transient.is_file():
+        import json
+        for row in json.loads(transient.read_text()):
+            tr.add_row(row["label"], f"{row['iae_0_2']:.4g}", f"{row['iae_0_8']:.4g}", str(row["resets"]))
+        out_console.print(tr)
     out_console.print(f"outputs in {out}/: metrics.json, claims.json, " + ", ".join(f"{f}.png, {f}/*.csv" for f in figures))
 
 

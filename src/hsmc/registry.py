@@ -66,7 +66,7 @@ JUDGE = Choices("judge", "estimate", "candidate")
 #: resetting criteria: the simulation-only oracle, or the measured monitor
 CRITERION = Choices("criterion kind", "oracle", "measured")
 #: reference trajectories
-REFERENCE = Choices("reference kind", "square_prefilter", "sinusoid", "sampled")
+REFERENCE = Choices("reference kind", "square_prefilter", "sinusoid", "sampled", "point_to_point")
 #: candidate families
 CANDIDATES = Choices("candidate family kind", "diagonal", "grid", "list")
 #: compiled robot dynamics the engine can run: the analytic arm of eq. (4), a serial chain

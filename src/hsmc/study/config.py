@@ -45,6 +45,7 @@ _GainsMode = GAINS.literal()
 _Reference_Sampled = REFERENCE.literal("sampled")
 _Reference_Sinusoid = REFERENCE.literal("sinusoid")
 _Reference_SquarePrefilter = REFERENCE.literal("square_prefilter")
+_Reference_PointToPoint = REFERENCE.literal("point_to_point")
 _Supervisor = SUPERVISOR.literal()
 
 
@@ -85,10 +86,21 @@ class PlantConfig(_Strict):
 
 class SquareReference(_Strict):
     kind: _Reference_SquarePrefilter = "square_prefilter"
-    amplitude: float = 1.0
-    period: PositiveFloat = 8.0
-    wn: PositiveFloat = 2.0
-    initial: float = 0.0
+    amplitude: Vector = 1.0  # rad, scalar or per joint
+    period: Vector = 8.0  # s, > 0
+    wn: Vector = 2.0  # rad/s, > 0
+    initial: Vector = 0.0
+
+
+class PointToPointReference(_Strict):
+    """Rest-to-rest minimum-jerk segments through joint-space via-points (sim.references.PointToPoint)."""
+
+    kind: _Reference_PointToPoint
+    points: list[list[float]]  # K x n, the first is q_d(0)
+    times: list[float] | None = None  # K arrival times from 0; None: the shortest meeting vmax, amax
+    vmax: Vector | None = None  # rad/s, per joint or scalar
+    amax: Vector | None = None  # rad/s^2
+    grid: PositiveFloat | None = None  # round computed durations up to this (default: the control period)
 
 
 class SinusoidReference(_Strict):
@@ -104,7 +116,7 @@ class SampledReference(_Strict):
     file: str  # CSV with a header: t, q1, ..., qn; relative to the config file
 
 
-ReferenceConfig = Annotated[Union[SquareReference, SinusoidReference, SampledReference],
+ReferenceConfig = Annotated[Union[SquareReference, SinusoidReference, SampledReference, PointToPointReference],
                             Field(discriminator="kind")]
 
 
@@ -220,6 +232,16 @@ def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):
         return make_robot(robot, payload=payload, links=plant.links, base_dir=base_dir)
     except RobotSpecError as exc:
         raise ConfigError(f"plant.{exc.field}", exc.problem, source) from None
+
+
+def point_to_point(ref, control_period):
+    """The PointToPoint reference of a ``point_to_point`` table (ValueError if infeasible)."""
+    from ..sim.references import PointToPoint
+    if ref.times is not None:
+        return PointToPoint(ref.points, ref.times, ref.vmax, ref.amax)
+    if ref.vmax is None and ref.amax is None:
+        raise ValueError("give times, or vmax and/or amax to compute them")
+    return PointToPoint.from_limits(ref.points, ref.vmax, ref.amax, grid=ref.grid or control_period)
 
 
 def plant_defaults(robot) -> dict:
@@ -367,6 +389,28 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     if ref.kind == "sinusoid":
         for name in ("amplitude", "omega", "phase", "offset"):
             _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
+    if ref.kind == "square_prefilter":
+        for name in ("amplitude", "period", "wn", "initial"):
+            _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
+        for name in ("period", "wn"):
+            if np.any(np.asarray(getattr(ref, name)) <= 0):
+                raise ConfigError(f"reference.{name}", f"must be > 0 (got {getattr(ref, name)})", source)
+    if ref.kind == "point_to_point":
+        if len(ref.points) < 2:
+            raise ConfigError("reference.points", "needs at least 2 via-points (the first is the start)", source)
+        for i, row in enumerate(ref.points):
+            if len(row) != n:
+                raise ConfigError(f"reference.points[{i}]", f"must have {n} values, one per joint (got {len(row)})",
+                                  source)
+        for name in ("vmax", "amax"):
+            if getattr(ref, name) is not None:
+                _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
+        try:
+            point_to_point(ref, sim.control_period)
+        except ValueError as exc:
+            msg = str(exc)
+            field = next((f for f in ("times", "vmax", "amax", "points") if f in msg), "points")
+            raise ConfigError(f"reference.{field}", msg, source) from None
     if ref.kind == "sampled":
         f = Path(ref.file) if base_dir is None or Path(ref.file).is_absolute() else Path(base_dir) / ref.file
         if not f.is_file():

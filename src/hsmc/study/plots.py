@@ -364,13 +364,18 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     Sections, top to bottom, all on one shared time axis:
 
     * (``positions=True`` only) q_j (solid) vs q_dj (dashed), one panel per joint;
-    * tracking errors e_j = q_j - q_dj (red, rad), one small panel per joint in a grid of
-      up to 4 columns (titled "e_j · <joint name>", ``traj.joint_names`` or "joint j");
+    * tracking errors e_j = q_j - q_dj (red), one small panel per joint in a grid of up to
+      4 columns (titled "e_j · <joint name>", ``traj.joint_names`` or "joint j"); the tick
+      labels are in rad, mrad, µrad or nrad (one unit for all joints, in the y label; the
+      plotted data stay in rad);
     * torques tau_j (N·m), the same grid;
     * the uncertain parameters: theta_hat (solid) against the true theta (black dashed), one
-      panel per parameter, its y label the parameter's name and unit (payload_mass -> kg).
-      For p <= 4 every parameter; for more, only those whose truth or estimate changes,
-      at most 6 (see :func:`shown_parameters`), and the first panel's title says so;
+      panel per parameter titled by its name (``traj.param_names``; theta_k if unnamed),
+      its y label the name and the unit the name implies (:func:`parameter_unit`:
+      payload_mass -> "payload_mass (kg)").  For p <= 4 every parameter; for more, only
+      those whose truth or estimate changes, at most 6 (:func:`shown_parameters`); then
+      the y labels are the units alone and the first panel's (left-aligned) title starts
+      with "showing m of p parameters, ...";
     * for a hybrid run (``traj.candidate`` not all 0), the candidate in the loop (step
       plot, 0 = none) with a marker at each reset (``traj.switches``, at the new index).
 
@@ -498,9 +503,6 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
             bottom_panels.append(ax)
         _hide_inner_ticks(bottom_panels, nbottom, bcols)
         bottom_axes = [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
-    else:
-        # the torque grid is last: its lowest panels carry the time labels
-        pass
 
     for ax in bottom_axes:
         ax.set_xlabel("t (s)", fontsize=8)

@@ -29,7 +29,7 @@ from ..sim.results import Trajectory
 from ..sim.simulator import DivergenceError, MeasurementNoise, ParameterJump, Timing, simulate
 from ..registry import CONTROLLER, PATH, REFERENCE
 from .config import (ConfigError, ScenarioConfig, build_plant_robot, load_config, load_sampled_reference,
-                     parse_config, plant_values)
+                     parse_config, plant_values, point_to_point)
 from .metrics import compute_metrics
 
 __all__ = ["Scenario", "Components", "inertia_scale"]
@@ -52,7 +52,8 @@ def _mujoco_plant(robot):
 
 
 def _square(sc, r, n):
-    return PrefilteredSquareWave(n=n, amplitude=r.amplitude, period=r.period, wn=r.wn, initial=r.initial)
+    t = lambda x: tuple(x) if isinstance(x, list) else x  # noqa: E731
+    return PrefilteredSquareWave(n=n, amplitude=t(r.amplitude), period=t(r.period), wn=t(r.wn), initial=t(r.initial))
 
 
 def _sinusoid(sc, r, n):
@@ -65,8 +66,13 @@ def _sampled(sc, r, n):
     return load_sampled_reference(f if f.is_absolute() else sc.base_dir / f, n)
 
 
+def _point_to_point(sc, r, n):
+    return point_to_point(r, sc.config.simulation.control_period)
+
+
 #: one builder per registry.REFERENCE name
-_REFERENCES = {"square_prefilter": _square, "sinusoid": _sinusoid, "sampled": _sampled}
+_REFERENCES = {"square_prefilter": _square, "sinusoid": _sinusoid, "sampled": _sampled,
+               "point_to_point": _point_to_point}
 #: one builder per registry.CONTROLLER name
 _CONTROLLERS = {
     "computed_torque": lambda sc, c, robot, gains: ComputedTorque(robot, **gains),
