@@ -6,42 +6,193 @@ threads really run in parallel, with no process start-up and no pickling.  The
 reference is sampled once per distinct (reference, timing) pair and shared.
 
 Results come back in input order, metrics for every run and trajectories on request;
-a run that diverges is reported (``status``) rather than raised, so one bad point of a
-sweep does not lose the others.  A checkpoint file makes a sweep resumable, and a Dask
-client spreads it over a cluster.
+a run that diverges is reported (``status`` "diverged") rather than raised, and so is a
+run that fails (``status`` "error", with the message), so one bad point of a sweep does
+not lose the others.  Runs are handed to the pool a few at a time, so a ``stop`` event
+(or Ctrl-C) ends the batch within about one run's time.
+
+A checkpoint file (JSON lines, one strict-JSON record per run, each appended with one
+``write``) makes a batch resumable: a torn, undecodable or incomplete line (a crash
+while writing) is reported, dropped and its run recomputed.  A Dask client spreads the
+runs over a cluster.
+
+Each run has a stable id, :func:`run_id`: a hash of its resolved config (and of the bytes
+of a sampled reference file).
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import hashlib
 import json
+import math
 import os
 import threading
-from pathlib import Path
-from concurrent.futures import ThreadPoolExecutor, as_completed
+import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from ..sim import compiled as fastpath
 from ..sim.simulator import simulate
 
-__all__ = ["run_batch", "BatchResult", "scenario_key"]
+__all__ = ["run_batch", "BatchResult", "scenario_key", "run_id", "strict_json", "read_checkpoint"]
+
+STATUSES = ("ok", "diverged", "error")
+
+
+def strict_json(x):
+    """``x`` with NaN and infinities as None and numpy values as Python ones (strict JSON)."""
+    if isinstance(x, dict):
+        return {str(k): strict_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict_json(v) for v in x]
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if hasattr(x, "item") and hasattr(x, "dtype"):  # numpy scalar / 0-d array
+        return strict_json(x.tolist())
+    return x
+
+
+def _error_metrics(message: str) -> dict:
+    return {"status": "error", "diverged": False, "error": message}
 
 
 @dataclass
 class BatchResult:
-    """``metrics[i]`` is the metrics dict of ``scenarios[i]``; ``trajectories[i]`` too when kept."""
+    """``metrics[i]`` is the metrics dict of ``scenarios[i]``; ``trajectories[i]`` too when kept.
+
+    ``ids[i]`` is the run's :func:`run_id`, ``drawn[i]`` the values its sweep drew (a
+    flat ``{"plant.theta.0": ...}`` dict, empty for a plain batch), ``statuses[i]`` "ok",
+    "diverged" or "error" (``errors[i]`` the message of an error), or None for a run not
+    done because the batch was stopped (``interrupted``)."""
 
     metrics: list
     trajectories: list | None = None
     paths: list = field(default_factory=list)
     resumed: int = 0  # runs taken from the checkpoint instead of simulated
+    ids: list = field(default_factory=list)
+    drawn: list = field(default_factory=list)
+    interrupted: bool = False
 
     def __len__(self) -> int:
         return len(self.metrics)
 
+    @property
+    def statuses(self) -> list:
+        return [None if m is None else m.get("status", "ok") for m in self.metrics]
+
+    @property
+    def errors(self) -> list:
+        return [None if m is None else m.get("error") for m in self.metrics]
+
+    @property
+    def done(self) -> int:
+        return sum(m is not None for m in self.metrics)
+
     def column(self, key: str) -> list:
-        """One metric across the batch, e.g. ``result.column("rms_error")``."""
-        return [m[key] for m in self.metrics]
+        """One metric across the batch, e.g. ``result.column("rms_error")`` (None where absent)."""
+        return [None if m is None else m.get(key) for m in self.metrics]
+
+    def table(self) -> dict:
+        """The results table as ``{column: list}``, one row per finished run, in run order:
+        ``run_id``, ``status``, ``error``, ``x.<key>`` per drawn value, ``m.<name>`` per
+        scalar metric and ``m.windows.<window>.<metric>`` per window metric."""
+        rows = [i for i, m in enumerate(self.metrics) if m is not None]
+        flat = [_flat_metrics(self.metrics[i]) for i in rows]
+        drawn = [self.drawn[i] if i < len(self.drawn) else {} for i in rows]
+        xs = _ordered_keys(drawn)
+        ms = _ordered_keys(flat)
+        cols = {"run_id": [self.ids[i] if i < len(self.ids) else None for i in rows],
+                "status": [self.metrics[i].get("status", "ok") for i in rows],
+                "error": [self.metrics[i].get("error") for i in rows]}
+        for k in xs:
+            cols[f"x.{k}"] = [strict_json(d.get(k)) for d in drawn]
+        for k in ms:
+            cols[f"m.{k}"] = [f.get(k) for f in flat]
+        return cols
+
+    def to_dataframe(self):
+        """The results :meth:`table` as a pandas DataFrame (needs pandas)."""
+        import pandas as pd
+        cols = self.table()
+        df = pd.DataFrame({k: pd.Series(v, dtype=_pandas_dtype(v)) for k, v in cols.items()}, columns=list(cols))
+        return df
+
+    def to_arrow(self):
+        """The results :meth:`table` as a pyarrow Table with explicit column types (str for
+        run_id, status, error and text values, int64, float64 or bool otherwise)."""
+        import pyarrow as pa
+        cols = self.table()
+        return pa.table({k: pa.array(v, type=_arrow_type(pa, v)) for k, v in cols.items()})
+
+    def to_parquet(self, path) -> None:
+        """Write the results table as Parquet, atomically (needs pyarrow: ``hsmc[dataframe]``)."""
+        import pyarrow.parquet as pq
+        from .._io import atomic_open
+        table = self.to_arrow()
+        with atomic_open(path, "wb") as fh:
+            pq.write_table(table, fh)
+
+
+def _flat_metrics(m: dict) -> dict:
+    """Scalar metrics of one run, flat: {"rms_error": .., "windows.first_8s.iae": ..}."""
+    out = {}
+    for k, v in m.items():
+        if k in ("status", "error", "windows"):
+            continue
+        if _scalar(v):
+            out[k] = strict_json(v)
+    for w, wm in (m.get("windows") or {}).items():
+        for k, v in wm.items():
+            if _scalar(v):
+                out[f"windows.{w}.{k}"] = strict_json(v)
+    return out
+
+
+def _scalar(v) -> bool:
+    return v is None or isinstance(v, (bool, int, float, str))
+
+
+def _ordered_keys(dicts) -> list:
+    seen = {}
+    for d in dicts:
+        for k in d:
+            seen.setdefault(k, None)
+    return list(seen)
+
+
+def _kind(values) -> str:
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "float"
+    if all(isinstance(v, bool) for v in vals):
+        return "bool"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+        return "int"
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+        return "float"
+    return "str"
+
+
+def _arrow_type(pa, values):
+    kind = _kind(values)
+    if kind == "str":
+        for i, v in enumerate(values):
+            if v is not None and not isinstance(v, str):
+                values[i] = json.dumps(v)
+        return pa.string()
+    return {"bool": pa.bool_(), "int": pa.int64(), "float": pa.float64()}[kind]
+
+
+def _pandas_dtype(values):
+    kind = _kind(values)
+    if kind == "str":
+        return object
+    if kind == "int":
+        return "Int64" if None in values else "int64"
+    if kind == "bool":
+        return "boolean" if None in values else "bool"
+    return "float64"
 
 
 class _ReferenceCache:
@@ -71,92 +222,312 @@ def _run_one(scenario, cache, keep):
     else:
         traj = simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller, comp.timing,
                         comp.events, comp.state_bound, raise_on_divergence=False, noise=comp.noise)
+    if keep:
+        scenario.describe(traj, comp)
     return scenario.metrics(traj), (traj if keep else None), traj.path
 
 
-def scenario_key(scenario) -> str:
-    """A stable fingerprint of a scenario: its full config and the bytes of a sampled
-    reference file (checkpoint entries must match it)."""
-    h = hashlib.sha256(json.dumps(scenario.to_dict(), sort_keys=True, allow_nan=True).encode())
-    ref = scenario.config.reference
-    if ref.kind == "sampled":
-        path = Path(ref.file) if Path(ref.file).is_absolute() else scenario.base_dir / ref.file
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def _load_checkpoint(path) -> dict:
-    """{index: (key, metrics, path)} from a JSON-lines checkpoint; a torn last line (a
-    crash while writing) is ignored."""
-    done = {}
-    if path is None or not os.path.exists(path):
-        return done
-    with open(path) as fh:
-        for line in fh:
-            try:
-                rec = json.loads(line)
-                done[int(rec["index"])] = (rec["key"], rec["metrics"], rec["path"])
-            except (ValueError, KeyError, TypeError):
-                continue
-    return done
+def _run_safe(scenario, cache, keep):
+    """:func:`_run_one`, with a failure (any exception) as the run's "error" status."""
+    try:
+        return _run_one(scenario, cache, keep)
+    except Exception as exc:  # noqa: BLE001 - one failing run must not lose the batch
+        text = str(exc).strip().splitlines()
+        return _error_metrics(f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")), None, None
 
 
 def _run_remote(scenario, keep):
     """What a Dask worker runs: one scenario with its own reference cache."""
-    return _run_one(scenario, _ReferenceCache(), keep)
+    return _run_safe(scenario, _ReferenceCache(), keep)
+
+
+class _FileDigests:
+    """sha256 of sampled reference files, read once per (path, size, mtime)."""
+
+    def __init__(self):
+        self._data = {}
+
+    def get(self, path: Path) -> bytes:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+        if key not in self._data:
+            self._data[key] = hashlib.sha256(path.read_bytes()).digest()
+        return self._data[key]
+
+
+def run_id(scenario, _digests: _FileDigests | None = None) -> str:
+    """A stable id of a run: a hash of its resolved config (defaults filled in) and of the
+    bytes of a sampled reference file; 16 hex digits."""
+    h = hashlib.sha256(json.dumps(strict_json(scenario.to_dict()), sort_keys=True, allow_nan=False).encode())
+    ref = scenario.config.reference
+    if ref.kind == "sampled":
+        path = Path(ref.file) if Path(ref.file).is_absolute() else scenario.base_dir / ref.file
+        h.update((_digests or _FileDigests()).get(path))
+    return h.hexdigest()[:16]
+
+
+scenario_key = run_id  # the former name
+
+
+def _valid_record(rec) -> bool:
+    if not isinstance(rec, dict):
+        return False
+    if not isinstance(rec.get("index"), int) or isinstance(rec["index"], bool) or rec["index"] < 0:
+        return False
+    if not isinstance(rec.get("id"), str) or rec.get("status") not in STATUSES:
+        return False
+    if not isinstance(rec.get("metrics"), dict) or not isinstance(rec.get("x", {}), dict):
+        return False
+    return "path" in rec and (rec.get("error") is None or isinstance(rec["error"], str))
+
+
+def _reject_constant(name):
+    raise ValueError(f"{name} is not strict JSON")
+
+
+def read_checkpoint(path, repair: bool = True, warn=None) -> dict:
+    """``{index: {id: record}}`` of the valid records of a JSON-lines checkpoint.
+
+    A line that is not UTF-8, not strict JSON, misses a field, or is the last one and has
+    no newline (a write cut short) is dropped and reported in one line through ``warn``
+    (default: :func:`warnings.warn`); with ``repair`` the file is rewritten atomically
+    without it, so that later appends start on a fresh line."""
+    done = {}
+    if path is None or not os.path.exists(path):
+        return done
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    lines = raw.split(b"\n")
+    tail = lines.pop()  # b"" when the file ends with a newline
+    kept, bad = [], []
+    for number, line in enumerate(lines, 1):
+        try:
+            rec = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
+        except (UnicodeDecodeError, ValueError):
+            rec = None
+        if not _valid_record(rec):
+            bad.append(number)
+            continue
+        kept.append(line)
+        done.setdefault(rec["index"], {}).setdefault(rec["id"], rec)
+    problems = []
+    if tail:
+        problems.append(f"a torn last line (line {len(lines) + 1}, {len(tail)} bytes without a newline)")
+    if bad:
+        shown = ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "")
+        problems.append(f"{len(bad)} unreadable or incomplete record(s) (line {shown})")
+    if problems:
+        message = f"{path}: dropped {' and '.join(problems)}; those runs will be recomputed"
+        (warn or (lambda text: warnings.warn(text, RuntimeWarning, stacklevel=3)))(message)
+        if repair:
+            from .._io import atomic_open
+            with atomic_open(path, "wb") as fh:
+                fh.write(b"".join(line + b"\n" for line in kept))
+    return done
+
+
+class _Appender:
+    """Appends one record per ``write`` call (O_APPEND): a crash leaves at most a torn tail."""
+
+    def __init__(self, path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+
+    def write(self, record: dict):
+        data = (json.dumps(record, allow_nan=False, separators=(",", ":")) + "\n").encode("utf-8")
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            view = view[n:]
+
+    def close(self):
+        if self.fd is not None:
+            try:
+                os.fsync(self.fd)
+            except OSError:
+                pass
+            os.close(self.fd)
+            self.fd = None
+
+
+class _Local:
+    def __init__(self, workers):
+        self.pool = cf.ThreadPoolExecutor(max_workers=workers)
+        self.cache = _ReferenceCache()
+        self.window = max(4 * workers, 8)
+
+    def submit(self, sc, keep):
+        return self.pool.submit(_run_safe, sc, self.cache, keep)
+
+    def wait(self, futs, timeout):
+        return cf.wait(futs, timeout=timeout, return_when=cf.FIRST_COMPLETED)[0]
+
+    def cancel(self, futs):
+        """Cancel what has not started; return the futures still to wait for."""
+        return {f for f in futs if not f.cancel()}
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    def __init__(self, client):
+        self.client = client
+        try:
+            threads = sum(client.nthreads().values())
+        except Exception:  # noqa: BLE001
+            threads = 0
+        self.window = max(4 * threads, 8)
+
+    def submit(self, sc, keep):
+        return self.client.submit(_run_remote, sc, keep, pure=False)
+
+    def wait(self, futs, timeout):
+        from distributed import wait
+        try:
+            wait(list(futs), timeout=timeout, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            pass
+        return {f for f in futs if f.done()}
+
+    def cancel(self, futs):
+        self.client.cancel(list(futs))
+        return set()
+
+    def close(self):
+        pass
 
 
 def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool = False,
-              progress=None, checkpoint=None, client=None) -> BatchResult:
+              progress=None, checkpoint=None, client=None, drawn=None, stop=None, total: int | None = None,
+              keep=None, on_trajectory=None, warn=None) -> BatchResult:
     """Run ``scenarios`` (an iterable of :class:`hsmc.Scenario`) and return their metrics.
 
     * ``workers`` threads on this machine (default: all cores), or ``client``: a
       ``dask.distributed.Client``, to spread the runs over a cluster instead;
-    * ``checkpoint``: a JSON-lines file that receives each run's metrics as soon as it
-      ends; a later call with the same file skips the runs already recorded there (an
-      entry counts only if its scenario's config is unchanged), so a long sweep that is
-      interrupted loses nothing it finished.  Trajectories are not checkpointed;
-    * ``progress(done, total)`` is called after each run.
+    * ``checkpoint``: a JSON-lines file that receives each run's record (index, id,
+      status, error, path, drawn values ``x``, metrics) as soon as it ends; a later call
+      with the same file skips the runs already recorded there (an entry counts only if
+      its run id is unchanged), so a long sweep that is interrupted loses nothing it
+      finished.  With a checkpoint, metrics are given as recorded: strict JSON (NaN ->
+      None).  Trajectories are not checkpointed;
+    * ``progress(done, total)`` is called after each run;
+    * ``stop``: a :class:`threading.Event`; once set, no new run starts, the runs under
+      way finish and are recorded, and the result has ``interrupted`` set (Ctrl-C does the
+      same, then raises KeyboardInterrupt);
+    * ``scenarios`` may be a lazy iterable (give ``total`` for progress); an item may be
+      an exception instead of a scenario (a draw the config rejected): that run's error;
+    * ``drawn``: per run, the values a sweep drew (recorded as ``x``); ``keep``: run
+      indices whose trajectories are kept even with a checkpoint, handed to
+      ``on_trajectory(index, trajectory)`` before the run is recorded.
     """
-    scenarios = list(scenarios)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
+        raise ValueError(f"workers must be a positive integer or None (got {workers!r})")
     if checkpoint is not None and keep_trajectories:
         raise ValueError("keep_trajectories cannot be combined with checkpoint (trajectories are not checkpointed)")
-    if checkpoint is not None and any(sc.replaced_components for sc in scenarios):
-        raise ValueError("checkpoint needs scenarios described by their config alone: "
-                         "components replaced with with_components() cannot be fingerprinted")
-    n = len(scenarios)
-    metrics, trajs, paths = [None] * n, [None] * n, [None] * n
-    keys = [scenario_key(sc) for sc in scenarios] if checkpoint is not None else [None] * n
-    resumed = 0
-    for i, (key, m, path) in _load_checkpoint(checkpoint).items():
-        if i < n and key == keys[i]:
-            metrics[i], paths[i] = m, path
-            resumed += 1
-    todo = [i for i in range(n) if metrics[i] is None]
-    lock = threading.Lock()
-    done = resumed
+    if total is None:
+        try:
+            total = len(scenarios)
+        except TypeError:
+            scenarios = list(scenarios)
+            total = len(scenarios)
+    keep = frozenset(keep or ())
+    digests = _FileDigests()
+    records = read_checkpoint(checkpoint, warn=warn) if checkpoint is not None else {}
+    metrics, trajs, paths, ids, xs = [], [], [], [], []
+    resumed = done = 0
+    stop = stop or threading.Event()
+    interrupted = KeyboardInterrupt_ = None
+    executor = _Dask(client) if client is not None else _Local(workers or os.cpu_count() or 1)
+    appender = _Appender(checkpoint) if checkpoint is not None else None
+    inflight = {}
+    drawn_it = iter(drawn) if drawn is not None else None
 
     def finish(i, result):
         nonlocal done
-        metrics[i], trajs[i], paths[i] = result
-        with lock:
-            if checkpoint is not None:
-                with open(checkpoint, "a") as fh:
-                    fh.write(json.dumps({"index": i, "key": keys[i], "path": paths[i], "metrics": metrics[i]}) + "\n")
-            done += 1
+        m, traj, path = result
+        if appender is not None:
+            m = strict_json(m)
+            if traj is not None and on_trajectory is not None:
+                on_trajectory(i, traj)
+            appender.write({"index": i, "id": ids[i], "status": m.get("status", "ok"), "error": m.get("error"),
+                            "path": path, "x": strict_json(xs[i]), "metrics": m})
+        elif traj is not None and on_trajectory is not None:
+            on_trajectory(i, traj)
+        metrics[i], paths[i] = m, path
+        trajs[i] = traj if keep_trajectories else None
+        done += 1
         if progress is not None:
-            progress(done, n)
+            progress(done, total)
 
-    if client is not None:
-        from distributed import as_completed as dask_completed
-        futures = client.map(_run_remote, [scenarios[i] for i in todo], keep=keep_trajectories, pure=False)
-        index = {f.key: i for f, i in zip(futures, todo)}
-        for fut in dask_completed(futures):
-            finish(index[fut.key], fut.result())
-    else:
-        cache = _ReferenceCache()
-        with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-            futures = {pool.submit(_run_one, scenarios[i], cache, keep_trajectories): i for i in todo}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
-    return BatchResult(metrics, trajs if keep_trajectories else None, paths, resumed)
+    def drain(futs, timeout):
+        for fut in executor.wait(futs, timeout):
+            i = futs.pop(fut)
+            finish(i, fut.result())
+
+    items = iter(scenarios)
+    index = 0
+    try:
+        while True:
+            while len(inflight) < executor.window and not stop.is_set():
+                try:
+                    sc = next(items)
+                except StopIteration:
+                    break
+                i = index
+                index += 1
+                x = next(drawn_it, {}) if drawn_it is not None else {}
+                if isinstance(sc, tuple):  # (scenario, drawn) pairs from Sweep.points()
+                    sc, x = sc
+                metrics.append(None), trajs.append(None), paths.append(None), xs.append(dict(x))
+                if isinstance(sc, BaseException):
+                    ids.append(None)
+                    finish(i, (_error_metrics(f"{type(sc).__name__}: {sc}"), None, None))
+                    continue
+                if checkpoint is not None and sc.replaced_components:
+                    raise ValueError("checkpoint needs scenarios described by their config alone: "
+                                     "components replaced with with_components() cannot be fingerprinted")
+                ids.append(run_id(sc, digests))
+                rec = records.get(i, {}).get(ids[i])
+                if rec is not None:
+                    metrics[i], paths[i] = rec["metrics"], rec["path"]
+                    if not xs[i] and rec.get("x"):
+                        xs[i] = rec["x"]
+                    resumed += 1
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
+                    continue
+                inflight[executor.submit(sc, keep_trajectories or i in keep)] = i
+            if not inflight:
+                break
+            if stop.is_set():
+                for fut in list(inflight):
+                    if fut not in executor.cancel({fut}):
+                        inflight.pop(fut)
+            if inflight:
+                drain(inflight, 0.25)
+        interrupted = stop.is_set() and done < total
+    except KeyboardInterrupt as exc:  # Python API without a signal handler: finish what runs, then raise
+        KeyboardInterrupt_ = exc
+        for fut in list(inflight):
+            if fut not in executor.cancel({fut}):
+                inflight.pop(fut)
+        try:
+            while inflight:
+                drain(inflight, 0.25)
+        except KeyboardInterrupt:
+            pass
+    finally:
+        executor.close()
+        if appender is not None:
+            appender.close()
+    if KeyboardInterrupt_ is not None:
+        raise KeyboardInterrupt_
+    n = max(index, total) if interrupted else index
+    pad = n - len(metrics)
+    metrics += [None] * pad
+    trajs += [None] * pad
+    paths += [None] * pad
+    ids += [None] * pad
+    xs += [{}] * pad
+    return BatchResult(metrics, trajs if keep_trajectories else None, paths, resumed, ids, xs, bool(interrupted))

@@ -394,7 +394,7 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
         for name in ("period", "wn"):
             if np.any(np.asarray(getattr(ref, name)) <= 0):
-                raise ConfigError(f"reference.{name}", f"must be > 0 (got {getattr(ref, name)})", source)
+                raise ConfigError(f"reference.{name}", f"must be greater than 0 (got {getattr(ref, name)})", source)
     if ref.kind == "point_to_point":
         if len(ref.points) < 2:
             raise ConfigError("reference.points", "needs at least 2 via-points (the first is the start)", source)
