@@ -38,7 +38,7 @@ def _check_out(out: Path):
 
 
 def _fail(message: str, code: int = 2):
-    err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    err_console.print(f"error: {message}", markup=False, emoji=False, highlight=False, soft_wrap=True)
     raise typer.Exit(code)
 
 
@@ -189,42 +189,174 @@ def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
 
 
 @app.command()
-def sweep(config: Path = typer.Argument(..., help="scenario TOML file"),
-          out: Path = typer.Option(..., "--out", help="output folder: sweep.jsonl (per run) and summary.json"),
-          vary: list[str] = typer.Option(..., "--vary", help="KEY=uniform:LOW:HIGH or KEY=normal:MEAN:STD (repeatable)"),
-          runs: int = typer.Option(100, "--runs", help="number of runs"),
-          seed: int = typer.Option(0, "--seed", help="seed of the draws (same seed, same sweep)"),
-          workers: int = typer.Option(0, "--workers", help="threads (0: all cores)")):
-    """Monte Carlo sweep on all cores; resumable: rerun the same command to finish an interrupted sweep."""
-    from rich.progress import Progress
-
-    from .study.batch import run_batch
+def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml), or a scenario TOML file with --vary"),
+          out: Path = typer.Option(..., "--out", help="output folder: sweep.json, sweep.jsonl, results.parquet, "
+                                                      "summary.json"),
+          vary: list[str] = typer.Option(None, "--vary", help="KEY=uniform:LOW:HIGH or KEY=normal:MEAN:STD "
+                                                             "(repeatable; with a scenario file)"),
+          runs: int = typer.Option(None, "--runs", help="number of runs (draws per grid point); default 100 with "
+                                                       "--vary, the file's otherwise"),
+          seed: int = typer.Option(None, "--seed", help="seed of the draws (same seed, same sweep); default 0"),
+          workers: int = typer.Option(0, "--workers", help="threads (0: all cores)"),
+          force_new: bool = typer.Option(False, "--force-new", help="discard a different sweep found in OUT"),
+          scheduler: str = typer.Option(None, "--scheduler", help="a Dask scheduler ADDRESS (tcp://host:port): "
+                                                                 "run on that cluster")):
+    """Sweep on all cores (grids and seeded draws); resumable: rerun the same command to finish
+    an interrupted sweep.  Exit 130 when interrupted, 1 when every run diverged."""
     from .study.config import ConfigError
-    from .paper.experiments import write_json
+    from .study.sweep import MAX_RUNS, Axis, Sweep, SweepFolder, SweepFolderError, is_sweep_file, load_sweep
+    from .study.sweep import parse_variation
     from .study.scenario import Scenario
-    from .study.sweep import monte_carlo, parse_variation, summarize
 
+    if workers < 0 or workers > 4096:
+        _fail(f"--workers: must be 0 (all cores) or a thread count up to 4096 (got {workers})")
+    if runs is not None and not 1 <= runs <= MAX_RUNS:
+        _fail(f"--runs: must be in [1, {MAX_RUNS}] (got {runs})")
+    if seed is not None and not 0 <= seed < 2 ** 63:
+        _fail(f"--seed: must be in [0, 2**63) (got {seed})")
     try:
-        base = Scenario.from_toml(config)
-        scenarios = monte_carlo(base, [parse_variation(v) for v in vary], runs, seed)
+        if is_sweep_file(spec):
+            if vary:
+                _fail(f"--vary: {spec} is a sweep definition; put the axes in the file")
+            sw = load_sweep(spec)
+            if runs is not None or seed is not None:
+                sw = Sweep(sw.base, sw.axes, sw.runs if runs is None else runs, sw.seed if seed is None else seed,
+                           sw.keep, sw.source)
+        else:
+            if not vary:
+                _fail(f"--vary: {spec} is a scenario; give --vary KEY=DIST:A:B, or a sweep definition file")
+            base = Scenario.from_toml(spec)
+            sw = Sweep(base, [Axis.from_variation(parse_variation(v)) for v in vary], 100 if runs is None else runs,
+                       0 if seed is None else seed)
     except ConfigError as exc:
         _fail(str(exc))
     _check_out(out)
-    out.mkdir(parents=True, exist_ok=True)
-    with Progress(console=err_console, transient=True) as bar:
-        task = bar.add_task("sweep", total=len(scenarios))
-        res = run_batch(scenarios, workers=workers or None, checkpoint=out / "sweep.jsonl",
-                        progress=lambda done, total: bar.update(task, completed=done))
+    client = _dask_client(scheduler) if scheduler else None
+    stop, restore = _stop_on_signals()
+    try:
+        with SweepFolder(out, sw.identity(), force_new) as folder:
+            res = _sweep_in(folder, sw, workers, client, stop)
+    except SweepFolderError as exc:
+        _fail(str(exc))
+    except OSError as exc:  # e.g. the disk filled up: what was recorded stays, rerun to resume
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc}); the runs recorded so far are kept")
+    finally:
+        if client is not None:
+            client.close()
+        restore()
+    if res.interrupted:
+        err_console.print(f"interrupted: {res.done} of {len(res)} done; rerun to resume", markup=False,
+                          emoji=False, highlight=False)
+        raise typer.Exit(130)
+    _sweep_report(sw, res, out, spec)
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        _fail("--scheduler: needs dask.distributed (pip install 'hsmc[cluster]')")
+    try:
+        return Client(address, timeout=10)
+    except Exception as exc:  # noqa: BLE001 - any connection failure is a bad address
+        _fail(f"--scheduler: cannot connect to {address} ({type(exc).__name__}: {exc})".replace("\n", " "))
+
+
+def _stop_on_signals():
+    """SIGINT and SIGTERM set the returned event (the sweep then stops within about one
+    run's time); a second or third signal is ignored, so there is never a traceback."""
+    import signal
+    import threading
+
+    stop = threading.Event()
+    old = {}
+
+    def handler(signum, frame):
+        stop.set()
+
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, handler)
+    except ValueError:  # not the main thread: no handlers (the caller's stop rules)
+        pass
+
+    def restore():
+        for s, h in old.items():
+            signal.signal(s, h)
+    return stop, restore
+
+
+def _sweep_in(folder, sw, workers, client, stop):
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+    from rich.text import Text
+
+    from .study.batch import run_batch
+
+    class Rate(ProgressColumn):
+        def render(self, task):
+            return Text("" if not task.speed else f"{task.speed:.3g} runs/s")
+
+    traj_dir = folder.out / "trajectories"
+
+    def on_trajectory(i, traj):
+        traj_dir.mkdir(exist_ok=True)
+        traj.write_csv(traj_dir / f"run_{i:06d}.csv")
+
+    def warn(message):
+        err_console.print(f"warning: {message}", markup=False, emoji=False, highlight=False, soft_wrap=True)
+
+    with Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), Rate(), TimeElapsedColumn(),
+                  TextColumn("left"), TimeRemainingColumn(), console=err_console, transient=True,
+                  disable=not err_console.is_terminal) as bar:
+        task = bar.add_task("sweep", total=sw.total)
+        return run_batch(sw.points(), total=sw.total, workers=workers or None, client=client,
+                         checkpoint=folder.records, progress=lambda done, total: bar.update(task, completed=done),
+                         stop=stop, keep=sw.keep, on_trajectory=on_trajectory, warn=warn)
+
+
+def _sweep_report(sw, res, out: Path, spec: Path):
+    from rich.text import Text
+
+    from .paper.experiments import write_json
+    from .study.sweep import summarize
+
     summary = summarize(res.metrics)
-    summary.update(config=str(config), vary=list(vary), seed=seed, resumed=res.resumed)
-    write_json(out / "summary.json", summary)
-    table = Table(title=f"{base.name}: {summary['runs']} runs ({res.resumed} resumed), {summary['diverged']} diverged")
+    summary.update(config=str(spec), identity=sw.identity_hash(), axes=[ax.to_dict() for ax in sw.axes],
+                   seed=sw.seed, draws_per_point=sw.runs, resumed=res.resumed)
+    outputs = [out / "sweep.jsonl"]
+    try:
+        res.to_parquet(out / "results.parquet")
+        outputs.append(out / "results.parquet")
+    except ImportError:
+        err_console.print("note: results.parquet not written (needs pyarrow: pip install 'hsmc[dataframe]')",
+                          markup=False, emoji=False, highlight=False)
+    except OSError as exc:
+        _fail(f"--out: cannot write {out / 'results.parquet'} ({exc.strerror or exc})")
+    try:
+        write_json(out / "summary.json", summary)
+    except OSError as exc:
+        _fail(f"--out: cannot write {out / 'summary.json'} ({exc.strerror or exc})")
+    outputs.append(out / "summary.json")
+    title = (f"{sw.base.name}: {summary['runs']} runs ({res.resumed} resumed), {summary['diverged']} diverged"
+             + (f", {summary['errors']} failed" if summary["errors"] else ""))
+    table = Table(title=Text(title))
     for col in ("metric", "mean", "std", "5 %", "median", "95 %"):
         table.add_column(col, justify="right")
-    for key, s in summary["metrics"].items():
-        table.add_row(key, *(f"{s[x]:.4g}" for x in ("mean", "std", "q05", "median", "q95")))
+    rows = list(summary["metrics"].items())
+    for w, ms in summary["windows"].items():
+        rows += [(f"{w}.{k}", s) for k, s in ms.items()]
+    for key, s in rows:
+        table.add_row(Text(key), *(f"{s[x]:.4g}" for x in ("mean", "std", "q05", "median", "q95")))
     out_console.print(table)
-    out_console.print(f"outputs: {out / 'sweep.jsonl'}, {out / 'summary.json'}")
+    if (out / "trajectories").is_dir():
+        outputs.append(out / "trajectories")
+    out_console.print("outputs: " + ", ".join(map(str, outputs)), markup=False, emoji=False, highlight=False)
+    bad = sum(s != "ok" for s in res.statuses)
+    if res.metrics and bad == len(res.metrics):
+        first = next((e for e in res.errors if e), None)
+        what = f"all {bad} runs failed ({first})" if summary["errors"] else f"all {bad} runs diverged"
+        _fail(what, 1)
 
 
 @app.command()
@@ -247,10 +379,12 @@ def main():
         sys.exit(0)
     except click_exc.UsageError as exc:  # bad arguments: one line, exit 2, like a bad config
         where = f"{exc.ctx.command_path}: " if exc.ctx is not None else ""
-        err_console.print(f"error: {where}{exc.format_message()}", markup=False, highlight=False, soft_wrap=True)
+        err_console.print(f"error: {where}{exc.format_message()}", markup=False, emoji=False, highlight=False,
+                          soft_wrap=True)
         sys.exit(2)
     except click_exc.ClickException as exc:
-        err_console.print(f"error: {exc.format_message()}", markup=False, highlight=False, soft_wrap=True)
+        err_console.print(f"error: {exc.format_message()}", markup=False, emoji=False, highlight=False,
+                          soft_wrap=True)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         err_console.print("interrupted")

@@ -24,6 +24,12 @@ from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDG
 
 __all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
 
+#: limits checked up front, so that whatever ``validate`` accepts ``run`` can run
+MAX_SAMPLES = 2.0e8  # control samples per run
+MAX_SUBSTEPS = 1.0e5  # integration steps per control sample
+MAX_CANDIDATES = 1.0e6
+MAX_TRAJECTORY_BYTES = 8 * 2**30  # the logged trajectory of one run
+
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 Vector = Union[float, list[float]]
@@ -371,6 +377,17 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     if abs(dur - round(dur)) > 1e-9 * dur:
         raise ConfigError("simulation.duration", f"must be a whole number of control periods "
                           f"({sim.control_period:g} s; got {sim.duration:g})", source)
+    # whatever validate accepts, run can run: bound the samples, the steps and the memory
+    if ratio > MAX_SUBSTEPS:
+        raise ConfigError("simulation.dt", f"control_period / dt = {ratio:.3g} integration steps per sample is more "
+                          f"than {MAX_SUBSTEPS:g}", source)
+    if dur > MAX_SAMPLES:
+        raise ConfigError("simulation.duration", f"{dur:.3g} control samples is more than {MAX_SAMPLES:g} "
+                          f"(duration / control_period); shorten the run or lengthen the period", source)
+    need = dur * (8 * (9 * n + 3 * p + 2) + 16)  # the trajectory's arrays, float64 (sim.results)
+    if need > MAX_TRAJECTORY_BYTES:
+        raise ConfigError("simulation.duration", f"the trajectory needs about {need / 2**30:.1f} GiB of memory, more "
+                          f"than {MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB; shorten the run", source)
     for name in ("q", "dq"):
         val = getattr(sim.noise, name)
         _length(f"simulation.noise.{name}", val, n, source, "joint")
@@ -482,6 +499,17 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         if np.any(pts < lo - d - 1e-12) or np.any(pts > hi + d + 1e-12):
             raise ConfigError("controller.candidates", "every candidate must lie in Omega_delta = "
                               "[controller.lower - delta, controller.upper + delta]", source)
+        n_cand = len(cc.thetas) if cc.kind == "list" else int(np.prod(np.round(
+            (np.broadcast_to(cc.upper, (p,)) - np.broadcast_to(cc.lower, (p,))) / np.broadcast_to(cc.step, (p,))) + 1)
+            if cc.kind == "grid" else round((cc.upper - cc.lower) / cc.step) + 1)
+        if n_cand > MAX_CANDIDATES:
+            raise ConfigError("controller.candidates", f"{n_cand:.3g} candidates is more than {MAX_CANDIDATES:g}", source)
+        if c.supervisor.dwell / sim.control_period > 2**40:
+            raise ConfigError("controller.supervisor.dwell", f"{c.supervisor.dwell:g} s is more than 2**40 control "
+                              "periods", source)
+        if c.supervisor.max_passes is not None and c.supervisor.max_passes > 2**40:
+            raise ConfigError("controller.supervisor.max_passes", f"must be at most 2**40 (got {c.supervisor.max_passes})",
+                              source)
         if c.supervisor.max_passes is not None and c.supervisor.algorithm != "alg1":
             raise ConfigError("controller.supervisor.max_passes", "applies to algorithm = \"alg1\" only", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:
