@@ -111,7 +111,7 @@ BAD = [
     ("asmc_theta8", {"controller.phi": -0.7}, "controller.phi", "> 0"),
     ("asmc_theta8", {"controller.phi": [0.7, -1.0]}, "controller.phi", "> 0"),
     ("asmc_theta8", {"controller.lam": 0.0}, "controller.lam", "> 0"),
-    ("asmc_theta8", {"controller.k": 0.0}, "controller.k", "> 0"),
+    ("asmc_theta8", {"controller.k": -1.0}, "controller.k", ">= 0"),  # K = 0 is allowed: no switching term
     ("asmc_theta8", {"controller.tau_max": -5.0}, "controller.tau_max", "> 0"),
     ("asmc_theta8", {"controller.kd": -1.0}, "controller.kd", ">= 0"),
     ("asmc_theta8", {"controller.gamma": -1.0}, "controller.gamma", ">= 0"),
@@ -123,7 +123,7 @@ BAD = [
     ("fig1_alg2", {"controller.supervisor.dead_zone": -0.1}, "controller.supervisor.dead_zone", "greater than or equal to 0"),
     ("fig1_alg2", {"controller.criterion.filter_bandwidth": 0.0}, "controller.criterion.filter_bandwidth",
      "greater than 0"),
-    ("fig1_alg2", {"controller.candidates.k": -1.0}, "controller.candidates.k", "> 0"),
+    ("fig1_alg2", {"controller.candidates.k": -1.0}, "controller.candidates.k", ">= 0"),
     ("fig1_alg2", {"controller.candidates.phi": 0.0}, "controller.candidates.phi", "> 0"),
     ("fig1_alg2", {"controller.candidates.step": 0.0}, "controller.candidates.step", "> 0"),
     # non-positive-definite plants (theta1 <= 0 or theta2 <= 0)

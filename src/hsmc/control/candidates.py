@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._errors import ParameterError
+
 __all__ = ["CandidateFamily"]
 
 
@@ -28,14 +30,17 @@ class CandidateFamily:
         th = np.atleast_2d(np.array(self.thetas, dtype=np.float64, copy=True))
         k = np.array(self.k, dtype=np.float64, copy=True)
         phi = np.array(self.phi, dtype=np.float64, copy=True)
-        if th.shape[0] < 1:
-            raise ValueError("a candidate family needs at least one candidate")
+        if th.shape[0] < 1 or th.size == 0:
+            raise ParameterError("thetas", "a candidate family needs at least one candidate")
         if k.ndim != 2 or k.shape[0] != th.shape[0] or phi.shape != k.shape:
-            raise ValueError("k and phi must be N x n arrays, one row per candidate")
-        if not (np.all(np.isfinite(th)) and np.all(np.isfinite(k)) and np.all(np.isfinite(phi))):
-            raise ValueError("candidate thetas, k and phi must be finite")
-        if np.any(phi <= 0) or np.any(k < 0):
-            raise ValueError("every candidate needs phi > 0 and K >= 0")
+            raise ParameterError("k", "k and phi must be N x n arrays, one row per candidate")
+        for name, arr in (("thetas", th), ("k", k), ("phi", phi)):
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(name, "must be finite")
+        if np.any(phi <= 0):
+            raise ParameterError("phi", f"must be > 0 for every candidate (got min {phi.min():g})")
+        if np.any(k < 0):
+            raise ParameterError("k", f"must be >= 0 for every candidate (got min {k.min():g})")
         for name, arr in (("thetas", th), ("k", k), ("phi", phi)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -61,7 +66,8 @@ class CandidateFamily:
             elif a.ndim == 1 and a.size == n:
                 a = np.tile(a, (count, 1))
             elif a.shape != (count, n):
-                raise ValueError(f"{name} must be a scalar, {n} values or {count} x {n} values")
+                raise ParameterError(name, f"must be a scalar, {n} values (one per joint) or {count} x {n} values "
+                                           f"(got shape {a.shape})")
             out.append(a)
         return out[0], out[1]
 
@@ -69,11 +75,13 @@ class CandidateFamily:
     def diagonal(cls, lower: float, upper: float, step: float, p: int, n: int, *, k=15.0, phi=0.7):
         """theta_i = (v_i, ..., v_i), v_i = lower + step (i - 1): the paper's family
         (lower=-10, upper=10, step=0.5 gives 41 candidates, candidate 37 = (8, 8))."""
-        if not (step > 0 and lower <= upper):
-            raise ValueError("a diagonal family needs step > 0 and lower <= upper")
+        if not step > 0:
+            raise ParameterError("step", f"must be > 0 (got {step})")
+        if not lower <= upper:
+            raise ParameterError("lower", f"needs lower <= upper (got {lower}, {upper})")
         count = int(round((upper - lower) / step)) + 1
         if count < 1 or abs(lower + (count - 1) * step - upper) > 1e-9 * max(1.0, abs(upper)):
-            raise ValueError("(upper - lower) must be a whole multiple of step")
+            raise ParameterError("step", "(upper - lower) must be a whole multiple of step")
         v = lower + step * np.arange(count)
         kk, pp = cls._gains(count, n, k, phi)
         return cls(np.repeat(v[:, None], p, axis=1), kk, pp)
@@ -83,13 +91,18 @@ class CandidateFamily:
         """The full tensor grid over the box [lower, upper] with a step per parameter;
         the first parameter varies slowest (lexicographic order)."""
         lower, upper, step = (np.atleast_1d(np.asarray(x, float)) for x in (lower, upper, step))
+        if not (lower.shape == upper.shape == step.shape) or lower.ndim != 1:
+            raise ParameterError("lower", f"lower, upper and step need one value per parameter each (got "
+                                          f"{lower.size}, {upper.size}, {step.size})")
         axes = []
         for lo, hi, st in zip(lower, upper, step):
-            if not (st > 0 and lo <= hi):
-                raise ValueError("a grid needs step > 0 and lower <= upper for each parameter")
+            if not st > 0:
+                raise ParameterError("step", f"must be > 0 for each parameter (got {step.tolist()})")
+            if not lo <= hi:
+                raise ParameterError("lower", "needs lower <= upper for each parameter")
             count = int(round((hi - lo) / st)) + 1
             if abs(lo + (count - 1) * st - hi) > 1e-9 * max(1.0, abs(hi)):
-                raise ValueError("(upper - lower) must be a whole multiple of step for each parameter")
+                raise ParameterError("step", "(upper - lower) must be a whole multiple of step for each parameter")
             axes.append(lo + st * np.arange(count))
         th = np.array(list(itertools.product(*axes)), dtype=float)
         kk, pp = cls._gains(th.shape[0], n, k, phi)

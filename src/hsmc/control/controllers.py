@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._errors import ParameterError
 from ..models.robot import Robot
 from ..registry import BOUNDARY, CONTROLLER
 from . import _laws
@@ -106,7 +107,7 @@ def vector(x, size, name, what="joint") -> np.ndarray:
     if a.ndim == 0:
         return np.full(size, float(a))
     if a.shape != (size,):
-        raise ValueError(f"{name} must be a scalar or {size} values, one per {what} (got shape {a.shape})")
+        raise ParameterError(name, f"must be a scalar or {size} values, one per {what} (got shape {a.shape})")
     return a.copy()
 
 
@@ -206,6 +207,12 @@ def _normalised(bundle):
     return float(bundle)
 
 
+def _show(a):
+    """A parameter's value for a message: a scalar when all entries agree."""
+    a = np.asarray(a)
+    return float(a.flat[0]) if a.size and np.all(a == a.flat[0]) else a.tolist()
+
+
 def _check_joint_vector(x, n, name):
     if x.shape != (n,):
         raise ValueError(f"{name} must have {n} values, one per joint of the model (got shape {x.shape})")
@@ -231,16 +238,17 @@ class _SMC(_Compiled):
         n = self.model.n
         for name in ("lam", "kd", "k", "phi", "tau_max"):
             object.__setattr__(self, name, _frozen(vector(getattr(self, name), n, name)))
-        BOUNDARY.code(self.boundary)
+        if self.boundary not in BOUNDARY:
+            raise ParameterError("boundary", f"must be one of {', '.join(BOUNDARY.names)} (got {self.boundary!r})")
         for name in ("lam", "kd", "k", "phi"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{name} must be finite (got {getattr(self, name).tolist()})")
+                raise ParameterError(name, f"must be finite (got {_show(getattr(self, name))})")
         for name in ("phi", "lam", "tau_max"):
             if np.any(getattr(self, name) <= 0) or np.any(np.isnan(getattr(self, name))):
-                raise ValueError(f"{name} must be > 0 (got {getattr(self, name).tolist()})")
+                raise ParameterError(name, f"must be > 0 (got {_show(getattr(self, name))})")
         for name in ("k", "kd"):
             if np.any(getattr(self, name) < 0):
-                raise ValueError(f"{name} must be >= 0 (got {getattr(self, name).tolist()})")
+                raise ParameterError(name, f"must be >= 0 (got {_show(getattr(self, name))})")
 
     def _law(self, kind: str, gamma, lower, upper, delta, adapt=False) -> S.Law:
         gamma = _f(gamma)
@@ -297,18 +305,18 @@ class AdaptiveSMC(_SMC):
             object.__setattr__(self, name, _frozen(vector(getattr(self, name), p, name, "parameter")))
         for name in ("gamma", "theta_hat0", "delta"):
             if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"{name} must be finite (got {getattr(self, name).tolist()})")
+                raise ParameterError(name, f"must be finite (got {_show(getattr(self, name))})")
         if np.any(np.isnan(self.lower)) or np.any(np.isnan(self.upper)):
-            raise ValueError("Omega = [lower, upper] must not be NaN")
+            raise ParameterError("lower", "Omega = [lower, upper] must not be NaN")
         if np.any(self.lower > self.upper):
-            raise ValueError(f"Omega = [lower, upper] needs lower <= upper (got lower {self.lower.tolist()}, "
-                             f"upper {self.upper.tolist()})")
+            raise ParameterError("lower", f"Omega = [lower, upper] needs lower <= upper (got lower "
+                                          f"{_show(self.lower)}, upper {_show(self.upper)})")
         if np.any(self.delta <= 0):
-            raise ValueError(f"delta must be > 0 (got {self.delta.tolist()})")
+            raise ParameterError("delta", f"must be > 0 (got {_show(self.delta)})")
         if np.any(self.gamma < 0):
-            raise ValueError(f"gamma must be >= 0 (got {self.gamma.tolist()})")
+            raise ParameterError("gamma", f"must be >= 0 (got {_show(self.gamma)})")
         if np.any(self.theta_hat0 < self.lower - self.delta) or np.any(self.theta_hat0 > self.upper + self.delta):
-            raise ValueError("theta_hat0 must lie in Omega_delta = [lower - delta, upper + delta]")
+            raise ParameterError("theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]")
 
     def _bundle(self, period):
         return S.Params(self._law("adaptive_smc", self.gamma, self.lower, self.upper, self.delta),
@@ -377,6 +385,13 @@ class HybridSMC(_Compiled):
         if self.candidates.k.shape[1] != n:
             raise ValueError(f"the candidate family has gains for {self.candidates.k.shape[1]} joints, the model {n}")
         self.criterion.check_size(p)
+        # a reset puts theta_hat at theta_i, so every candidate must lie in Omega_delta
+        th = self.candidates.thetas
+        out = np.any(th < b.lower - b.delta - 1e-12, axis=1) | np.any(th > b.upper + b.delta + 1e-12, axis=1)
+        if np.any(out):
+            i = int(np.argmax(out)) + 1
+            raise ParameterError("candidates", f"every candidate must lie in Omega_delta = [lower - delta, upper + delta]"
+                                               f" of the base controller (candidate {i} = {th[i - 1].tolist()} does not)")
         object.__setattr__(self, "thetas", _frozen(np.vstack([b.theta_hat0, self.candidates.thetas])))
         object.__setattr__(self, "k_table", _frozen(np.vstack([b.k, self.candidates.k])))
         object.__setattr__(self, "phi_table", _frozen(np.vstack([b.phi, self.candidates.phi])))

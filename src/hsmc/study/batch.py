@@ -38,6 +38,7 @@ from ..sim.simulator import simulate
 __all__ = ["run_batch", "BatchResult", "scenario_key", "run_id", "strict_json", "read_checkpoint"]
 
 STATUSES = ("ok", "diverged", "error")
+_TEXT_COLUMNS = ("run_id", "status", "error")
 
 
 def strict_json(x):
@@ -115,15 +116,16 @@ class BatchResult:
         """The results :meth:`table` as a pandas DataFrame (needs pandas)."""
         import pandas as pd
         cols = self.table()
-        df = pd.DataFrame({k: pd.Series(v, dtype=_pandas_dtype(v)) for k, v in cols.items()}, columns=list(cols))
-        return df
+        return pd.DataFrame({k: pd.Series(v, dtype=object if k in _TEXT_COLUMNS else _pandas_dtype(v))
+                             for k, v in cols.items()}, columns=list(cols))
 
     def to_arrow(self):
         """The results :meth:`table` as a pyarrow Table with explicit column types (str for
         run_id, status, error and text values, int64, float64 or bool otherwise)."""
         import pyarrow as pa
         cols = self.table()
-        return pa.table({k: pa.array(v, type=_arrow_type(pa, v)) for k, v in cols.items()})
+        return pa.table({k: pa.array(v, type=pa.string() if k in _TEXT_COLUMNS else _arrow_type(pa, v))
+                         for k, v in cols.items()})
 
     def to_parquet(self, path) -> None:
         """Write the results table as Parquet, atomically (needs pyarrow: ``hsmc[dataframe]``)."""

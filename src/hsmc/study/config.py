@@ -437,37 +437,10 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         except (ValueError, UnicodeDecodeError) as exc:
             raise ConfigError("reference.file", f"{f}: {exc}", source) from None
     c = cfg.controller
-    for name in ("lam", "kd", "k", "phi", "tau_max"):
-        v = getattr(c, name)
-        if v is not None:
-            _length(f"controller.{name}", v, n, source, "joint")
-            if name != "kd" and np.any(np.asarray(v) <= 0):
-                raise ConfigError(f"controller.{name}", f"must be > 0 (got {v})", source)
-            if name == "kd" and np.any(np.asarray(v) < 0):
-                raise ConfigError(f"controller.{name}", f"must be >= 0 (got {v})", source)
-    if c.kind == "smc":
-        _length("controller.theta_hat", c.theta_hat, p, source, "parameter")
-    if c.kind in ("adaptive_smc", "hybrid"):
-        for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
-            _length(f"controller.{name}", getattr(c, name), p, source, "parameter")
-        lo, hi = np.broadcast_to(c.lower, (p,)), np.broadcast_to(c.upper, (p,))
-        if np.any(lo > hi):
-            raise ConfigError("controller.lower", f"Omega = [lower, upper] needs lower <= upper (got lower {c.lower}, upper {c.upper})", source)
-        if np.any(np.asarray(c.delta) <= 0):
-            raise ConfigError("controller.delta", f"must be > 0 (got {c.delta})", source)
-        if np.any(np.asarray(c.gamma) < 0):
-            raise ConfigError("controller.gamma", f"must be >= 0 (got {c.gamma})", source)
-        th0, d = np.broadcast_to(c.theta_hat0, (p,)), np.broadcast_to(c.delta, (p,))
-        if np.any(th0 < lo - d) or np.any(th0 > hi + d):
-            raise ConfigError("controller.theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]", source)
     if c.kind == "hybrid":
+        # the family's shape, its size and the supervisor's relation to the timing are the
+        # config's own business; every value is checked once, by the objects (below)
         cc = c.candidates
-        for name in ("k", "phi"):
-            if getattr(cc, name) is None:
-                continue  # the base controller's own
-            _length(f"controller.candidates.{name}", getattr(cc, name), n, source, "joint")
-            if np.any(np.asarray(getattr(cc, name)) <= 0):
-                raise ConfigError(f"controller.candidates.{name}", f"must be > 0 (got {getattr(cc, name)})", source)
         if cc.kind == "list":
             if not cc.thetas:
                 raise ConfigError("controller.candidates.thetas", "a 'list' family needs at least one theta", source)
@@ -482,28 +455,13 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             else:
                 for name in ("lower", "upper", "step"):
                     _length(f"controller.candidates.{name}", getattr(cc, name), p, source, "parameter")
-            clo, chi, st = (np.broadcast_to(getattr(cc, x), (p,)) for x in ("lower", "upper", "step"))
-            if np.any(st <= 0):
-                raise ConfigError("controller.candidates.step", f"must be > 0 (got {cc.step})", source)
-            if np.any(clo > chi):
-                raise ConfigError("controller.candidates.lower", "needs lower <= upper", source)
-            cnt = (chi - clo) / st
-            if np.any(np.abs(cnt - np.round(cnt)) > 1e-9 * np.maximum(1, cnt)):
-                raise ConfigError("controller.candidates.step", "(upper - lower) must be a whole multiple of step", source)
-        # a reset puts theta_hat at theta_i, so every candidate must lie in Omega_delta
-        d = np.broadcast_to(np.asarray(c.delta, float), (p,))
-        if cc.kind == "list":
-            pts = np.asarray(cc.thetas, float)
-        else:
-            pts = np.vstack([np.broadcast_to(cc.lower, (p,)), np.broadcast_to(cc.upper, (p,))]).astype(float)
-        if np.any(pts < lo - d - 1e-12) or np.any(pts > hi + d + 1e-12):
-            raise ConfigError("controller.candidates", "every candidate must lie in Omega_delta = "
-                              "[controller.lower - delta, controller.upper + delta]", source)
-        n_cand = len(cc.thetas) if cc.kind == "list" else int(np.prod(np.round(
-            (np.broadcast_to(cc.upper, (p,)) - np.broadcast_to(cc.lower, (p,))) / np.broadcast_to(cc.step, (p,))) + 1)
-            if cc.kind == "grid" else round((cc.upper - cc.lower) / cc.step) + 1)
-        if n_cand > MAX_CANDIDATES:
-            raise ConfigError("controller.candidates", f"{n_cand:.3g} candidates is more than {MAX_CANDIDATES:g}", source)
+            clo, chi, st = (np.broadcast_to(np.asarray(getattr(cc, x), float), (p,)) for x in ("lower", "upper", "step"))
+            if np.all(st > 0) and np.all(chi >= clo):
+                n_cand = float(np.prod(np.round((chi - clo) / st) + 1)) if cc.kind == "grid" else \
+                    float(round((cc.upper - cc.lower) / cc.step) + 1)
+                if n_cand > MAX_CANDIDATES:
+                    raise ConfigError("controller.candidates", f"{n_cand:.3g} candidates is more than "
+                                      f"{MAX_CANDIDATES:g}", source)
         if c.supervisor.dwell / sim.control_period > 2**40:
             raise ConfigError("controller.supervisor.dwell", f"{c.supervisor.dwell:g} s is more than 2**40 control "
                               "periods", source)
@@ -514,6 +472,13 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             raise ConfigError("controller.supervisor.max_passes", "applies to algorithm = \"alg1\" only", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:
             raise ConfigError("controller.supervisor.dwell", f"must be at least one control period ({sim.control_period:g} s)", source)
+    # build the controller: its objects own their defaults and invariants (control/*), and
+    # their errors name the parameter, to which the builder adds the field path
+    from .scenario import build_controller
+    try:
+        build_controller(cfg, robot, pl).params(sim.control_period)
+    except ConfigError as exc:
+        raise ConfigError(exc.field, exc.problem, source) from None
     for name, (a, b) in cfg.metrics.windows.items():
         if not a < b:
             raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)

@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .._errors import ParameterError
 from ..control.candidates import CandidateFamily
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC
 from ..control.criteria import MeasuredCriterion, OracleCriterion
@@ -73,14 +75,65 @@ def _point_to_point(sc, r, n):
 #: one builder per registry.REFERENCE name
 _REFERENCES = {"square_prefilter": _square, "sinusoid": _sinusoid, "sampled": _sampled,
                "point_to_point": _point_to_point}
+@contextmanager
+def _field(prefix: str, rename: dict | None = None):
+    """A component's ParameterError as a ConfigError naming the whole field (``rename``: the
+    config's key where it differs from the object's parameter)."""
+    try:
+        yield
+    except ParameterError as exc:
+        raise ConfigError(f"{prefix}.{(rename or {}).get(exc.name, exc.name)}", exc.problem) from None
+    except ValueError as exc:  # a component's own check without a parameter name
+        raise ConfigError(prefix, str(exc)) from None
+
+
+def _base(c, robot, gains) -> AdaptiveSMC:
+    with _field("controller"):
+        return AdaptiveSMC(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0, lower=c.lower,
+                           upper=c.upper, delta=c.delta, **gains)
+
+
+def _hybrid(c, robot, gains) -> HybridSMC:
+    base = _base(c, robot, gains)
+    with _field("controller.candidates"):
+        family = Scenario._family(c, base)
+    with _field("controller.supervisor"):
+        supervisor = Scenario._supervisor(c.supervisor)
+    with _field("controller.criterion"):
+        criterion = Scenario._criterion(c, robot.p)
+    with _field("controller"):
+        return HybridSMC(base, family, supervisor, criterion, adapt=c.adapt)
+
+
+def _computed_torque(c, robot, gains):
+    with _field("controller"):
+        return ComputedTorque(robot, **gains)
+
+
+def _smc(c, robot, gains):
+    with _field("controller", {"theta_hat0": "theta_hat"}):
+        return AdaptiveSMC(robot, boundary=c.boundary, gamma=0.0, theta_hat0=c.theta_hat, lower=-np.inf,
+                           upper=np.inf, **gains)
+
+
 #: one builder per registry.CONTROLLER name
-_CONTROLLERS = {
-    "computed_torque": lambda sc, c, robot, gains: ComputedTorque(robot, **gains),
-    "smc": lambda sc, c, robot, gains: AdaptiveSMC(robot, boundary=c.boundary, gamma=0.0, theta_hat0=c.theta_hat,
-                                                   lower=-np.inf, upper=np.inf, **gains),
-    "adaptive_smc": lambda sc, c, robot, gains: sc._base(c, robot, gains),
-    "hybrid": lambda sc, c, robot, gains: sc._hybrid(c, robot, gains),
-}
+_CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid}
+
+
+def build_controller(cfg, robot, pv: dict):
+    """The controller of a validated config for ``robot`` (plant values ``pv``: theta, q0),
+    with ``gains = "scaled"`` applied; a component's bad parameter is a ConfigError naming
+    the field (``controller.phi``, ``controller.candidates.k``, ...)."""
+    c = cfg.controller
+    gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
+    if c.gains == "scaled":
+        theta_ref = {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(c.kind,
+                                                                                           lambda: c.theta_hat0)()
+        with _field("controller"):
+            scale = inertia_scale(robot, pv["q0"], theta_ref)
+        gains["kd"] = np.broadcast_to(np.asarray(c.kd, float), scale.shape) * scale
+        gains["k"] = np.broadcast_to(np.asarray(c.k, float), scale.shape) * scale
+    return _CONTROLLERS[c.kind](c, robot, gains)
 assert set(_REFERENCES) == set(REFERENCE.names) and set(_CONTROLLERS) == set(CONTROLLER.names)
 
 
@@ -163,15 +216,7 @@ class Scenario:
         plant = robot
         if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps hsmc's model
             plant = _mujoco_plant(robot)
-        c = cfg.controller
-        gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
-        if c.gains == "scaled":
-            theta_ref = {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(
-                c.kind, lambda: c.theta_hat0)()
-            scale = inertia_scale(robot, pv["q0"], theta_ref)
-            gains["kd"] = np.asarray(c.kd, float) * scale
-            gains["k"] = np.asarray(c.k, float) * scale
-        controller = _CONTROLLERS[c.kind](self, c, robot, gains)
+        controller = build_controller(cfg, robot, pv)
         sim = cfg.simulation
         timing = Timing(sim.duration, sim.dt, sim.control_period)
         events = tuple(ParameterJump(ev.time, tuple(ev.theta)) for ev in cfg.events)
@@ -185,14 +230,6 @@ class Scenario:
                           noise)
         return dataclasses.replace(comp, **self._replaced) if self._replaced else comp
 
-    def _base(self, c, robot, gains) -> AdaptiveSMC:
-        return AdaptiveSMC(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0, lower=c.lower,
-                           upper=c.upper, delta=c.delta, **gains)
-
-    def _hybrid(self, c, robot, gains) -> HybridSMC:
-        base = self._base(c, robot, gains)
-        return HybridSMC(base, self._family(c, base), self._supervisor(c.supervisor), self._criterion(c, robot.p),
-                         adapt=c.adapt)
 
     @staticmethod
     def _family(c, base) -> CandidateFamily:
