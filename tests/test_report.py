@@ -5,6 +5,7 @@ headless browser (Debian's chromium, installed by the set-up when it is missing)
 from __future__ import annotations
 
 import base64
+import html
 import json
 import os
 import re
@@ -216,16 +217,21 @@ def test_reproduce_report(reproduce_dir, tmp_path):
     assert_self_contained(text)
     assert len(IMG.findall(text)) == len(pngs_in(reproduce_dir)) == 2  # fig1.png, fig1_zoom.png
     claims = json.loads((reproduce_dir / "claims.json").read_text())
-    assert {"claims", "metrics:fig1", "windows:fig1", "claims:fig1"} <= set(tables(text))
+    assert {"claims", "metrics:fig1", "windows:fig1"} <= set(tables(text))
     for c in claims:
-        assert c["claim"].replace("<", "&lt;") in text
+        assert html.escape(c["tested_claim"]) in text and html.escape(c["paper_claim"]) in text
+        if c["margin"] is not None:  # the margin as a factor (> 1: holds)
+            assert f"×{c['margin']:.3g}" in text
     held = sum(c["holds"] for c in claims)
-    assert f"{held} of {len(claims)}" in text
-    # margins: value - threshold for >=, threshold - value for <, -|v - t| for ==
-    iae = next(c for c in claims if c["relation"] == "<")
-    assert f"{iae['threshold'] - iae['value']:.4g}" in text
+    assert f"<b>{held} of {len(claims)}</b><span>tested claims hold" in text
+    assert text.count('<td class="yes">✓ yes</td>') + text.count('<td class="no">✗ NO</td>') == len(claims)
     for run in ("alg1", "alg2"):
         assert f"config of fig1/{run}" in text
+    metrics = json.loads((reproduce_dir / "metrics.json").read_text())
+    for run in metrics.get("fig1_variants", {}):  # the baselines behind the claims
+        assert f"{run} (variant)" in text
+    if (reproduce_dir / "transient.json").is_file():
+        assert "file:transient.json" in tables(text)
 
 
 def test_sweep_report(sweep_dir, tmp_path):
@@ -326,6 +332,29 @@ def test_plot_ratio_to_an_unrelated_sweep(sweep_dir, jsonl_dir):
         plot_sweep(sweep_dir, "plant.theta.0", ratio_to=str(jsonl_dir[0]))
 
 
+def test_every_run_failed_and_list_columns(sweep_dir, tmp_path, capsys):
+    """A sweep where nothing finished still gets a report (saying so); cli_plot refuses it.
+    Vector values stored as Parquet list columns are read as their entries."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(sweep_dir / "results.parquet").to_pylist()
+    for r in rows:
+        r["status"], r["error"] = "diverged", "state bound exceeded at t = 1 s"
+        r["x.plant.theta"] = [r.pop("x.plant.theta.0"), r.pop("x.plant.theta.1")]
+    folder = tmp_path / "failed"
+    folder.mkdir()
+    pq.write_table(pa.Table.from_pylist(rows), folder / "results.parquet")
+    data = load_sweep(folder)
+    assert data.x_keys == ["x.plant.theta.0", "x.plant.theta.1"]
+    out, text = report_of(folder, tmp_path)
+    assert_self_contained(text)
+    assert "every run diverged or failed" in text and "failed" in tables(text)
+    assert cli_plot(folder, "plant.theta.0", None, "rms_error", None) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "10 of 10 runs diverged or failed" in err
+
+
 # ----------------------------------------------------------------------------- the CLI bodies
 
 def test_cli_plot_and_report_exit_codes(sweep_dir, run_dir, tmp_path, capsys):
@@ -420,3 +449,13 @@ def test_report_in_a_headless_browser(kind, chromium, run_dir, reproduce_dir, sw
     assert len(IMG.findall(dom)) == len(IMG.findall(text)) > 0
     assert tables(dom) == tables(text) and len(tables(dom)) >= 3
     assert "<tbody>" in dom and dom.count("<tr>") >= text.count("<tr>")
+
+
+def test_the_console_check_sees_errors(chromium, tmp_path):
+    """The console check can fail: a page with a script error and a blocked resource logs it."""
+    page = tmp_path / "broken.html"
+    page.write_text("<!DOCTYPE html><html><head><meta http-equiv=\"Content-Security-Policy\" "
+                    "content=\"default-src 'none'\"></head><body><p>x</p>"
+                    "<script>undefined_function()</script></body></html>")
+    proc = browse(chromium, page, tmp_path, "--dump-dom")
+    assert any(CONSOLE_ERROR.search(ln) for ln in proc.stderr.splitlines()), proc.stderr[-2000:]

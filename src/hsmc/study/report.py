@@ -76,10 +76,13 @@ th { background: var(--panel); text-align: left; font-weight: 600; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 tr:nth-child(even) td { background: #fafbfc; }
 .scroll { overflow-x: auto; }
-.yes { color: var(--ok); font-weight: 700; } .no { color: var(--bad); font-weight: 700; }
+.yes { color: var(--ok); font-weight: 700; white-space: nowrap; }
+.no { color: var(--bad); font-weight: 700; white-space: nowrap; }
 .note { color: var(--muted); font-size: 13px; margin: 4px 0 10px; }
 .warn { background: #fff4e5; border-left: 4px solid #f0a020; padding: 6px 12px; margin: 10px 0; }
 figure { margin: 16px 0 26px; }
+.grid { display: grid; grid-template-columns: repeat(auto-fit, minmax(460px, 1fr)); gap: 0 18px; }
+.grid figure { margin: 8px 0 18px; }
 figure img { max-width: 100%; height: auto; border: 1px solid var(--line); border-radius: 4px; display: block; }
 figcaption { color: var(--muted); font-size: 13px; margin-top: 4px; }
 pre { background: var(--panel); border: 1px solid var(--line); border-radius: 4px; padding: 10px 12px;
@@ -180,7 +183,9 @@ def _table(headers, rows, caption: str | None = None, kind: str = "") -> str:
     out = [f'<div class="scroll"><table data-table="{_e(kind)}">']
     if caption:
         out.append(f"<caption>{_e(caption)}</caption>")
-    out.append("<thead><tr>" + "".join(f"<th>{_e(h)}</th>" for h in headers) + "</tr></thead><tbody>")
+    # a long key (control_effort, windows.after_2s.rms_error) may wrap after _ and .
+    out.append("<thead><tr>" + "".join(f"<th>{_e(h).replace('_', '_<wbr>').replace('.', '.<wbr>')}</th>"
+                                       for h in headers) + "</tr></thead><tbody>")
     shown = rows[:MAX_TABLE_ROWS]
     for r in shown:
         out.append("<tr>" + "".join(_td(v) for v in r) + "</tr>")
@@ -228,54 +233,89 @@ def _embed_pngs(folder: Path, pngs: list[Path], notes: list) -> str:
 
 
 def _config_section(folder: Path, skip=()) -> str:
-    """The TOML files of the folder and its JSON records (other than those in ``skip``)."""
+    """The TOML files of the folder and its other JSON records (not those in ``skip``): a
+    list of flat records as a table, anything else as text."""
     parts = []
     for p in sorted(folder.glob("*.toml")):
         parts.append(f"<h3>{_e(p.name)}</h3><pre data-config=\"{_e(p.name)}\">{_e(_read_text(p))}</pre>")
     for p in sorted(folder.glob("*.json")):
         if p.name in skip:
             continue
-        parts.append(f"<details><summary>{_e(p.name)}</summary><pre>{_e(_read_text(p))}</pre></details>")
+        parts.append(_json_record(p))
     return "".join(parts)
 
 
-def _claims_table(claims: list) -> tuple[str, int, int]:
-    rows, held = [], 0
+def _json_record(p: Path) -> str:
+    try:
+        data = json.loads(p.read_text(encoding="utf-8")) if p.stat().st_size <= MAX_TEXT else None
+    except (OSError, UnicodeDecodeError, ValueError):
+        data = None
+    if isinstance(data, list) and data and all(isinstance(r, dict) for r in data) and all(
+            not isinstance(v, (dict, list)) for r in data for v in r.values()):
+        keys = list(dict.fromkeys(k for r in data for k in r))
+        return f"<h3>{_e(p.name)}</h3>" + _table(keys, [[r.get(k) for k in keys] for r in data],
+                                                 kind=f"file:{p.name}")
+    return f"<details><summary>{_e(p.name)}</summary><pre>{_e(_read_text(p))}</pre></details>"
+
+
+def _claims_table(claims: list, kind: str = "claims") -> tuple[str, int, int, int]:
+    """The claims table, how many tested claims hold, how many there are, and how many of
+    the paper's statements our runs bear out.  Reads claims.json as ``reproduce`` writes it
+    (paper_claim, paper_claim_holds, tested_claim, value, relation, threshold, holds,
+    margin, credits) and the older {claim, value, relation, threshold, holds}."""
+    rows, held, borne = [], 0, 0
     for c in claims:
         if not isinstance(c, dict):
             continue
         value, thr, rel = c.get("value"), c.get("threshold"), str(c.get("relation", ""))
         holds = bool(c.get("holds"))
         held += holds
-        margin, factor = _margin(value, thr, rel)
-        rows.append([c.get("figure", ""), c.get("claim", ""), value, _Cell(_e(f"{rel} {_fmt(thr)}")),
-                     margin, _Cell(_e(factor)),
-                     _Cell("✓ yes" if holds else "✗ NO", "yes" if holds else "no")])
-    table = _table(["figure", "claim", "value", "needs", "margin", "factor", "holds"], rows, kind="claims")
-    return table, held, len(rows)
+        tested = c.get("tested_claim", c.get("claim", ""))
+        margin = c["margin"] if "margin" in c else _margin(value, thr, rel)
+        row = [c.get("figure", ""), tested, value, _Cell(_e(f"{rel} {_fmt(thr)}")),
+               _Cell(_e(_margin_text(margin, value, thr, rel)), "num"),
+               _Cell("✓ yes" if holds else "✗ NO", "yes" if holds else "no")]
+        if "paper_claim" in c:
+            paper_holds = bool(c.get("paper_claim_holds", holds))
+            borne += paper_holds
+            stated = ("yes" if paper_holds else "NO") + ("*" if c.get("paper_claim_quantified_by_us") else "")
+            row = row[:1] + [c.get("paper_claim", ""), _Cell(_e(stated), "yes" if paper_holds else "no")] + row[1:]
+            row.append(c.get("credits", ""))
+        else:
+            borne += holds
+            row = row[:1] + ["", _Cell("")] + row[1:] + [""]
+        rows.append(row)
+    headers = ["figure", "the paper says", "borne out", "tested claim", "value", "needs", "margin", "holds",
+               "credits (the mechanism the claim rests on)"]
+    return _table(headers, rows, kind=kind), held, len(rows), borne
 
 
 def _margin(value, threshold, relation: str):
-    """(signed margin: > 0 on the side the claim needs, 0 at the limit, < 0 failed; factor text)."""
+    """How far a claim clears its threshold as a factor (> 1: holds), as claims.json's
+    ``margin``: value / threshold for >=, threshold / value for < and <=; None for ==."""
     try:
         v, t = float(value), float(threshold)
     except (TypeError, ValueError):
-        return None, ""
-    if not (math.isfinite(v) and math.isfinite(t)):
-        return None, ""
+        return None
+    if relation == "==" or not (math.isfinite(v) and math.isfinite(t)):
+        return None
     if relation in (">=", ">"):
-        m = v - t
-        f = f"×{v / t:.3g} of the threshold" if t > 0 and v > 0 else ""
-    elif relation in ("<", "<="):
-        m = t - v
-        f = f"{t / v:.3g}× below the threshold" if t > 0 and v > 0 and v < t else (
-            f"×{v / t:.3g} of the threshold" if t > 0 and v > 0 else "")
-    elif relation == "==":
-        m = -abs(v - t)
-        f = "exact" if m == 0 else ""
-    else:
-        return None, ""
-    return m, f
+        return v / t if t else math.inf
+    if relation in ("<", "<="):
+        return t / v if v else math.inf
+    return None
+
+
+def _margin_text(margin, value, threshold, relation: str) -> str:
+    if isinstance(margin, (int, float)) and not isinstance(margin, bool):
+        return "∞" if math.isinf(margin) else f"×{margin:.3g}"
+    if relation == "==":
+        try:
+            d = abs(float(value) - float(threshold))
+        except (TypeError, ValueError):
+            return ""
+        return "exact" if d == 0 else f"off by {d:.4g}"
+    return "" if margin is None else str(margin)
 
 
 def _windows_rows(name_cols: list, windows: dict) -> list:
@@ -352,12 +392,13 @@ def _run_report(folder: Path) -> tuple[str, list, list]:
                                                                      if isinstance(r, dict)], kind="switch_log")))
     else:
         notes.append("No metrics.json in this folder.")
+    figs = _embed_pngs(folder, _folder_pngs(folder), notes)
+    sections.insert(1 if sections else 0,
+                    ("figures", "Figures", figs or '<p class="note">No figures in this folder.</p>'))
     config = _config_section(folder, skip={"metrics.json"})
     sections.insert(0, ("config", "Config", config or '<p class="note">This folder records no config '
                                                       "(hsmc run writes trajectory.csv, metrics.json and "
                                                       "trajectory.png).</p>"))
-    figs = _embed_pngs(folder, _folder_pngs(folder), notes)
-    sections.append(("figures", "Figures", figs or '<p class="note">No figures in this folder.</p>'))
     files = _files_table(folder)
     sections.append(("files", "Files", files))
     return f"Run: {name}", sections, notes
@@ -400,72 +441,90 @@ def _reproduce_report(folder: Path) -> tuple[str, list, list]:
         metrics, _ = {}, notes.append("metrics.json is not a {figure: {run: metrics}} mapping")
     if not isinstance(claims, list):
         claims, _ = [], notes.append("claims.json is not a list of claims")
-    table, held, total = _claims_table(claims)
+    table, held, total, borne = _claims_table(claims)
+    figures = [f for f in metrics if not str(f).endswith("_variants")]
     if total:
-        cls = "good" if held == total else "bad"
-        head = _cards([("claims hold", f"{held} of {total}", cls),
-                       ("figures", len(metrics), ""), ("runs", sum(len(v) for v in metrics.values()), "")])
+        head = _cards([("tested claims hold", f"{held} of {total}", "good" if held == total else "bad"),
+                       ("paper's statements borne out", f"{borne} of {total}", "good" if borne == total else "bad"),
+                       ("figures", len(figures), ""),
+                       ("runs", sum(len(v) for v in metrics.values() if isinstance(v, dict)), "")])
         sections.append(("claims", "The paper's claims",
-                         head + table + '<p class="note">margin: how far the value is on the side the claim '
-                                        "needs (value − threshold for ≥, threshold − value for &lt; and ≤, "
-                                        "−|value − threshold| for =); negative means the claim fails.</p>"))
+                         head + table + '<p class="note">margin: how far the tested value clears its threshold, '
+                                        "as a factor (value / threshold for ≥, threshold / value for &lt; and ≤; "
+                                        "above 1: the claim holds)"
+                                        + ("; * the paper states it in words: the tested claim is our reading "
+                                           "of it" if any(isinstance(c, dict) and c.get("paper_claim_quantified_by_us")
+                                                          for c in claims) else "") + ".</p>"))
         if held < total:
-            notes.append(f"{total - held} of {total} claims do not hold.")
+            notes.append(f"{total - held} of {total} tested claims do not hold.")
     else:
         notes.append("No claims.json in this folder (or it holds no claims).")
     pngs = _folder_pngs(folder)
     used: set = set()
-    for figure, runs in metrics.items():
+    for figure in figures:
+        runs = metrics[figure]
         if not isinstance(runs, dict):
             continue
+        variants = metrics.get(f"{figure}_variants")
+        variants = variants if isinstance(variants, dict) else {}
         parts = []
         rows = []
         wrows = []
-        for run, m in runs.items():
-            if not isinstance(m, dict):
-                continue
-            rows.append([run, _Cell(_e(m.get("status", "")), "no" if m.get("diverged") else "")]
-                        + [m.get(k) for k in METRICS] + [m.get("path")])
-            wrows += _windows_rows([run], m.get("windows"))
-        parts.append(_table(["run", "status"] + list(METRICS) + ["path"], rows, caption="metrics",
-                            kind=f"metrics:{figure}"))
+        for label, group in (("", runs), (" (variant)", variants)):
+            for run, m in group.items():
+                if not isinstance(m, dict):
+                    continue
+                rows.append([f"{run}{label}", _Cell(_e(m.get("status", "")), "no" if m.get("diverged") else "")]
+                            + [m.get(k) for k in METRICS] + [m.get("path")])
+                wrows += _windows_rows([f"{run}{label}"], m.get("windows"))
+        parts.append(_table(["run", "status"] + list(METRICS) + ["path"], rows,
+                            caption="metrics" + (" (variants: the baselines and mechanism-off runs behind the "
+                                                 "claims)" if variants else ""), kind=f"metrics:{figure}"))
         if wrows:
             parts.append(_table(["run", "window", "[start, stop) s"] + list(WINDOW_METRICS), wrows,
                                 caption="windows", kind=f"windows:{figure}"))
         fig_claims = [c for c in claims if isinstance(c, dict) and c.get("figure") == figure]
-        if fig_claims:
-            parts.append(_claims_table(fig_claims)[0].replace('data-table="claims"',
-                                                              f'data-table="claims:{figure}"', 1))
+        if fig_claims and len(figures) > 1:
+            parts.append("<h3>claims</h3>" + _claims_table(fig_claims, kind=f"claims:{figure}")[0])
         mine = [p for p in pngs if p.parent == folder and (p.stem == figure or p.stem.startswith(figure + "_"))]
         mine += [p for p in pngs if p.parent == folder / figure]
         used.update(mine)
         parts.append(_embed_pngs(folder, mine, notes))
-        parts.append(_bundled_configs(figure, runs))
+        parts.append(_bundled_configs(figure, runs, variants))
         sections.append((f"fig-{figure}", f"{figure}", "".join(parts)))
     rest = [p for p in pngs if p not in used]
     if rest:
         sections.append(("other-figures", "Other figures", _embed_pngs(folder, rest, notes)))
     config = _config_section(folder, skip={"metrics.json", "claims.json"})
     if config:
-        sections.append(("config", "Config", config))
+        sections.append(("records", "Other records", config))
     sections.append(("files", "Files", _files_table(folder)))
     return "Reproduction of the paper's Section IV", sections, notes
 
 
-def _bundled_configs(figure: str, runs: dict) -> str:
-    """The bundled scenario files of the runs (the reproduction runs them unchanged)."""
+def _bundled_configs(figure: str, runs: dict, variants: dict) -> str:
+    """The bundled scenario files of the runs (the reproduction runs them unchanged) and the
+    overrides of the variants."""
     try:
-        from ..paper.experiments import FIGURES, config_path
+        from ..paper import experiments as ex
     except Exception:  # noqa: BLE001
         return ""
     out = []
     for run in runs:
-        if figure in FIGURES and run in FIGURES[figure]:
-            path = config_path(figure, run)
+        if figure in ex.FIGURES and run in ex.FIGURES[figure]:
+            path = ex.config_path(figure, run)
             if path.is_file():
                 out.append(f'<details><summary>config of {_e(figure)}/{_e(run)} (bundled '
                            f'{_e(path.name)})</summary><pre data-config="{_e(path.name)}">'
                            f"{_e(_read_text(path))}</pre></details>")
+    known = getattr(ex, "VARIANTS", {})
+    for name in variants:
+        if (figure, name) in known:
+            base, over = known[(figure, name)]
+            text = f"{base}.toml" + ("".join(f"\n  {k} = {json.dumps(v)}" for k, v in over.items())
+                                     if over else " unchanged")
+            out.append(f"<details><summary>config of the variant {_e(figure)}/{_e(name)}</summary>"
+                       f"<pre>{_e(text)}</pre></details>")
     return "".join(out)
 
 
@@ -544,6 +603,7 @@ def _sweep_report(folder: Path) -> tuple[str, list, list]:
         for k in varying[:4]:
             if k in (x, y) or len(set(data.columns[k].tolist())) > 1:
                 wanted.append((k, None))
+    heat, curves = [], []
     for px, py in wanted:
         try:
             fig = plot_sweep(data, px, py, metric)
@@ -551,7 +611,8 @@ def _sweep_report(folder: Path) -> tuple[str, list, list]:
             plots.append(f'<p class="note">{_e(exc)}</p>')
             continue
         what = f"{metric} over {px[2:]}" + (f" × {py[2:]}" if py else "")
-        plots.append(_png_figure(_fig_png(fig), what, "plot_sweep"))
+        (heat if py else curves).append(_png_figure(_fig_png(fig), what, "plot_sweep"))
+    plots += heat + ([f'<div class="grid">{"".join(curves)}</div>'] if len(curves) > 1 else curves)
     if not wanted and metric:
         try:
             plots.append(_png_figure(_fig_png(_histogram(data, metric)), f"distribution of {metric}", "histogram"))

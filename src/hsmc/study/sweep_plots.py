@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import textwrap
 from dataclasses import dataclass, field
@@ -368,9 +367,13 @@ def _baseline_values(data: SweepData, metric: str, baseline: SweepData, what: st
         b = {_key(v) for v in baseline.columns[k].tolist()}
         if a & b:
             keys.append(k)
+    if not shared:
+        raise ValueError(f"{what}: {baseline.folder} varies none of the keys of {data.folder} "
+                         f"({data._available('x')}; baseline: {baseline._available('x')})")
     if not keys:
-        raise ValueError(f"{what}: {baseline.folder} shares no drawn values with {data.folder} "
-                         f"({data._available('x')}; baseline {baseline._available('x')})")
+        raise ValueError(f"{what}: no run of {baseline.folder} has the drawn values of a run of {data.folder} "
+                         f"({', '.join(_short(k) for k in shared)} never agree; were both sweeps drawn with the "
+                         "same --vary and --seed?)")
     sums: dict = {}
     bok = baseline.ok()
     bvals = baseline.columns[base_metric]
@@ -511,10 +514,15 @@ def _curve(xs, values, good, failed, xnames, xlabel, label, ratio) -> Figure:
     med = np.array([np.median(groups[i]) for i in keep])
     lo = np.array([np.quantile(groups[i], 0.25) for i in keep])
     hi = np.array([np.quantile(groups[i], 0.75) for i in keep])
-    if len(c) > 1:
-        ax.fill_between(c, lo, hi, color="black", alpha=0.12, linewidth=0, label="25–75 %")
-    ax.plot(c, med, color="black", linewidth=1.4, marker="." if len(c) < 30 else None,
-            label="median" + ("" if levels is not None else " per bin"))
+    if xnames is not None:  # categories: no line between them, a median bar and the quartiles
+        ax.errorbar(c, med, yerr=[med - lo, hi - med], fmt="_", color="black", markersize=22,
+                    markeredgewidth=2.0, elinewidth=1.2, capsize=5, label="median, 25–75 %")
+        ax.set_xlim(-0.5, len(xnames) - 0.5)
+    else:
+        if len(c) > 1:
+            ax.fill_between(c, lo, hi, color="black", alpha=0.12, linewidth=0, label="25–75 %")
+        ax.plot(c, med, color="black", linewidth=1.4, marker="." if len(c) < 30 else None,
+                label="median" + ("" if levels is not None else " per bin"))
     if ratio:
         ax.axhline(1.0, color="0.35", linestyle="--", linewidth=0.9, label="ratio 1")
     use_log = _log_ok(v) or (ratio and v.size and np.all(v > 0))
@@ -531,9 +539,10 @@ def _curve(xs, values, good, failed, xnames, xlabel, label, ratio) -> Figure:
     return fig
 
 
-def _cells(pos: np.ndarray, names, n_good: int):
-    """(edges, index of each value's cell) of one heat-map axis."""
-    finite = pos[np.isfinite(pos)]
+def _cells(pos: np.ndarray, good: np.ndarray, names, n_good: int):
+    """(edges, index of each value's cell, grid levels or None) of one heat-map axis; the
+    cells come from the runs that finished."""
+    finite = pos[good & np.isfinite(pos)]
     levels = np.unique(finite) if names is not None else _levels(finite)
     if levels is not None:
         edges = _edges_from_levels(levels)
@@ -550,8 +559,8 @@ def _heatmap(xs, ys, values, good, failed, xnames, ynames, xlabel, ylabel, label
     fig = Figure(figsize=(7.2, 5.6), layout="constrained")
     ax = fig.add_subplot()
     n_good = int(good.sum())
-    xe, xi, xlev = _cells(xs, xnames, n_good)
-    ye, yi, ylev = _cells(ys, ynames, n_good)
+    xe, xi, xlev = _cells(xs, good, xnames, n_good)
+    ye, yi, ylev = _cells(ys, good, ynames, n_good)
     grid = np.full((len(ye) - 1, len(xe) - 1), np.nan)
     for r in range(grid.shape[0]):
         for c in range(grid.shape[1]):
@@ -587,8 +596,16 @@ def _heatmap(xs, ys, values, good, failed, xnames, ynames, xlabel, ylabel, label
                     dark = 0.299 * shade[0] + 0.587 * shade[1] + 0.114 * shade[2] < 0.5
                     ax.text((xe[c] + xe[c + 1]) / 2, (ye[r] + ye[r + 1]) / 2, f"{grid[r, c]:.3g}",
                             ha="center", va="center", fontsize=7, color="white" if dark else "black")
-    ax.set_xlim(xe[0], xe[-1])
-    ax.set_ylim(ye[0], ye[-1])
+    def limits(edges, pos):  # room for the failed runs outside the cells
+        lo, hi = float(edges[0]), float(edges[-1])
+        out = pos[bad]
+        if out.size:
+            pad = 0.03 * (hi - lo)
+            lo, hi = min(lo, float(out.min()) - pad), max(hi, float(out.max()) + pad)
+        return lo, hi
+
+    ax.set_xlim(*limits(xe, xs))
+    ax.set_ylim(*limits(ye, ys))
     _categorical(ax, "x", xnames)
     _categorical(ax, "y", ynames)
     ax.set_xlabel(xlabel)
