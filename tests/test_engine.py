@@ -123,7 +123,7 @@ def test_mismatched_sizes_from_python_are_value_errors():
     with pytest.raises(ValueError, match="gains for 2 joints"):
         hsmc.HybridSMC(base, hsmc.CandidateFamily.diagonal(0, 1, 0.5, p=1, n=2), hsmc.Instantaneous(),
                        hsmc.OracleCriterion())
-    with pytest.raises(ValueError, match="criterion lower must have 1 values"):
+    with pytest.raises(ValueError, match="lower must have 1 values"):
         hsmc.HybridSMC(base, hsmc.CandidateFamily.diagonal(0, 1, 0.5, p=1, n=6), hsmc.Instantaneous(),
                        hsmc.MeasuredCriterion((0.0, 0.0), (1.0, 1.0)))
     with pytest.raises(ValueError, match="kd must be a scalar or 6 values"):

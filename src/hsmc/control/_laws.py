@@ -13,6 +13,11 @@ into a control sample, which both simulation paths call.
    rest of its dynamics in them.
 3. Equation numbers refer to Islam & Liu, "Robust Tracking Using Hybrid Control System"
    (docs/method.md).
+4. Not in the paper: Algorithm 2's re-evaluation by hysteresis switching on the measured
+   monitoring signal (``hysteresis_target``) and the discount of the monitor's memory at
+   such a switch (``discount_moments``); ``control._step.decide`` runs them only when the
+   supervisor's ``reevaluate`` is on, so the paper's laws are unchanged to the bit
+   without it.
 """
 
 from __future__ import annotations
@@ -187,7 +192,8 @@ def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
 
     Layout: mnp[0..3] = W1_f, W2_f, W1 and W2 of the previous sample (n x p each);
     mn[0..4] = tau_f, w10_f, w20_f, w10 and w20 of the previous sample (n each), the known
-    parts of the momentum and bias (zero for a robot without one).
+    parts of the momentum and bias (zero for a robot without one); the moments R, b and
+    cval = [c, w] start at zero.
     """
     mnp[0, :, :] = w1
     mnp[1, :, :] = 0.0
@@ -201,6 +207,7 @@ def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
     rmat[:, :] = 0.0
     bvec[:] = 0.0
     cval[0] = 0.0
+    cval[1] = 0.0
 
 
 @njit(**JIT)
@@ -212,8 +219,9 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
     regressor Yf = a (W1 - W1_f) + W2_f and known part yf0 = a (w10 - w10_f) + w20_f, with
     tau_f = Yf theta + yf0 for the true plant, and the exponentially forgotten moments
     R = int e^{-rho(t-s)} Yf^T Yf, b = int ... Yf^T (tau_f - yf0), c = int ... |tau_f - yf0|^2
-    (beta = e^{-rho T}).  A candidate's cost is then J(theta) = theta^T R theta -
-    2 theta^T b + c, for any number of candidates in O(p^2) each.
+    (beta = e^{-rho T}), and their total weight w = int e^{-rho(t-s)} ds (cval = [c, w]).
+    A candidate's cost is then J(theta) = theta^T R theta - 2 theta^T b + c, for any
+    number of candidates in O(p^2) each.
     """
     n, p = w1.shape
     for j in range(n):
@@ -244,6 +252,7 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
         r = mn[0, j] - yf0[j]
         acc += r * r
     cval[0] = beta * cval[0] + period * acc
+    cval[1] = beta * cval[1] + period
 
 
 @njit(**JIT)
@@ -360,3 +369,82 @@ def instantaneous_target(best, best_score, current_score):
     """Algorithm 2's decision on a violation: the best candidate if it scores better than
     the estimate in the loop (the criterion never increases at a reset), else -1 (stay)."""
     return best if best_score < current_score else -1
+
+
+# ---- re-evaluation by hysteresis switching on the monitoring signal (Algorithm 2, option) ----
+
+
+@njit(**JIT)
+def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate2, work_a, work_l, work_r, th_ls):
+    """Algorithm 2's re-evaluation: hysteresis switching on the monitoring signal, gated by
+    the excitation of the switch (Morse, Mayne & Goodwin, IEEE TAC 37(9), 1992; Hespanha,
+    Liberzon & Morse, Automatica 39(2), 2003).  Returns (target or -1, score of the model
+    in the loop, score of the best candidate), scores as J - c (``quadratic_cost``).
+
+    With J(theta) = theta^T R theta - 2 theta^T b + c the monitor's forgotten cost and w
+    the total weight of its data (``monitor_update``; R / w is their mean):
+
+    1. current: the one of the candidate in the loop theta_idx and the adapted estimate
+       theta_hat that the data prefer (they coincide right after a reset; afterwards
+       adaptation must be beaten if it improved on theta_idx, and drift away from it does
+       not by itself trigger a switch);
+    2. excess cost E(theta) = (J(theta) - J_ref) / w, from the cost J_ref of the data's own
+       least-squares fit (R + mu I)^-1 (b + mu theta_hat) (unclipped; J_ref is lowered to
+       the smaller of the scores, so E >= 0): what no single model explains (noise, the
+       plant before a jump) is common to every model and does not rank them.  E is the
+       mean square of the filtered torque the model mispredicts beyond the best fit (N^2 m^2
+       for an arm);
+    3. excitation gate: d^T (R / w) d >= gate2 |d|^2, d = theta_best - theta_current: the
+       torque predictions are sensitive to theta along the switch by at least sqrt(gate2)
+       (RMS torque per unit parameter; the smallest eigenvalue of R / w is its worst case
+       over directions);
+    4. hysteresis: the monitoring signal is mu(theta) = E(theta) + floor2; switch iff
+       mu_best < (1 - h) mu_current (a relative margin h and an absolute floor floor2;
+       h = 0 and floor2 = 0 take any strictly better candidate).
+    A switch implies J(best) < J(theta_hat): it never increases the criterion of the
+    estimate in the loop (the non-increasing sequence of the proof of Theorem 2).
+    work_a, work_l are p x p, work_r and th_ls p scratch buffers.
+    """
+    best, jb = best_candidate_quadratic(thetas, rmat, bvec)
+    je = quadratic_cost(theta_hat, rmat, bvec)
+    ji = quadratic_cost(thetas[idx], rmat, bvec)
+    use_candidate = ji < je
+    jc = ji if use_candidate else je
+    if not w > 0.0:
+        return -1, jc, jb
+    p = bvec.shape[0]
+    for i in range(p):
+        for j in range(p):
+            work_a[i, j] = rmat[i, j]
+        work_a[i, i] += mu
+        work_r[i] = bvec[i] + mu * theta_hat[i]
+    spd_solve_into(work_a, work_r, work_l, th_ls)
+    jr = min(quadratic_cost(th_ls, rmat, bvec), min(jb, jc))
+    g = 0.0
+    dd = 0.0
+    for i in range(p):
+        di = thetas[best, i] - (thetas[idx, i] if use_candidate else theta_hat[i])
+        dd += di * di
+        for j in range(p):
+            dj = thetas[best, j] - (thetas[idx, j] if use_candidate else theta_hat[j])
+            g += di * rmat[i, j] * dj
+    if not g >= gate2 * w * dd:
+        return -1, jc, jb
+    eb = (jb - jr) / w
+    ec = (jc - jr) / w
+    if eb + floor2 < (1.0 - h) * (ec + floor2):
+        return best, jc, jb
+    return -1, jc, jb
+
+
+@njit(**JIT)
+def discount_moments(rmat, bvec, cval, factor):
+    """R, b, c, w <- factor (R, b, c, w): the data before a detected change weigh ``factor``
+    less against the data to come (their means R / w etc. are unchanged)."""
+    p = bvec.shape[0]
+    for i in range(p):
+        bvec[i] *= factor
+        for j in range(p):
+            rmat[i, j] *= factor
+    cval[0] *= factor
+    cval[1] *= factor

@@ -20,7 +20,18 @@ Contract:
    max|S| > dead_zone, the resetting inequality dV/dt + sigma V <= 0 for the judged law;
    on a violation the supervisor's choice, and on a reset theta_hat = theta_i and the
    law again; then adaptation over the period (when Gamma > 0 and the controller adapts:
-   always for adaptive SMC; for the hybrid when ``adapt`` or with the initial controller).
+   always for adaptive SMC; for the hybrid when ``adapt`` or with the initial
+   controller).  With ``Supervision.reevaluate`` off this is the paper's Algorithms, to
+   the bit.
+2a. With ``Supervision.reevaluate`` on (Algorithm 2 with the measured criterion; not in
+   the paper), before the adaptation: if the dwell has passed and the inequality did not
+   decide at this sample, the re-evaluation (``_laws.hysteresis_target``: hysteresis
+   switching on the monitoring signal, gated by the excitation of the switch, with no
+   condition on |S|); its switch resets like the paper's, starts a new dwell and
+   multiplies the monitor's moments by ``Supervision.discount``
+   (``Instantaneous.switch_discount``).  A violation's choice of a *different*
+   candidate must then pass the same test (and discounts too); a re-reset to the
+   candidate in the loop keeps the paper's rule.
 3. Parameters are named bundles, one per component (:class:`Law` and :class:`Table`
    from the controller, :class:`Supervision` from the supervisor, :class:`Criterion` from
    the criterion, gathered in :class:`Params`), built by the component objects, which own
@@ -30,8 +41,10 @@ Contract:
    borrow every bundle once (``_jit.borrowed``); the kernels then read the bundles'
    fields directly, at no reference-counting cost.
 4. :func:`decide` returns the switch record ``(switched, source, target, vdot, v,
-   score_from, score_to)`` (switched 0/1; NaN where not computed) and writes the torque
-   to hold and the estimate it used (``Work.th_used``, before adaptation).
+   score_from, score_to)`` (switched 0/1; NaN where not computed: a re-evaluation switch
+   has vdot = v = NaN, and its scores are those of the model in the loop and of the
+   target, J - c) and writes the torque to hold and the estimate it used
+   (``Work.th_used``, before adaptation).
 """
 
 from __future__ import annotations
@@ -78,6 +91,11 @@ class Supervision(NamedTuple):
     max_resets: int  # -1: no limit (Algorithm 1)
     sigma: float
     dead_zone: float
+    reevaluate: bool  # Algorithm 2 with the measured criterion: hysteresis re-evaluation (contract 2)
+    hysteresis: float  # h of mu_best < (1 - h) mu_current
+    floor2: float  # the monitoring signal's absolute floor, a mean square torque
+    gate2: float  # excitation gate: least mean square torque per unit parameter along the switch
+    discount: float  # the monitor's moments are multiplied by it at a re-evaluation switch (1: kept)
 
 
 class Criterion(NamedTuple):
@@ -109,7 +127,7 @@ class State(NamedTuple):
     mn: np.ndarray  # 5 x n
     rmat: np.ndarray  # p x p
     bvec: np.ndarray  # p
-    cval: np.ndarray  # 1
+    cval: np.ndarray  # 2: c, and w, the forgotten data's total weight (R / w is their mean)
 
 
 class Work(NamedTuple):
@@ -139,7 +157,7 @@ class Work(NamedTuple):
 
 def new_state(n: int, p: int) -> State:
     return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((4, n, p)), np.zeros((5, n)),
-                 np.zeros((p, p)), np.zeros(p), np.zeros(1))
+                 np.zeros((p, p)), np.zeros(p), np.zeros(2))
 
 
 def copy_state(st: State) -> State:
@@ -195,6 +213,33 @@ def _law(P, W, theta, i, out):
 
 
 @njit(**JIT)
+def _reset(P, X, W, target, tau):
+    """Estimator resetting: theta_hat = theta_target, candidate ``target`` in the loop, its
+    law (eq. 5) recomputed into ``tau``; returns the new index."""
+    X.counters[2] += 1
+    X.counters[0] = target
+    L.copy_into(P.table.thetas[target], X.theta_hat)
+    _law(P, W, X.theta_hat, target, tau)
+    return target
+
+
+@njit(**JIT)
+def _hysteresis(P, X, W, idx):
+    """The re-evaluation's test (``_laws.hysteresis_target``) on the measured monitor, whose
+    data weigh w = cval[1] in all; (target or -1, score of the model in the loop, of the target)."""
+    sup = P.sup
+    return L.hysteresis_target(P.table.thetas, idx, X.theta_hat, X.rmat, X.bvec, P.crit.mu, X.cval[1],
+                               sup.hysteresis, sup.floor2, sup.gate2, W.wa, W.wl, W.wr, W.th_est)
+
+
+@njit(**JIT)
+def _discount(P, X):
+    """After a change of candidate by the re-evaluation: the monitor's data so far weigh less."""
+    if P.sup.discount < 1.0:
+        L.discount_moments(X.rmat, X.bvec, X.cval, P.sup.discount)
+
+
+@njit(**JIT)
 def decide(P, X, W, k, theta_true, tau):
     """Phase (c) of a control sample (contract 2); returns the switch record (contract 4)."""
     lw, tab, sup, crit = P.law, P.table, P.sup, P.crit
@@ -208,6 +253,8 @@ def decide(P, X, W, k, theta_true, tau):
         return NO_SWITCH
     rec = NO_SWITCH
     idx = ctr[0]
+    decided = False  # the resetting inequality was violated at this sample
+    changed = False  # a change of candidate by the re-evaluation's test
     if lw.kind == CTRL_HYBRID:
         if crit.kind == CRIT_MEASURED and k > 0:
             L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0, crit.g1,
@@ -230,6 +277,7 @@ def decide(P, X, W, k, theta_true, tau):
                 vdot = L.lyapunov_rate(W.s, W.tau_i, W.y, W.y0, W.th_est)
                 v = L.lyapunov_value(W.s, W.wsm, W.wsm0, W.th_est)
             if L.resetting_violated(vdot, v, sup.sigma):
+                decided = True
                 ctr[1] = k
                 sc_from = np.nan
                 sc_to = np.nan
@@ -243,13 +291,25 @@ def decide(P, X, W, k, theta_true, tau):
                         best, sc_to = L.best_candidate_quadratic(tab.thetas, X.rmat, X.bvec)
                         sc_from = L.quadratic_cost(th, X.rmat, X.bvec)
                     target = L.instantaneous_target(best, sc_to, sc_from)
+                    if sup.reevaluate and crit.kind == CRIT_MEASURED and target >= 0 and target != idx:
+                        # with the re-evaluation on, every change of candidate passes its test (2a)
+                        target, sc_from, sc_to = _hysteresis(P, X, W, idx)
+                        changed = target >= 0
                 if target >= 0:
                     rec = (1, idx, target, vdot, v, sc_from, sc_to)
-                    ctr[2] += 1
-                    idx = target
-                    ctr[0] = idx
-                    L.copy_into(tab.thetas[target], th)
-                    _law(P, W, th, idx, tau)
+                    idx = _reset(P, X, W, target, tau)
+                    if changed:
+                        _discount(P, X)
+        if (sup.reevaluate and not decided and crit.kind == CRIT_MEASURED and k > 0
+                and k - ctr[1] >= sup.dwell_steps):
+            # the re-evaluation (contract 2a): hysteresis switching on the monitoring
+            # signal, gated by the excitation of the switch, with no condition on |S|
+            target, sc_from, sc_to = _hysteresis(P, X, W, idx)
+            if target >= 0:
+                ctr[1] = k
+                rec = (1, idx, target, np.nan, np.nan, sc_from, sc_to)
+                idx = _reset(P, X, W, target, tau)
+                _discount(P, X)
     else:
         _law(P, W, th, 0, tau)
     L.copy_into(th, W.th_used)

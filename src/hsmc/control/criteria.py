@@ -7,6 +7,12 @@ A criterion answers two questions at each control sample (docs/method.md):
 2. a score of how badly a model theta explains the plant (lower is better), which
    Algorithm 2 minimises over the candidates ("the model that best approximates").
 
+3. The measured criterion's monitor (forgotten moments R, b, c of the filtered torque
+   prediction, and w, the total weight of its data) is also what Algorithm 2's
+   re-evaluation (``Instantaneous(reevaluate=True)``) decides on; its memory 1/rho
+   (``forgetting``) then bounds how fast a change of the plant is re-identified, since
+   the data before a jump weigh e^{-rho t} in every cost t seconds later.
+
 These objects hold and validate the settings and give the compiled engine its bundle
 (``control._step.Criterion``); the monitor's update and the decisions are compiled
 once in ``control._step`` from the kernels of ``control._laws``.
@@ -17,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .._errors import ParameterError
 
 from ..registry import CRITERION
 from . import _laws
@@ -43,11 +51,11 @@ class OracleCriterion:
         if self.weight is not None:
             w = np.asarray(self.weight, dtype=float)
             if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w < 0):
-                raise ValueError(f"weight must be finite values >= 0, one per parameter (got {self.weight!r})")
+                raise ParameterError("weight", f"must be finite values >= 0, one per parameter (got {self.weight!r})")
 
     def check_size(self, p: int) -> None:
         if self.weight is not None and np.size(self.weight) != p:
-            raise ValueError(f"criterion weight must have {p} values, one per parameter (got {np.size(self.weight)})")
+            raise ParameterError("weight", f"must have {p} values, one per parameter (got {np.size(self.weight)})")
 
     def _w(self, p):
         return np.ones(p) if self.weight is None else np.asarray(self.weight, float)
@@ -70,7 +78,10 @@ class MeasuredCriterion:
     b, c).  Lyapunov trigger: dV/dt and V of eq. (3) with the plant replaced by the
     data's regularised least-squares model theta_est = (R + mu I)^-1 (b + mu theta_hat),
     clipped to Omega = [lower, upper], so with no evidence it falls back to the estimate
-    in the loop.
+    in the loop.  The same moments drive the supervisor's re-evaluation, if on
+    (``Instantaneous``): there the forgetting rate rho is the monitor's memory, and the
+    measured choice is rho = 5/s (re-identification of Fig. 3's second jump in 0.16 s
+    instead of 2.0 s at rho = 1/s, which is kept as the default for the paper's runs).
     """
 
     lower: tuple
@@ -84,19 +95,19 @@ class MeasuredCriterion:
     def __post_init__(self):
         lo, hi = np.atleast_1d(np.asarray(self.lower, float)), np.atleast_1d(np.asarray(self.upper, float))
         if lo.shape != hi.shape or lo.ndim != 1:
-            raise ValueError(f"lower and upper must have the same length (got {lo.size} and {hi.size})")
+            raise ParameterError("lower", f"lower and upper must have the same length (got {lo.size} and {hi.size})")
         if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
-            raise ValueError("Omega = [lower, upper] needs lower <= upper, no NaN")
+            raise ParameterError("lower", "Omega = [lower, upper] needs lower <= upper, no NaN")
         for name, cond in (("filter_bandwidth", "> 0"), ("forgetting", ">= 0"), ("regularization", "> 0")):
             v = getattr(self, name)
             ok = np.isfinite(v) and (v >= 0 if cond == ">= 0" else v > 0)
             if not ok:
-                raise ValueError(f"{name} must be finite and {cond} (got {v!r})")
+                raise ParameterError(name, f"must be finite and {cond} (got {v!r})")
 
     def check_size(self, p: int) -> None:
         for name in ("lower", "upper"):
             if np.size(getattr(self, name)) != p:
-                raise ValueError(f"criterion {name} must have {p} values, one per parameter "
+                raise ParameterError(name, f"must have {p} values, one per parameter "
                                  f"(got {np.size(getattr(self, name))})")
 
     def coefficients(self, period):

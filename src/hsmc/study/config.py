@@ -143,6 +143,13 @@ class SupervisorConfig(_Strict):
     dead_zone: NonNegFloat = 0.02
     judge: _Judge | None = None  # None: alg1 candidate, alg2 estimate
     max_passes: Annotated[int, Field(ge=1)] | None = None  # alg1 only: give up after this many passes
+    # alg2 only, not in the paper (docs/method.md §7): re-evaluate the candidates by hysteresis on the
+    # monitoring signal whenever the dwell has passed, with no |S| condition
+    reevaluate: bool = False
+    hysteresis: float = 0.2  # h in [0, 1): switch when E(best) + f^2 < (1 - h) (E(current) + f^2)
+    hysteresis_floor: float = 0.0  # f >= 0, an RMS torque
+    min_excitation: float = 0.0  # >= 0: RMS torque per unit parameter along the switch (0: no gate)
+    switch_discount: float = 0.1  # in (0, 1]: the monitor's memory is multiplied by it at a switch
 
 
 class CriterionConfig(_Strict):
@@ -468,6 +475,14 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         if c.supervisor.max_passes is not None and c.supervisor.max_passes > 2**40:
             raise ConfigError("controller.supervisor.max_passes", f"must be at most 2**40 (got {c.supervisor.max_passes})",
                               source)
+        sd = SupervisorConfig()
+        changed = [k for k in ("reevaluate", "hysteresis", "hysteresis_floor", "min_excitation", "switch_discount")
+                   if getattr(c.supervisor, k) != getattr(sd, k)]
+        if changed and c.supervisor.algorithm != "alg2":
+            raise ConfigError(f"controller.supervisor.{changed[0]}", "applies to algorithm = \"alg2\" only", source)
+        if c.supervisor.reevaluate and c.criterion.kind == "oracle":
+            raise ConfigError("controller.supervisor.reevaluate", "re-evaluates the measured monitor; it has no effect "
+                              "with criterion kind = \"oracle\"", source)
         if c.supervisor.max_passes is not None and c.supervisor.algorithm != "alg1":
             raise ConfigError("controller.supervisor.max_passes", "applies to algorithm = \"alg1\" only", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:

@@ -253,6 +253,9 @@ class Scenario:
             kw["judge"] = s.judge
         if s.max_passes is not None:
             kw["max_passes"] = s.max_passes
+        if s.algorithm == "alg2":
+            kw.update(reevaluate=s.reevaluate, hysteresis=s.hysteresis, hysteresis_floor=s.hysteresis_floor,
+                      min_excitation=s.min_excitation, switch_discount=s.switch_discount)
         return cls(**kw)
 
     @staticmethod
