@@ -207,7 +207,20 @@ class Scenario:
     # ----- building ---------------------------------------------------------------------
     def components(self) -> Components:
         """Build the Python objects of the run (robot, reference, controller, timing,
-        events), with any :meth:`with_components` replacements applied."""
+        events), with any :meth:`with_components` replacements applied.
+
+        The objects are immutable, so they are built once per scenario and shared by its
+        runs (their compiled bundles too), except a MuJoCo plant, which holds its own
+        simulation state and is built afresh for every call."""
+        cached = self.__dict__.get("_components")
+        if cached is not None:
+            return cached
+        comp = self._build_components()
+        if self.config.plant.engine != "mujoco" and "robot" not in self._replaced:
+            self._components = comp
+        return comp
+
+    def _build_components(self) -> Components:
         cfg = self.config
         robot = build_plant_robot(cfg.plant, None, self.base_dir)
         n, p = robot.n, robot.p
@@ -280,7 +293,9 @@ class Scenario:
             reason = fastpath.unsupported_reason(comp)
             if reason is None:
                 try:
-                    return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence), comp)
+                    return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence,
+                                                                reference_samples=self._reference_samples(comp)),
+                                         comp)
                 except DivergenceError as exc:
                     self.describe(exc.trajectory, comp)
                     raise
@@ -293,6 +308,16 @@ class Scenario:
         except DivergenceError as exc:
             self.describe(exc.trajectory, comp)
             raise
+
+    def _reference_samples(self, comp):
+        """The reference on the control grid, sampled once per scenario (references are
+        exogenous and immutable; the compiled loop only reads the samples)."""
+        key = (id(comp.reference), comp.timing)
+        cached = self.__dict__.get("_ref_samples")
+        if cached is None or cached[0] != key:
+            cached = (key, tuple(comp.reference.sample(comp.timing.grid())))
+            self._ref_samples = cached
+        return cached[1]
 
     def describe(self, traj: Trajectory, comp: Components | None = None) -> Trajectory:
         """Label ``traj`` with what its parameters and joints are, the events' times and a
