@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from hsmc import Scenario, run_batch
 from hsmc.paper.experiments import paper_scenario
@@ -64,7 +65,8 @@ def test_checkpoint_resumes_without_rerunning(tmp_path):
     # a crash after two runs, in the middle of writing the third line
     lines = ck.read_text().splitlines()
     ck.write_text("\n".join(lines[:2]) + "\n" + lines[2][:40])
-    resumed = run_batch(scs, checkpoint=ck)
+    with pytest.warns(RuntimeWarning, match="torn last line"):
+        resumed = run_batch(scs, checkpoint=ck)
     assert resumed.resumed == 2
     assert json.dumps(resumed.metrics) == json.dumps(full.metrics)
 

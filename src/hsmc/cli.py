@@ -1,4 +1,4 @@
-"""Command-line interface: ``hsmc run``, ``hsmc reproduce``, ``hsmc validate``, ``hsmc bench``.
+"""Command-line interface: ``hsmc run``, ``example``, ``reproduce``, ``validate``, ``sweep``, ``plot``, ``report``, ``bench``.
 
 Exit codes: 0 success; 1 the simulation diverged (its partial outputs are written and
 marked); 2 bad input (a one-line message naming the field, no traceback, nothing written).
@@ -245,6 +245,7 @@ def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml)
             client.close()
         restore()
     if res.interrupted:
+        _ignore_signals()  # a further Ctrl-C while exiting must not kill or trace back
         err_console.print(f"interrupted: {res.done} of {len(res)} done; rerun to resume", markup=False,
                           emoji=False, highlight=False)
         raise typer.Exit(130)
@@ -257,7 +258,7 @@ def _dask_client(address: str):
     except ImportError:
         _fail("--scheduler: needs dask.distributed (pip install 'hsmc[cluster]')")
     try:
-        return Client(address, timeout=10)
+        return Client(address, timeout=5)
     except Exception as exc:  # noqa: BLE001 - any connection failure is a bad address
         _fail(f"--scheduler: cannot connect to {address} ({type(exc).__name__}: {exc})".replace("\n", " "))
 
@@ -284,6 +285,15 @@ def _stop_on_signals():
         for s, h in old.items():
             signal.signal(s, h)
     return stop, restore
+
+
+def _ignore_signals():
+    import signal
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
+    except ValueError:
+        pass
 
 
 def _sweep_in(folder, sw, workers, client, stop):
@@ -357,6 +367,28 @@ def _sweep_report(sw, res, out: Path, spec: Path):
         first = next((e for e in res.errors if e), None)
         what = f"all {bad} runs failed ({first})" if summary["errors"] else f"all {bad} runs diverged"
         _fail(what, 1)
+
+
+@app.command()
+def plot(folder: Path = typer.Argument(..., help="sweep folder (results.parquet, or an older sweep.jsonl)"),
+         x: str = typer.Option(..., "--x", help="drawn value on the x axis, e.g. plant.theta.0"),
+         y: str = typer.Option(None, "--y", help="a second drawn value: a heat map over x × y"),
+         metric: str = typer.Option("rms_error", "--metric", help="metric, e.g. rms_error or windows.late.rms_error"),
+         ratio_to: str = typer.Option(None, "--ratio-to",
+                                      help="divide by another metric, or by the same metric of a baseline sweep FOLDER"),
+         out: Path = typer.Option(None, "--out",
+                                  help="image file (.png, .svg, .pdf); default FOLDER/plot_<metric>_<x>[_<y>].png")):
+    """Plot a sweep: a metric against one drawn value (curve) or two (heat map)."""
+    from .study.sweep_plots import cli_plot
+    raise typer.Exit(cli_plot(folder, x, y, metric, out, ratio_to=ratio_to))
+
+
+@app.command()
+def report(folder: Path = typer.Argument(..., help="a run, reproduce or sweep output folder"),
+           out: Path = typer.Option(None, "--out", help="HTML file (default FOLDER/report.html)")):
+    """Write one self-contained HTML report (config, metrics, claims, every figure) that opens offline."""
+    from .study.report import cli_report
+    raise typer.Exit(cli_report(folder, out))
 
 
 @app.command()

@@ -482,8 +482,18 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
                     sc, x = sc
                 metrics.append(None), trajs.append(None), paths.append(None), xs.append(dict(x))
                 if isinstance(sc, BaseException):
-                    ids.append(None)
-                    finish(i, (_error_metrics(f"{type(sc).__name__}: {sc}"), None, None))
+                    ids.append(getattr(sc, "run_id", None)
+                               or hashlib.sha256(f"{type(sc).__name__}: {sc}".encode()).hexdigest()[:16])
+                    rec = records.get(i, {}).get(ids[i])
+                    if rec is not None:
+                        metrics[i], paths[i] = rec["metrics"], rec["path"]
+                        resumed += 1
+                        done += 1
+                    else:
+                        finish(i, (_error_metrics(f"{type(sc).__name__}: {sc}"), None, None))
+                        continue
+                    if progress is not None:
+                        progress(done, total)
                     continue
                 if checkpoint is not None and sc.replaced_components:
                     raise ValueError("checkpoint needs scenarios described by their config alone: "

@@ -10,9 +10,10 @@ A sweep is a base scenario and a list of **axes**, each over one dotted config k
   draw per element (``size`` sets the length explicitly).
 
 ``runs`` is the number of draws per grid point, so a sweep has ``grid points x runs``
-runs, numbered in order (grid points outer, repetitions inner) and drawn from
-``numpy.random.default_rng(seed)`` in that order, axis by axis: the same definition gives
-the same runs.  A key may hold ``*`` for every entry of a list (``events.*.theta``: each
+runs, numbered in order (grid points outer, repetitions inner).  The draws come from
+``numpy.random.default_rng(seed)``, run by run, axis by axis, restarted at each grid
+point, so every grid point (e.g. each controller) meets the same drawn plants; the same
+definition gives the same runs.  A key may hold ``*`` for every entry of a list (``events.*.theta``: each
 event's θ, drawn independently); an axis over ``plant.theta`` may carry
 ``events = "scale"`` (every θ of the event schedule is multiplied, element by element, by
 drawn / base θ, so the schedule keeps its shape) or ``events = "same"`` (every event's θ
@@ -139,6 +140,32 @@ def _expand(data, key) -> list:
     for j in range(len(node)):
         out += _expand(data, ".".join(parts[:i] + [str(j)] + parts[i + 1:]))
     return out
+
+
+def _prune_for_kind(data, key, kind):
+    """After ``controller.kind`` (any ``SECTION.kind`` of a tagged union) is changed, drop
+    the fields the new kind does not have (the hybrid controller's candidates, ...), so a
+    grid over controller choice gives valid scenarios."""
+    import typing
+
+    from .config import ScenarioConfig
+
+    parts = key.split(".")
+    if len(parts) != 2:
+        return
+    fld = ScenarioConfig.model_fields.get(parts[0])
+    if fld is None:
+        return
+    for model in typing.get_args(fld.annotation):
+        kind_field = getattr(model, "model_fields", {}).get("kind")
+        if kind_field is None:
+            continue
+        if kind in typing.get_args(kind_field.annotation) or kind_field.default == kind:
+            section = data.get(parts[0])
+            if isinstance(section, dict):
+                for name in [k for k in section if k not in model.model_fields]:
+                    del section[name]
+            return
 
 
 def _plain(x):
@@ -325,9 +352,9 @@ class Sweep:
 
     def _points(self):
         """(drawn values, full config data) per run, in run order."""
-        rng = np.random.default_rng(self.seed)
         grids = [(i, ax) for i, ax in enumerate(self.axes) if ax.grid is not None]
         for combo in itertools.product(*(ax.grid for _, ax in grids)):
+            rng = np.random.default_rng(self.seed)  # the same draws at every grid point
             chosen = {i: v for (i, _), v in zip(grids, combo)}
             for _ in range(self.runs):
                 data = copy.deepcopy(self._data)
@@ -336,6 +363,8 @@ class Sweep:
                     for key in self._keys[i]:
                         value = chosen[i] if i in chosen else ax.draw(rng, _get(self._data, key))
                         _set(data, key, value)
+                        if key.endswith(".kind"):
+                            _prune_for_kind(data, key, value)
                         flatten(key, value, drawn)
                         if ax.events != "keep":
                             self._apply_events(ax.events, data, value, key)
@@ -368,6 +397,8 @@ class Sweep:
             try:
                 yield Scenario(parse_config(data, None, self.base.base_dir), self.base.base_dir), drawn
             except ConfigError as exc:
+                text = json.dumps(data, sort_keys=True, default=str)
+                exc.run_id = hashlib.sha256(text.encode()).hexdigest()[:16]
                 yield exc, drawn
 
     def scenarios(self) -> list:
