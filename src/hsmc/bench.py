@@ -114,8 +114,9 @@ def _serial_components(robot, controller, reference, q0, duration, theta0, event
     from .study.scenario import Components
     dq0 = reference.sample(np.zeros(1))[1][0]
     evs = tuple(hsmc.ParameterJump(t, (m,)) for t, m in events)
-    return Components(robot, np.array([float(theta0)]), np.asarray(q0, float), dq0, reference, controller,
-                      hsmc.Timing(float(duration), 1e-3, 1e-3), evs, 1e3, None)
+    return Components(robot=robot, theta=np.array([float(theta0)]), q0=np.asarray(q0, float), dq0=dq0,
+                      reference=reference, controller=controller, timing=hsmc.Timing(float(duration), 1e-3, 1e-3),
+                      events=evs, state_bound=1e3, noise=None)
 
 
 _ROBOTS: dict = {}
@@ -142,9 +143,11 @@ def ur5_components(duration: float = 20.0, theta0: float = 0.0, events=PAYLOAD_E
                               events)
 
 
-#: Panda gains: sized to the arm so that T lambda_max(M^-1 (Kd + K/phi)) ~ 0.8 along the
-#: reference, as for the UR5's gains (joints 1 and 3 are nearly parallel around q2 = -0.8:
-#: the pair's relative inertia is small, so their gains are smaller than joint 2's)
+#: Panda gains, sized to the arm: T lambda_max(M^-1 (Kd + K/phi)) ~ 0.8 along the reference,
+#: as for the UR5 with its gains.  Kd = (40, 40, 30, 30, 10, 10, 4) with phi = 0.05 gives
+#: ~3.6 and joints 1 and 3 chatter at the sampling rate: their axes are parallel at q2 = 0,
+#: so the pair's relative inertia is small (the reference keeps q2 around -0.8, and their
+#: gains are below joint 2's)
 PANDA_KD = (20.0, 40.0, 10.0, 20.0, 4.0, 4.0, 1.0)
 PANDA_OFFSET = (0.0, -0.8, 0.0, -2.2, 0.0, 1.6, 0.8)
 
@@ -225,11 +228,17 @@ def _fig3_overhead(rows, log, quick, rep):
     comp = fig3.components()
     ref = comp.reference.sample(comp.timing.grid())
     log("fig3: Scenario.run() vs the bare compiled loop ...")
-    t_run, t_bare = _interleaved([lambda: fig3.run(), lambda: fastpath.simulate_fast(comp, reference_samples=ref)],
-                                 rep)
+    Scenario = type(fig3)
+    # a fresh Scenario from the parsed config (no file, no validation): its first run builds
+    # the components and samples the reference; later runs of one Scenario reuse both
+    t_first, t_again, t_bare = _interleaved(
+        [lambda: Scenario(fig3.config, fig3.base_dir).run(), lambda: fig3.run(),
+         lambda: fastpath.simulate_fast(comp, reference_samples=ref)], rep)
     rows.append(_row("fig3_alg2 bare compiled loop (simulate_fast, reference pre-sampled)", t_bare * 1e3, "ms"))
-    rows.append(_row("Scenario.run() vs bare compiled loop (fig3_alg2)", t_run / t_bare, "x", 1.3, "<=",
-                     f"Scenario.run() {t_run * 1e3:.2f} ms"))
+    rows.append(_row("Scenario.run() vs bare compiled loop (fig3_alg2, first run of a Scenario)", t_first / t_bare,
+                     "x", 1.3, "<=", f"Scenario.run() {t_first * 1e3:.2f} ms"))
+    rows.append(_row("Scenario.run() vs bare compiled loop (fig3_alg2, a Scenario run again)", t_again / t_bare,
+                     "x", note=f"Scenario.run() {t_again * 1e3:.2f} ms (components and reference reused)"))
 
 
 def _fig3_legacy(rows, log, quick, rep):
@@ -253,7 +262,7 @@ def _fig3_legacy(rows, log, quick, rep):
     rows.append(_row("fig3_alg2 today's loop vs legacy loop (new / old)", t_new / t_old, "x", 1.1, "<=",
                      f"new {t_new * 1e3:.2f} ms in the same turns"))
     rows.append(_row("fig3_alg2 legacy vs today: max |q_old - q_new|", dq, "rad", 0.0, "<=",
-                     f"{len(new.switches)} resets; theta_hat and resets "
+                     f"resets: {len(new.switches)}; theta_hat and resets "
                      + ("identical" if same else "DIFFER")))
 
 
@@ -319,7 +328,7 @@ def _ur5(rows, log, quick, rep):
     t_ur5 = _median_time(lambda: fastpath.simulate_fast(ur5), rep)
     traj = fastpath.simulate_fast(ur5)
     rows.append(_row("UR5 payload, Alg. 2 + measured, 21 candidates: one 20 s run", t_ur5 * 1e3, "ms", 200.0, "<=",
-                     f"{len(traj.switches)} resets; RMS error {_rms(traj.e):.3g} rad"))
+                     f"resets: {len(traj.switches)}; RMS error {_rms(traj.e):.3g} rad"))
     rows.append(_row("UR5 payload run: real-time factor", 20.0 / t_ur5, "x", 100.0, ">="))
 
 
@@ -366,7 +375,7 @@ def _panda(rows, log, quick, rep):
     t_panda = _median_time(lambda: fastpath.simulate_fast(panda), rep)
     tp = fastpath.simulate_fast(panda)
     rows.append(_row("Panda payload, same controller: one 20 s run", t_panda * 1e3, "ms",
-                     note=f"{len(tp.switches)} resets; RMS error {_rms(tp.e):.3g} rad"))
+                     note=f"resets: {len(tp.switches)}; RMS error {_rms(tp.e):.3g} rad"))
     rows.append(_row("Panda payload run: real-time factor", 20.0 / t_panda, "x", 60.0, ">="))
 
 
