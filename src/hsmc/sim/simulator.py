@@ -194,4 +194,8 @@ def _record(log, k, obs, out, q, dq, theta_now, plant):
     log["e"][k], log["s"][k], log["tau"][k] = q - obs.qd, out.s, out.tau
     log["theta_hat"][k], log["theta"][k] = out.theta_hat, theta_now
     log["candidate"][k] = out.candidate
-    log["V"][k] = 0.5 * _laws.quad_form(plant.mass_matrix(q, theta_now), out.s)
+    # V = S^T M S / 2 by the same kernel as the compiled loop, from the plant's momentum regressor at S
+    ws, ws0 = plant.momentum_regressor(q, out.s)
+    log["V"][k] = _laws.lyapunov_value(np.ascontiguousarray(out.s, dtype=np.float64),
+                                       np.ascontiguousarray(ws, dtype=np.float64),
+                                       np.ascontiguousarray(ws0, dtype=np.float64), theta_now)

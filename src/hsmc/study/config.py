@@ -374,6 +374,41 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     except ValueError as exc:
         raise ConfigError("plant.theta", f"not a physical plant: {exc}", source) from None
     sim = cfg.simulation
+    _check_timing(sim, n, p, source)
+    for name in ("q", "dq"):
+        val = getattr(sim.noise, name)
+        _length(f"simulation.noise.{name}", val, n, source, "joint")
+        if np.any(np.asarray(val) < 0):
+            raise ConfigError(f"simulation.noise.{name}", f"a standard deviation must be >= 0 (got {val})", source)
+    for i, ev in enumerate(cfg.events):
+        if len(ev.theta) != p:
+            raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)
+        if ev.time > sim.duration:
+            raise ConfigError(f"events[{i}].time", f"{ev.time:g} s is after the end of the run ({sim.duration:g} s)", source)
+        try:
+            robot.validate_theta(np.asarray(ev.theta))
+        except ValueError as exc:
+            raise ConfigError(f"events[{i}].theta", f"not a physical plant: {exc}", source) from None
+    _check_reference(cfg.reference, n, sim, source, base_dir)
+    _check_family_and_supervision(cfg.controller, p, sim, source)
+    # build the controller: its objects own their defaults and invariants (control/*), and
+    # their errors name the parameter, to which the builder adds the field path
+    from .scenario import build_controller
+    try:
+        build_controller(cfg, robot, pl).params(sim.control_period)
+    except ConfigError as exc:
+        raise ConfigError(exc.field, exc.problem, source) from None
+    for name, (a, b) in cfg.metrics.windows.items():
+        if not a < b:
+            raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)
+        if a < 0:
+            raise ConfigError(f"metrics.windows.{name}", f"starts before t = 0 (got {a:g})", source)
+        # a window beyond the end of a (shortened) run is allowed: its metrics are null
+
+
+
+def _check_timing(sim, n, p, source) -> None:
+    """The grid: whole numbers of steps and periods, and sizes a run can hold."""
     ratio = sim.control_period / sim.dt
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         raise ConfigError("simulation.control_period",
@@ -395,21 +430,10 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
     if need > MAX_TRAJECTORY_BYTES:
         raise ConfigError("simulation.duration", f"the trajectory needs about {need / 2**30:.1f} GiB of memory, more "
                           f"than {MAX_TRAJECTORY_BYTES / 2**30:.0f} GiB; shorten the run", source)
-    for name in ("q", "dq"):
-        val = getattr(sim.noise, name)
-        _length(f"simulation.noise.{name}", val, n, source, "joint")
-        if np.any(np.asarray(val) < 0):
-            raise ConfigError(f"simulation.noise.{name}", f"a standard deviation must be >= 0 (got {val})", source)
-    for i, ev in enumerate(cfg.events):
-        if len(ev.theta) != p:
-            raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)
-        if ev.time > sim.duration:
-            raise ConfigError(f"events[{i}].time", f"{ev.time:g} s is after the end of the run ({sim.duration:g} s)", source)
-        try:
-            robot.validate_theta(np.asarray(ev.theta))
-        except ValueError as exc:
-            raise ConfigError(f"events[{i}].theta", f"not a physical plant: {exc}", source) from None
-    ref = cfg.reference
+
+
+def _check_reference(ref, n, sim, source, base_dir) -> None:
+    """Per-joint lengths and feasibility of the reference."""
     if ref.kind == "sinusoid":
         for name in ("amplitude", "omega", "phase", "offset"):
             _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
@@ -443,7 +467,11 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             load_sampled_reference(f, n)
         except (ValueError, UnicodeDecodeError) as exc:
             raise ConfigError("reference.file", f"{f}: {exc}", source) from None
-    c = cfg.controller
+
+
+def _check_family_and_supervision(c, p, sim, source) -> None:
+    """The candidate family's shape and size and the supervisor's relation to the timing;
+    the values themselves are the objects' to check (``build_controller``)."""
     if c.kind == "hybrid":
         # the family's shape, its size and the supervisor's relation to the timing are the
         # config's own business; every value is checked once, by the objects (below)
@@ -487,16 +515,3 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             raise ConfigError("controller.supervisor.max_passes", "applies to algorithm = \"alg1\" only", source)
         if c.supervisor.dwell < sim.control_period - 1e-15:
             raise ConfigError("controller.supervisor.dwell", f"must be at least one control period ({sim.control_period:g} s)", source)
-    # build the controller: its objects own their defaults and invariants (control/*), and
-    # their errors name the parameter, to which the builder adds the field path
-    from .scenario import build_controller
-    try:
-        build_controller(cfg, robot, pl).params(sim.control_period)
-    except ConfigError as exc:
-        raise ConfigError(exc.field, exc.problem, source) from None
-    for name, (a, b) in cfg.metrics.windows.items():
-        if not a < b:
-            raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)
-        if a < 0:
-            raise ConfigError(f"metrics.windows.{name}", f"starts before t = 0 (got {a:g})", source)
-        # a window beyond the end of a (shortened) run is allowed: its metrics are null
