@@ -153,12 +153,18 @@ def test_a_signal_stops_the_sweep_and_a_rerun_completes_it(tmp_path, sig, count)
     assert 3 <= n < RUNS // 2
     assert lines[0] == f"interrupted: {n} of {RUNS} done; rerun to resume"
     assert took < 2.0  # about one run's time (~15 ms here), not the whole sweep's
-    assert not (out / "summary.json").exists()
+    # the tables of what finished are written, and say the sweep is incomplete
+    partial = json.loads((out / "summary.json").read_text())
+    assert (partial["complete"], partial["done"], partial["total"], partial["runs"]) == (False, n, RUNS, n)
+    import pyarrow.parquet as pq
+    table = pq.read_table(out / "results.parquet")
+    assert table.num_rows == n and sorted(table.column("run_id").to_pylist()) == sorted(r["id"] for r in records(out).values())
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr
     resumed = records(out)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["resumed"] == n and summary["runs"] == RUNS
+    assert summary["resumed"] == n and summary["runs"] == RUNS and summary["complete"] is True
+    assert pq.read_table(out / "results.parquet").num_rows == RUNS
     if (sig, count) != (signal.SIGINT, 1):
         return
     fresh = subprocess.run(cmd[:6] + [str(tmp_path / "fresh")] + cmd[7:], capture_output=True, text=True,

@@ -246,6 +246,10 @@ def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml)
         restore()
     if res.interrupted:
         _ignore_signals()  # a further Ctrl-C while exiting must not kill or trace back
+        try:
+            _write_tables(sw, res, out, spec)  # what finished, marked incomplete (atomic writes)
+        except typer.Exit:  # it could not write them (said in one line): still an interruption
+            pass
         err_console.print(f"interrupted: {res.done} of {len(res)} done; rerun to resume", markup=False,
                           emoji=False, highlight=False)
         raise typer.Exit(130)
@@ -325,15 +329,20 @@ def _sweep_in(folder, sw, workers, client, stop):
                          stop=stop, keep=sw.keep, on_trajectory=on_trajectory, warn=warn)
 
 
-def _sweep_report(sw, res, out: Path, spec: Path):
-    from rich.text import Text
+def _write_tables(sw, res, out: Path, spec: Path):
+    """results.parquet and summary.json of the runs finished so far, each written atomically.
 
+    Also after an interruption: then they hold the finished runs only, and summary.json
+    says ``"complete": false`` with ``done`` of ``total``; a rerun that completes the sweep
+    rewrites both.  sweep.jsonl stays the record of truth (a crash, SIGKILL, leaves
+    the tables of the last completed or interrupted invocation)."""
     from .paper.experiments import write_json
     from .study.sweep import summarize
 
     summary = summarize(res.metrics)
     summary.update(config=str(spec), identity=sw.identity_hash(), axes=[ax.to_dict() for ax in sw.axes],
-                   seed=sw.seed, draws_per_point=sw.runs, resumed=res.resumed)
+                   seed=sw.seed, draws_per_point=sw.runs, resumed=res.resumed, complete=not res.interrupted,
+                   done=res.done, total=len(res))
     outputs = [out / "sweep.jsonl"]
     try:
         res.to_parquet(out / "results.parquet")
@@ -348,6 +357,13 @@ def _sweep_report(sw, res, out: Path, spec: Path):
     except OSError as exc:
         _fail(f"--out: cannot write {out / 'summary.json'} ({exc.strerror or exc})")
     outputs.append(out / "summary.json")
+    return summary, outputs
+
+
+def _sweep_report(sw, res, out: Path, spec: Path):
+    from rich.text import Text
+
+    summary, outputs = _write_tables(sw, res, out, spec)
     title = (f"{sw.base.name}: {summary['runs']} runs ({res.resumed} resumed), {summary['diverged']} diverged"
              + (f", {summary['errors']} failed" if summary["errors"] else ""))
     table = Table(title=Text(title))

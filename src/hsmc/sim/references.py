@@ -207,10 +207,13 @@ class Sinusoid(Reference):
         return (np.asarray(self.offset) + a * np.sin(arg), a * w * np.cos(arg), -a * w * w * np.sin(arg))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SampledTrajectory(Reference):
     """A user trajectory: samples ``q`` (m x n) at strictly increasing times ``t`` (m),
-    through a cubic spline (not-a-knot) so q_d, q̇_d, q̈_d are consistent."""
+    through a cubic spline (not-a-knot) so q_d, q̇_d, q̈_d are consistent.
+
+    Compared and hashed by identity (its fields are arrays): a batch whose scenarios share
+    one parsed file (``study.config.load_sampled_reference``) samples it once."""
 
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))

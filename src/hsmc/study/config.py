@@ -12,8 +12,12 @@ The format is documented in README.md ("Config format") and configs/*.toml.
 
 from __future__ import annotations
 
+import io
+import threading
 import tomllib
+from collections import OrderedDict
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic resolves the aliases)
 
 import numpy as np
@@ -332,25 +336,62 @@ def load_config(path) -> ScenarioConfig:
     return parse_config(data, str(path), path.parent)
 
 
+#: parsed sampled references, by file version: a sweep's scenarios share one parse
+_SAMPLED_CACHE: "OrderedDict[tuple, object]" = OrderedDict()
+_SAMPLED_LOCK = threading.Lock()
+SAMPLED_CACHE_SIZE = 4  # distinct files (or file versions) kept
+
+
 def load_sampled_reference(path, n):
-    """The SampledTrajectory of a CSV with a header row t, q1, ..., qn (ValueError if not)."""
+    """The SampledTrajectory of a CSV with a header row t, q1, ..., qn (ValueError if not).
+
+    The file is parsed once per version: the result is cached on the file's resolved
+    path, size, inode and modification time (and ``n``), so every scenario of a sweep, its
+    validation and a resumed sweep share one parse, and an edited file is read again.
+    The cached reference's arrays are read-only (it is shared)."""
+    path = Path(path)
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_ino, st.st_mtime_ns, int(n))
+    with _SAMPLED_LOCK:  # held while parsing: two threads asking for one file parse it once
+        ref = _SAMPLED_CACHE.get(key)
+        if ref is None:
+            ref = _parse_sampled_csv(path, n)
+            _SAMPLED_CACHE[key] = ref
+            while len(_SAMPLED_CACHE) > SAMPLED_CACHE_SIZE:
+                _SAMPLED_CACHE.popitem(last=False)
+        else:
+            _SAMPLED_CACHE.move_to_end(key)
+    return ref
+
+
+def _parse_sampled_csv(path, n):
+    """Parse the CSV of :func:`load_sampled_reference` (no cache)."""
     from ..sim.references import SampledTrajectory
-    with open(path, encoding="utf-8") as fh:
-        header = [h.strip() for h in fh.readline().split(",")]
+    with open(path, encoding="utf-8-sig") as fh:  # -sig: a UTF-8 byte-order mark (Excel) is not part of "t"
+        first = fh.readline()
+        header = [h.strip() for h in first.split(",")]
         want = ["t"] + [f"q{j + 1}" for j in range(n)]
+        if not first.strip():
+            raise ValueError(f"is empty; it needs a header row {', '.join(want)} and at least 4 data rows")
         missing = [c for c in want if c not in header]
         if missing:
             raise ValueError(f"needs the columns {', '.join(want)} in its header row (missing {', '.join(missing)})")
-        try:
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-        except ValueError as exc:
-            raise ValueError(f"not a numeric CSV after the header ({exc})") from None
+        rest = fh.read()
+    if not rest.strip():
+        raise ValueError("has a header row but no data rows (it needs at least 4)")
+    try:
+        data = np.loadtxt(io.StringIO(rest), delimiter=",", ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"not a numeric CSV after the header ({exc})") from None
     if data.shape[1] != len(header):
         raise ValueError(f"rows have {data.shape[1]} values for {len(header)} header columns")
     if not np.all(np.isfinite(data)):
         raise ValueError("contains non-finite values")
     cols = [header.index(c) for c in want]
-    return SampledTrajectory(data[:, cols[0]], data[:, cols[1:]])
+    ref = SampledTrajectory(np.ascontiguousarray(data[:, cols[0]]), np.ascontiguousarray(data[:, cols[1:]]))
+    ref.t.setflags(write=False)
+    ref.q.setflags(write=False)
+    return ref
 
 
 def _length(field, value, size, source, what):
@@ -375,11 +416,19 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         raise ConfigError("plant.theta", f"not a physical plant: {exc}", source) from None
     sim = cfg.simulation
     _check_timing(sim, n, p, source)
+    for name in ("q0", "dq0"):
+        peak = float(np.max(np.abs(np.asarray(pl[name], float)), initial=0.0))
+        if not peak <= sim.state_bound:
+            raise ConfigError(f"plant.{name}", f"|{name}| = {peak:g} is beyond simulation.state_bound = "
+                              f"{sim.state_bound:g} (the run would stop at once as diverged)", source)
     for name in ("q", "dq"):
         val = getattr(sim.noise, name)
         _length(f"simulation.noise.{name}", val, n, source, "joint")
         if np.any(np.asarray(val) < 0):
             raise ConfigError(f"simulation.noise.{name}", f"a standard deviation must be >= 0 (got {val})", source)
+        if np.any(np.asarray(val) > sim.state_bound):
+            raise ConfigError(f"simulation.noise.{name}", f"a standard deviation of {np.max(val):g} is beyond "
+                              f"simulation.state_bound = {sim.state_bound:g}", source)
     for i, ev in enumerate(cfg.events):
         if len(ev.theta) != p:
             raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)
@@ -464,9 +513,81 @@ def _check_reference(ref, n, sim, source, base_dir) -> None:
         if not f.is_file():
             raise ConfigError("reference.file", f"no such file: {f}", source)
         try:
-            load_sampled_reference(f, n)
+            sampled = load_sampled_reference(f, n)
         except (ValueError, UnicodeDecodeError) as exc:
             raise ConfigError("reference.file", f"{f}: {exc}", source) from None
+        peak = float(np.max(np.abs(sampled.q)))
+        if peak > sim.state_bound:
+            raise ConfigError("reference.file", f"{f}: q reaches {peak:g} rad, beyond simulation.state_bound = "
+                              f"{sim.state_bound:g} (the plant could only follow it by leaving the bound)", source)
+        return
+    _check_reference_range(ref, n, sim, source)
+
+
+#: how many grid samples of the reference are checked for float64 overflow, at each end of the run
+_REFERENCE_PROBE = 256
+
+
+def _beyond(field, what, value, sim, source):
+    if not value <= sim.state_bound:
+        raise ConfigError(field, f"{what} {value:g}, beyond simulation.state_bound = {sim.state_bound:g} (the plant "
+                          "could only follow it by leaving the bound)", source)
+
+
+def _overflow(field, what, value, source, hint="give a smaller value"):
+    if not np.isfinite(value):
+        raise ConfigError(field, f"{what} overflows float64; {hint}", source)
+
+
+def _check_reference_range(ref, n, sim, source) -> None:
+    """Bad input, not a divergence: a reference whose values or derivatives overflow float64
+    (e.g. wn = 1e300: q̈_d = wn² (r - q_d)) or that sits beyond the state bound."""
+    j = lambda x: np.abs(np.broadcast_to(np.asarray(x, float), (n,)))  # noqa: E731
+    with np.errstate(all="ignore"):  # every overflow is reported below, not warned about
+        if ref.kind == "square_prefilter":
+            amp, x0, wn, per = j(ref.amplitude), j(ref.initial), j(ref.wn), j(ref.period)
+            _beyond("reference.amplitude", "the square wave's level |r| =", float(amp.max()), sim, source)
+            _beyond("reference.initial", "|q_d(0)| =", float(x0.max()), sim, source)
+            # the exact discretisation and q̈_d = wn^2 (r - q_d) - 2 wn q̇_d, at their largest
+            _overflow("reference.wn", f"wn = {float(wn.max()):g} rad/s: wn^2 (|r| + |q_d|)",
+                      float(np.max(wn * wn * sim.control_period + wn * wn * 2.0 * (amp + x0))), source)
+            _overflow("reference.period", f"period = {float(per.min()):g} s: 2 t / period",
+                      float(np.max(2.0 * sim.duration / per)), source, "give a longer period")
+        elif ref.kind == "sinusoid":
+            amp, w, off = j(ref.amplitude), j(ref.omega), j(ref.offset)
+            _overflow("reference.omega", f"omega = {float(w.max()):g} rad/s: amplitude omega^2",
+                      float(np.max(amp * w * w + w * sim.duration)), source)
+            _beyond("reference.amplitude", "|offset| + |amplitude| =", float(np.max(off + amp)), sim, source)
+        elif ref.kind == "point_to_point":
+            for i, row in enumerate(ref.points):
+                _beyond(f"reference.points[{i}]", "the via-point's largest |q| =", float(np.max(np.abs(row))), sim,
+                        source)
+    _probe_reference(ref, n, sim, source)
+
+
+def _probe_reference(ref, n, sim, source) -> None:
+    """The reference on the first (and, where it can be sampled anywhere, the last) grid
+    samples of the run must be finite, computed without a float64 overflow."""
+    from .scenario import _REFERENCES
+    N = int(round(sim.duration / sim.control_period))
+    t = np.arange(min(N, _REFERENCE_PROBE)) * sim.control_period
+    grids = [t] if ref.kind == "square_prefilter" else [t, (np.arange(max(N - _REFERENCE_PROBE, 0), N)
+                                                           * sim.control_period)]
+    owner = SimpleNamespace(config=SimpleNamespace(simulation=sim), base_dir=Path.cwd())  # what a builder reads
+    speed_field = {"sinusoid": "reference.omega", "square_prefilter": "reference.wn"}.get(ref.kind, "reference")
+    try:
+        built = _REFERENCES[ref.kind](owner, ref, n)
+        with np.errstate(over="raise", invalid="raise"):
+            for g in grids:
+                qd, dqd, ddqd = built.sample(g)
+                for name, arr in (("q_d", qd), ("dq_d", dqd), ("ddq_d", ddqd)):
+                    if not np.all(np.isfinite(arr)):
+                        raise FloatingPointError(f"{name} is not finite")
+                if g.size:
+                    _beyond("reference", "|q_d| reaches", float(np.max(np.abs(qd))), sim, source)
+                    _beyond(speed_field, "|dq_d/dt| reaches", float(np.max(np.abs(dqd))), sim, source)
+    except (FloatingPointError, OverflowError) as exc:
+        raise ConfigError("reference", f"its samples overflow float64 ({exc}); give smaller values", source) from None
 
 
 def _check_family_and_supervision(c, p, sim, source) -> None:

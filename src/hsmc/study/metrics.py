@@ -10,6 +10,12 @@ Definitions (T the control period, e_kj the error of joint j at sample k):
 * ``peak_torque`` = max_{k,j} |tau_kj|;
 * ``switches`` = number of changes of the candidate index, ``resets`` = estimator resets
   (a reset to the candidate already in the loop counts as a reset, not a switch).
+
+Windows (``windows``, :func:`rms`, :func:`iae`) cover the samples with start <= t < stop.
+A window with no samples (start = stop, or wholly after the end of the run, e.g. of a
+diverged or shortened run) has NaN for every metric, ``rms_error``, ``iae`` and
+``peak_error`` alike (null in JSON): there is nothing to measure, and 0 would read as a
+perfect run.  A reversed window (start > stop) or a NaN bound is a ValueError naming it.
 """
 
 from __future__ import annotations
@@ -23,12 +29,18 @@ __all__ = ["compute_metrics", "rms", "iae"]
 
 
 def rms(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
-    """RMS tracking error over start <= t < stop, all joints (the ``windows`` metric)."""
+    """RMS tracking error over start <= t < stop, all joints (the ``windows`` metric).
+
+    NaN when the window holds no sample (start = stop, or after the end of the run), as
+    :func:`iae`; ValueError when start > stop."""
     return compute_metrics(traj, windows={"w": (start, stop)})["windows"]["w"]["rms_error"]
 
 
 def iae(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
-    """Integral of |e| over start <= t < stop, summed over joints (the ``windows`` metric)."""
+    """Integral of |e| over start <= t < stop, summed over joints (the ``windows`` metric).
+
+    NaN when the window holds no sample (start = stop, or after the end of the run), as
+    :func:`rms` (not 0: an empty window measured nothing); ValueError when start > stop."""
     return compute_metrics(traj, windows={"w": (start, stop)})["windows"]["w"]["iae"]
 
 
@@ -39,6 +51,9 @@ def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | No
     rows, n = traj.e.shape
     duration = rows * T
     windows = dict(windows or {})
+    for name, (a, b) in windows.items():
+        if np.isnan(a) or np.isnan(b) or a > b:
+            raise ValueError(f"metrics window {name!r}: needs start <= stop (got [{a:g}, {b:g}))")
     slices = [traj.window_slice(a, b) for a, b in windows.values()]
     win = np.array([[sl.start, sl.stop] for sl in slices], dtype=np.int64).reshape(len(slices), 2)
     e2_w, abs_w, peak_w = np.empty((len(slices), n)), np.empty((len(slices), n)), np.empty(len(slices))
@@ -75,7 +90,7 @@ def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | No
             "start": float(a), "stop": float(b),
             "rms_error": float(np.sqrt(e2_w[w].sum() / (m * n))) if m else nan,
             "rms_error_per_joint": np.sqrt(e2_w[w] / m).tolist() if m else [],
-            "iae": float(abs_w[w].sum() * T),
+            "iae": float(abs_w[w].sum() * T) if m else nan,
             "peak_error": float(peak_w[w]) if m else nan,
         }
     if traj.diverged:

@@ -137,6 +137,20 @@ def build_controller(cfg, robot, pv: dict):
 assert set(_REFERENCES) == set(REFERENCE.names) and set(_CONTROLLERS) == set(CONTROLLER.names)
 
 
+def _plain(x):
+    """An override value as config data: numpy arrays and tuples as lists, numpy scalars as
+    Python numbers, recursively (dict values too)."""
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    return x
+
+
 @dataclass(frozen=True)
 class Components:
     robot: object
@@ -192,16 +206,37 @@ class Scenario:
         return Scenario(self.config, self.base_dir, {**self._replaced, **components})
 
     def with_overrides(self, overrides: dict) -> "Scenario":
-        """A new scenario with dotted keys replaced, e.g. {"plant.theta": [4, 4]}; validated."""
+        """A new scenario with dotted keys replaced, validated, e.g. ``{"plant.theta": [4, 4]}``.
+
+        A numeric part indexes a list: ``{"plant.theta.0": 4}``, ``{"events.1.time": 20}``.
+        Values may be numpy arrays, tuples and numpy scalars (``np.int64``, ``np.float64``):
+        they are taken as the lists and Python numbers they hold.  A key that is not in the
+        config, or an index out of range, is a ConfigError naming the key."""
         data = self.to_dict()
         for key, value in overrides.items():
+            if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+                raise ConfigError(str(key), "an override key is a dotted config path, e.g. plant.theta.0")
             node = data
             parts = key.split(".")
-            for part in parts[:-1]:
-                if not isinstance(node, dict) or part not in node:
-                    raise ConfigError(key, "no such key to override")
-                node = node[part]
-            node[parts[-1]] = value
+            for i, part in enumerate(parts):
+                where = ".".join(parts[:i]) or "the top level"
+                last = i == len(parts) - 1
+                if isinstance(node, list):
+                    if not part.isdigit():
+                        raise ConfigError(key, f"{where} is a list: index it with a number (got {part!r})")
+                    if int(part) >= len(node):
+                        raise ConfigError(key, f"index {part} is out of range: {where} has {len(node)} entries")
+                    part = int(part)
+                elif isinstance(node, dict):
+                    if part not in node:
+                        raise ConfigError(key, "no such key to override")
+                else:
+                    raise ConfigError(key, f"{where} is {node!r}, not a table or a list; override {where} "
+                                           "as a whole")
+                if last:
+                    node[part] = _plain(value)
+                else:
+                    node = node[part]
         return Scenario(parse_config(data, None, self.base_dir), self.base_dir, self._replaced)
 
     # ----- building ---------------------------------------------------------------------
