@@ -128,12 +128,57 @@ class Figure_(str, Enum):
 
 @app.command()
 def reproduce(figure: Figure_ = typer.Argument(Figure_.all, help="fig1, fig2, fig3 or all"),
-              out: Path = typer.Option(Path("out/reproduction"), "--out", help="output folder")):
+              out: Path = typer.Option(Path("out/reproduction"), "--out", help="output folder"),
+              sensitivity: bool = typer.Option(False, "--sensitivity", help="also the Fig. 3 claims over the grid of "
+                                               "the settings the paper leaves open (1080 runs, batch path)"),
+              noise: bool = typer.Option(False, "--noise", help="also the sensor-noise study of Figs. 2 and 3"),
+              seeds: int = typer.Option(20, "--seeds", min=1, max=10_000, help="noise seeds per level (--noise)"),
+              only: bool = typer.Option(False, "--only", help="with --sensitivity/--noise: skip the figures")):
     """Reproduce the paper's Section IV: CSV per run, metrics.json, one PNG per figure."""
     from .paper.experiments import FIGURES, reproduce as _reproduce
 
     _check_out(out)
     figures = list(FIGURES) if figure is Figure_.all else [figure.value]
+    if only and not (sensitivity or noise):
+        _fail("--only needs --sensitivity or --noise")
+    if not only:
+        _reproduce_figures(figures, out, _reproduce)
+    if sensitivity or noise:
+        _robustness(out, sensitivity, noise, seeds)
+
+
+def _robustness(out: Path, sensitivity: bool, noise: bool, seeds: int) -> None:
+    """``reproduce --sensitivity/--noise``: the studies of paper.robustness, tables printed."""
+    from .paper import robustness as R
+
+    out.mkdir(parents=True, exist_ok=True)
+    if sensitivity:
+        for cfg in R.GRID_CONFIGS:
+            grid = R.sensitivity(cfg)
+            R.write_sensitivity(grid, out)
+            t = Table(title=f"Fig. 3 claims over the settings grid: {cfg} ({grid['summary']['points']} points)")
+            for col in ("claim", "holds at", "worst margin", "worst at"):
+                t.add_column(col)
+            for c in grid["claims"]:
+                at = ", ".join(f"{k} {v:g}" for k, v in c["worst_at"].items())
+                t.add_row(c["claim"], f"{c['hold']} / {grid['summary']['points']}", f"{c['worst_margin']:.3g}", at)
+            out_console.print(t)
+    if noise:
+        study = R.noise_study(seeds)
+        R.write_noise(study, out)
+        t = Table(title=f"Sensor noise, {seeds} seeds per level: Algorithm 2 (measured) against adaptive SMC")
+        for col in ("figure", "sigma q, dq", "claim", "value", "holds"):
+            t.add_column(col)
+        for c in study["claims"]:
+            t.add_row(c["figure"], f"{c['sigma_q']:g}, {c['sigma_dq']:g}", c["claim"], f"{c['value']:.3g}",
+                      "yes" if c["holds"] else "NO")
+        out_console.print(t)
+    out_console.print(f"outputs in {out}/: " + ", ".join(
+        (["sensitivity_*.json, sensitivity_*.csv, sensitivity_*.png"] if sensitivity else [])
+        + (["noise.json, noise.csv, noise.png"] if noise else [])), markup=False, emoji=False)
+
+
+def _reproduce_figures(figures, out: Path, _reproduce) -> None:
 
     def progress(fig, run, m):
         out_console.print(f"  {fig}/{run}: {m['status']}, RMS error {m['rms_error']:.4g} rad, "

@@ -188,21 +188,24 @@ def foh_coefficients(a, period):
 
 @njit(**JIT)
 def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
-    """Initial state of the measured monitor: W1_f(0) = W1(0), so a (W1 - W1_f) filters dp/dt exactly.
+    """Initial state of the measured monitor: every filter of W1 starts at W1(0), so the
+    derivative filters a s / (s + a) and a^2 s / (s + a)^2 of p = W1 theta + w10 start at
+    zero (the arm was at rest before t = 0, or its momentum constant).
 
-    Layout: mnp[0..3] = W1_f, W2_f, W1 and W2 of the previous sample (n x p each);
-    mn[0..4] = tau_f, w10_f, w20_f, w10 and w20 of the previous sample (n each), the known
-    parts of the momentum and bias (zero for a robot without one); the moments R, b and
-    cval = [c, w] start at zero.
+    Layout (first-order filters, ``monitor_update``): mnp[0..3] = W1_f, W2_f, W1 and W2 of
+    the previous sample (n x p each); mn[0..4] = tau_f, w10_f, w20_f, w10 and w20 of the
+    previous sample (n each), the known parts of the momentum and bias (zero for a robot
+    without one).  Second-order filters (``monitor_update2``) add mnp[4..5] = W1_ff, W2_ff
+    and mn[5..7] = tau_ff, w10_ff, w20_ff.  The moments R, b and cval = [c, w] start at
+    zero.
     """
-    mnp[0, :, :] = w1
-    mnp[1, :, :] = 0.0
-    mnp[2, :, :] = w1
+    mnp[:, :, :] = 0.0
+    mn[:, :] = 0.0
+    for k in (0, 2, 4):
+        mnp[k, :, :] = w1
     mnp[3, :, :] = w2
-    mn[0, :] = 0.0
-    mn[1, :] = w10
-    mn[2, :] = 0.0
-    mn[3, :] = w10
+    for k in (1, 3, 6):
+        mn[k, :] = w10
     mn[4, :] = w20
     rmat[:, :] = 0.0
     bvec[:] = 0.0
@@ -237,10 +240,18 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
             yf[j, i] = a * (w1[j, i] - mnp[0, j, i]) + mnp[1, j, i]
             mnp[2, j, i] = w1[j, i]
             mnp[3, j, i] = w2[j, i]
+    _moments_update(yf, yf0, mn, 0, beta, period, rmat, bvec, cval)
+
+
+@njit(**JIT)
+def _moments_update(yf, yf0, mn, row, beta, period, rmat, bvec, cval):
+    """R, b, c, w <- the forgotten moments with one more sample (``monitor_update``); the
+    filtered torque is mn[row]."""
+    n, p = yf.shape
     for i in range(p):
         acc = 0.0
         for j in range(n):
-            acc += yf[j, i] * (mn[0, j] - yf0[j])
+            acc += yf[j, i] * (mn[row, j] - yf0[j])
         bvec[i] = beta * bvec[i] + period * acc
         for l in range(p):
             acc = 0.0
@@ -249,10 +260,51 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
             rmat[i, l] = beta * rmat[i, l] + period * acc
     acc = 0.0
     for j in range(n):
-        r = mn[0, j] - yf0[j]
+        r = mn[row, j] - yf0[j]
         acc += r * r
     cval[0] = beta * cval[0] + period * acc
     cval[1] = beta * cval[1] + period
+
+
+@njit(**JIT)
+def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, mnp, mn, rmat, bvec, cval, yf,
+                    yf0):
+    """``monitor_update`` with second-order filters (a/(s+a))^2 (docs/method.md §7).
+
+    The regressor is Yf = a (W1_f - W1_ff) + W2_ff, the image of dp/dt under
+    a^2 s/(s+a)^2, and the target tau_ff.  With the first-order filter the regressor holds
+    a W1 itself, so white noise in the measured q̇ enters it with gain a, and with it the
+    least-squares errors-in-variables bias toward theta = 0; here that noise is low-passed
+    (state-variable filters of an order above the derivative's: Young, Automatica 17(1),
+    1981; Garnier & Wang (eds.), Identification of Continuous-time Models from Sampled
+    Data, Springer 2008).  The second stage is the same first-order-hold recursion on the
+    first stage's samples.  Layout: ``monitor_init``.
+    """
+    n, p = w1.shape
+    for j in range(n):
+        f0 = alpha * mn[0, j] + (g0 + g1) * tau_prev[j]
+        f1 = alpha * mn[1, j] + g0 * mn[3, j] + g1 * w10[j]
+        f2 = alpha * mn[2, j] + g0 * mn[4, j] + g1 * w20[j]
+        mn[5, j] = alpha * mn[5, j] + g0 * mn[0, j] + g1 * f0
+        mn[6, j] = alpha * mn[6, j] + g0 * mn[1, j] + g1 * f1
+        mn[7, j] = alpha * mn[7, j] + g0 * mn[2, j] + g1 * f2
+        mn[0, j] = f0
+        mn[1, j] = f1
+        mn[2, j] = f2
+        mn[3, j] = w10[j]
+        mn[4, j] = w20[j]
+        yf0[j] = a * (f1 - mn[6, j]) + mn[7, j]
+        for i in range(p):
+            h1 = alpha * mnp[0, j, i] + g0 * mnp[2, j, i] + g1 * w1[j, i]
+            h2 = alpha * mnp[1, j, i] + g0 * mnp[3, j, i] + g1 * w2[j, i]
+            mnp[4, j, i] = alpha * mnp[4, j, i] + g0 * mnp[0, j, i] + g1 * h1
+            mnp[5, j, i] = alpha * mnp[5, j, i] + g0 * mnp[1, j, i] + g1 * h2
+            mnp[0, j, i] = h1
+            mnp[1, j, i] = h2
+            mnp[2, j, i] = w1[j, i]
+            mnp[3, j, i] = w2[j, i]
+            yf[j, i] = a * (h1 - mnp[4, j, i]) + mnp[5, j, i]
+    _moments_update(yf, yf0, mn, 5, beta, period, rmat, bvec, cval)
 
 
 @njit(**JIT)

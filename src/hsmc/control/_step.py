@@ -105,6 +105,7 @@ class Criterion(NamedTuple):
     g0: float
     g1: float
     beta: float  # e^{-rho T}
+    order: int  # 1 or 2: the order of the monitor's filters (a/(s+a))^order
     mu: float  # regularisation
     weight: np.ndarray  # p, the oracle's distance weights
     lower: np.ndarray  # p, Omega for the measured estimate
@@ -123,8 +124,8 @@ class State(NamedTuple):
     theta_hat: np.ndarray  # p
     counters: np.ndarray  # int64: index in the loop, sample of the last decision, resets
     tau_prev: np.ndarray  # n, the torque held over the last period
-    mnp: np.ndarray  # 4 x n x p, monitor (_laws.monitor_init)
-    mn: np.ndarray  # 5 x n
+    mnp: np.ndarray  # 6 x n x p, monitor (_laws.monitor_init)
+    mn: np.ndarray  # 8 x n
     rmat: np.ndarray  # p x p
     bvec: np.ndarray  # p
     cval: np.ndarray  # 2: c, and w, the forgotten data's total weight (R / w is their mean)
@@ -156,7 +157,7 @@ class Work(NamedTuple):
 
 
 def new_state(n: int, p: int) -> State:
-    return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((4, n, p)), np.zeros((5, n)),
+    return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((6, n, p)), np.zeros((8, n)),
                  np.zeros((p, p)), np.zeros(p), np.zeros(2))
 
 
@@ -257,8 +258,12 @@ def decide(P, X, W, k, theta_true, tau):
     changed = False  # a change of candidate by the re-evaluation's test
     if lw.kind == CTRL_HYBRID:
         if crit.kind == CRIT_MEASURED and k > 0:
-            L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0, crit.g1,
-                             crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
+            if crit.order == 2:
+                L.monitor_update2(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0,
+                                  crit.g1, crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
+            else:
+                L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0,
+                                 crit.g1, crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
         _law(P, W, th, idx, tau)
         if L.check_due(k, ctr[1], sup.dwell_steps, W.s, sup.dead_zone):
             # which law the inequality judges: the torque applied ("estimate"), or candidate

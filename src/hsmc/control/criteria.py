@@ -63,7 +63,7 @@ class OracleCriterion:
     def bundle(self, period, base) -> S.Criterion:
         p = base.model.p
         self.check_size(p)
-        return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, self._w(p).copy(),
+        return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1, 1.0, self._w(p).copy(),
                            np.full(p, -np.inf), np.full(p, np.inf))
 
 
@@ -89,6 +89,7 @@ class MeasuredCriterion:
     filter_bandwidth: float = 20.0
     forgetting: float = 1.0
     regularization: float = 1e-2
+    filter_order: int = 1
     requires_plant_truth = False
     kind = "measured"
 
@@ -103,6 +104,8 @@ class MeasuredCriterion:
             ok = np.isfinite(v) and (v >= 0 if cond == ">= 0" else v > 0)
             if not ok:
                 raise ParameterError(name, f"must be finite and {cond} (got {v!r})")
+        if isinstance(self.filter_order, bool) or self.filter_order not in (1, 2):
+            raise ParameterError("filter_order", f"must be 1 or 2 (got {self.filter_order!r})")
 
     def check_size(self, p: int) -> None:
         for name in ("lower", "upper"):
@@ -120,11 +123,11 @@ class MeasuredCriterion:
         self.check_size(p)
         alpha, g0, g1, beta = self.coefficients(period)
         return S.Criterion(CRITERION.code("measured"), float(self.filter_bandwidth), alpha, g0, g1, beta,
-                           float(self.regularization), np.ones(p), np.asarray(self.lower, float).copy(),
+                           int(self.filter_order), float(self.regularization), np.ones(p), np.asarray(self.lower, float).copy(),
                            np.asarray(self.upper, float).copy())
 
 
 def neutral_criterion(p: int) -> S.Criterion:
     """The settings of a controller without a criterion (never read)."""
-    return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, np.ones(p), np.full(p, -np.inf),
+    return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1, 1.0, np.ones(p), np.full(p, -np.inf),
                        np.full(p, np.inf))

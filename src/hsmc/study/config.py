@@ -161,6 +161,7 @@ class CriterionConfig(_Strict):
     filter_bandwidth: PositiveFloat = 20.0
     forgetting: NonNegFloat = 1.0
     regularization: PositiveFloat = 1e-2
+    filter_order: Literal[1, 2] = 1  # 2: (a/(s+a))^2 filters, noise in q̇ no longer enters the regressor directly
 
 
 class _Gains(_Strict):

@@ -314,7 +314,7 @@ class Scenario:
             return OracleCriterion(weight=tuple((1.0 / np.where(gamma > 0, gamma, 1.0)).tolist()))
         lo = tuple(np.broadcast_to(np.asarray(c.lower, float), (p,)).tolist())
         hi = tuple(np.broadcast_to(np.asarray(c.upper, float), (p,)).tolist())
-        return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization)
+        return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization, cr.filter_order)
 
     # ----- running ----------------------------------------------------------------------
     def run(self, path: str | None = None, raise_on_divergence: bool = True) -> Trajectory:
