@@ -15,7 +15,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/hsmc reproduce all --out out/reproduction
+	$(BIN)/hsmc reproduce all --out out/reproduction --sensitivity --noise
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -82,6 +82,9 @@ class MeasuredCriterion:
     (``Instantaneous``): there the forgetting rate rho is the monitor's memory, and the
     measured choice is rho = 5/s (re-identification of Fig. 3's second jump in 0.16 s
     instead of 2.0 s at rho = 1/s, which is kept as the default for the paper's runs).
+    ``filter_order`` = 2 filters every signal by (a/(s+a))^2 instead, so that noise in the
+    measured q̇ does not enter the regressor unfiltered (docs/method.md §7); 1 (default)
+    is the paper's monitor, to the bit.
     """
 
     lower: tuple
