@@ -48,30 +48,78 @@ class Path_(str, Enum):
     general = "general"
 
 
+class Format_(str, Enum):
+    csv = "csv"
+    parquet = "parquet"
+
+
+#: runs longer than this many samples are plotted from their min/max envelope (Trajectory.decimated)
+PLOT_MAX_ROWS = 100_000
+_UNITS = {"": 1, "b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12, "kib": 2**10, "mib": 2**20,
+          "gib": 2**30, "tib": 2**40}
+
+
+def parse_size(text: str) -> int:
+    """Bytes of a size such as ``100MB``, ``1.5 GB``, ``512MiB`` or ``0`` (ValueError if not one)."""
+    import re
+    m = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
+    if not m or m.group(2).lower() not in _UNITS:
+        raise ValueError(f"expected a size such as 100MB, 2GB or 0 (got {text!r})")
+    value = float(m.group(1)) * _UNITS[m.group(2).lower()]
+    if not value < 2**63:
+        raise ValueError(f"{text!r} is too large")
+    return int(value)
+
+
+def _human(nbytes: float) -> str:
+    for unit, size in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if nbytes >= size:
+            return f"{nbytes / size:.3g} {unit}"
+    return f"{nbytes:.0f} B"
+
+
+_FORMAT_OPTION = typer.Option(Format_.csv, "--format", help="trajectory file: csv, or parquet (smaller, typed)")
+_MAX_OUTPUT_OPTION = typer.Option("100MB", "--max-output", metavar="SIZE",
+                                  help="warn before simulating when the trajectory file would be larger "
+                                       "(e.g. 100MB, 2GB; 0: never)")
+
+
 @app.command()
 def run(config: Path = typer.Argument(..., help="scenario TOML file"),
         out: Path = typer.Option(..., "--out", help="output folder (created)"),
-        path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
-    """Run one scenario: writes trajectory.csv, metrics.json and trajectory.png into OUT."""
+        path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')"),
+        fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION):
+    """Run one scenario: writes trajectory.csv (or .parquet), metrics.json and trajectory.png into OUT."""
     from .study.config import ConfigError
     from .study.scenario import Scenario
 
+    limit = _max_output(max_output)
     try:
         sc = Scenario.from_toml(config)
     except ConfigError as exc:
         _fail(str(exc))
-    _run_scenario(sc, out, path)
+    _run_scenario(sc, out, path, fmt.value, limit)
+
+
+def _max_output(text: str) -> int:
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        _fail(f"--max-output: {exc}")
 
 
 @app.command()
 def example(name: str = typer.Argument(None, help="a bundled scenario, e.g. ur5_payload (see --list)"),
             out: Path = typer.Option(None, "--out", help="output folder (created)"),
             list_: bool = typer.Option(False, "--list", help="list the bundled scenarios and exit"),
-            path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')")):
+            path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')"),
+            fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION):
     """Run a scenario bundled with hsmc (the configs/ folder of the package), as `run` does."""
     from importlib import resources
 
     from .study.scenario import Scenario
+
+    limit = _max_output(max_output)
 
     folder = Path(str(resources.files("hsmc") / "configs"))
     names = sorted(p.stem for p in folder.glob("*.toml"))
@@ -84,13 +132,35 @@ def example(name: str = typer.Argument(None, help="a bundled scenario, e.g. ur5_
               "example: give a scenario name (hsmc example --list shows them)")
     if out is None:
         _fail("example: --out DIR is required")
-    _run_scenario(Scenario.from_toml(folder / f"{name}.toml"), out, path)
+    _run_scenario(Scenario.from_toml(folder / f"{name}.toml"), out, path, fmt.value, limit)
 
 
-def _run_scenario(sc, out: Path, path):
+def _warn_size(sc, fmt: str, limit: int) -> None:
+    """One line before the simulation when the trajectory file would exceed ``limit`` bytes."""
+    from .sim.results import csv_columns, output_size
+    if not limit:
+        return
+    robot = sc.components().robot
+    samples = sc.config.simulation.duration / sc.config.simulation.control_period
+    size = output_size(robot.n, robot.p, round(samples), fmt)
+    if size > limit:
+        cols = len(csv_columns(robot.n, robot.p))
+        err_console.print(f"warning: trajectory.{fmt} will be about {_human(size)} ({round(samples):,} samples x "
+                          f"{cols} columns), more than --max-output {_human(limit)}"
+                          + ("; --format parquet is smaller" if fmt == "csv" else ""),
+                          markup=False, emoji=False, highlight=False, soft_wrap=True)
+
+
+def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
     from .paper.experiments import write_json
     _check_out(out)
+    if fmt == "parquet":
+        try:
+            import pyarrow.parquet  # noqa: F401
+        except ImportError:
+            _fail("--format parquet: needs pyarrow (pip install 'hsmc[dataframe]')")
     from .sim.simulator import DivergenceError
+    _warn_size(sc, fmt, limit)
     try:
         traj = sc.run(path=path.value if path else None)
     except DivergenceError as exc:
@@ -99,11 +169,14 @@ def _run_scenario(sc, out: Path, path):
         _fail(str(exc))
     from .study.plots import plot_run, save_figure
     out.mkdir(parents=True, exist_ok=True)
-    traj.write_csv(out / "trajectory.csv")
+    traj_file = out / f"trajectory.{fmt}"
+    traj.write(traj_file, fmt)  # in chunks: no second copy of the table
     m = sc.metrics(traj)
     m["switch_log"] = traj.switch_table()
     write_json(out / "metrics.json", m)
-    save_figure(plot_run(traj, title=f"{traj.title or sc.name} ({traj.path} path)"), out / "trajectory.png")
+    shown = traj.decimated(PLOT_MAX_ROWS)  # a long run is plotted from its envelope
+    note = "" if shown is traj else f", envelope of {traj.t.size:,} samples"
+    save_figure(plot_run(shown, title=f"{traj.title or sc.name} ({traj.path} path{note})"), out / "trajectory.png")
     table = Table(title=f"{sc.name}: {traj.status}, {traj.path} path")
     for col in ("RMS error [rad]", "peak error", "IAE", "peak |tau| [N m]", "switches", "final candidate"):
         table.add_column(col, justify="right")
@@ -113,7 +186,7 @@ def _run_scenario(sc, out: Path, path):
     for name, w in m["windows"].items():
         out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {w['rms_error']:.4g} rad",
                           markup=False, emoji=False)
-    out_console.print(f"outputs: {out / 'trajectory.csv'}, {out / 'metrics.json'}, {out / 'trajectory.png'}",
+    out_console.print(f"outputs: {traj_file}, {out / 'metrics.json'}, {out / 'trajectory.png'}",
                       markup=False, emoji=False)
     if traj.diverged:
         _fail(traj.message, 1)

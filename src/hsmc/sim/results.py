@@ -1,9 +1,14 @@
-"""Trajectory: every logged signal of one closed-loop run, and its CSV form.
+"""Trajectory: every logged signal of one closed-loop run, and its CSV or Parquet form.
 
 One row per control sample t_k: q, q̇ are the plant state at t_k, tau the torque held
 from t_k to t_{k+1}, theta the plant's true parameters at t_k, theta_hat the estimate
 that produced tau, candidate the index in the loop (1-based; 0 = none), and
 V = S^T M(q) S / 2 with the true M (eq. 3).
+
+Files are written in chunks of :data:`CHUNK_ROWS` rows by a :class:`TrajectoryWriter`
+(CSV or Parquet, atomic): writing needs one chunk's memory, whatever the run's length,
+and a writer can take a run's trajectory piece by piece.  :func:`output_size` estimates
+a file's size before the run.
 """
 
 from __future__ import annotations
@@ -16,9 +21,16 @@ import numpy as np
 from .._io import atomic_open
 from ..control.controllers import SwitchRecord
 
-__all__ = ["Trajectory", "csv_columns"]
+__all__ = ["Trajectory", "csv_columns", "TrajectoryWriter", "output_size", "FORMATS", "CHUNK_ROWS"]
 
 _SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des", "e", "s", "tau")
+#: rows formatted or converted at a time when a trajectory is written
+CHUNK_ROWS = 16384
+#: the file formats of a trajectory, and their bytes per value for :func:`output_size`: a
+#: CSV value is ``%.10g`` and a comma (10-14 bytes measured on the shipped configs); a
+#: Parquet value at most its 8 float64 bytes (compression only shrinks it)
+FORMATS = {"csv": 14, "parquet": 8}
+_CSV_BLOCK = 1024  # rows per formatting operation
 
 
 def csv_columns(n: int, p: int, param_names=None) -> list[str]:
@@ -36,6 +48,87 @@ def csv_columns(n: int, p: int, param_names=None) -> list[str]:
         else:
             cols += [f"{name}_{k}" for k in param_names]
     return cols + ["candidate", "V"]
+
+
+def output_size(n: int, p: int, samples: int, fmt: str = "csv") -> int:
+    """About how many bytes the trajectory file of a run of ``samples`` control samples
+    (n joints, p parameters) takes: samples x columns x bytes per value (:data:`FORMATS`)."""
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
+    return int(samples) * len(csv_columns(n, p)) * FORMATS[fmt]
+
+
+class TrajectoryWriter:
+    """Writes trajectory rows to ``path`` (CSV or Parquet, by ``fmt``) chunk by chunk::
+
+        with TrajectoryWriter("run.csv", traj.columns()) as w:
+            w.write(traj)            # or several trajectories, one after the other (segments)
+
+    The memory it needs is one chunk's (:data:`CHUNK_ROWS` rows), not the file's.  The file
+    appears at ``path`` only when the writer closes without an error (a temporary file
+    beside it is renamed), so an interrupted write never leaves a half-written file.  The
+    CSV is byte for byte the one :meth:`Trajectory.write_csv` always wrote (a header row,
+    ``%.10g``, the candidate as an integer); the Parquet file has the same columns (float64,
+    the candidate int64), one row group per chunk."""
+
+    def __init__(self, path, columns: list[str], fmt: str = "csv", chunk_rows: int = CHUNK_ROWS):
+        if fmt not in FORMATS:
+            raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
+        if int(chunk_rows) < 1:
+            raise ValueError(f"chunk_rows must be >= 1 (got {chunk_rows})")
+        self.path, self.columns, self.fmt, self.chunk_rows = os.fspath(path), list(columns), fmt, int(chunk_rows)
+        self.rows = 0
+        self._cand = self.columns.index("candidate")
+        self._ctx = self._fh = self._pq = None
+
+    def __enter__(self):
+        self._ctx = atomic_open(self.path, "w" if self.fmt == "csv" else "wb")
+        self._fh = self._ctx.__enter__()
+        if self.fmt == "csv":
+            self._fh.write(",".join(self.columns) + "\n")
+        else:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            self._schema = pa.schema([(c, pa.int64() if i == self._cand else pa.float64())
+                                      for i, c in enumerate(self.columns)])
+            self._pq = pq.ParquetWriter(self._fh, self._schema)
+        return self
+
+    def write(self, traj: "Trajectory") -> None:
+        """Append every row of ``traj`` (whose columns must be this writer's), a chunk at a time."""
+        if traj.columns() != self.columns:
+            raise ValueError("this trajectory's columns differ from the writer's")
+        for i in range(0, traj.t.size, self.chunk_rows):
+            self.write_rows(traj.table(slice(i, min(i + self.chunk_rows, traj.t.size))))
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """Append rows (a 2-D float array with this writer's columns)."""
+        rows = np.asarray(rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != len(self.columns):
+            raise ValueError(f"rows must be k x {len(self.columns)} (got shape {rows.shape})")
+        if self.fmt == "csv":
+            # numpy.savetxt's text (each row ``fmt % tuple(row)``), formatted _CSV_BLOCK rows per
+            # % operation instead of one: the same bytes, without a Python call per row
+            fmt = ["%.10g"] * len(self.columns)
+            fmt[self._cand] = "%d"
+            line = ",".join(fmt) + "\n"
+            for i in range(0, rows.shape[0], _CSV_BLOCK):
+                block = rows[i:i + _CSV_BLOCK]
+                self._fh.write((line * block.shape[0]) % tuple(block.ravel().tolist()))
+        else:
+            import pyarrow as pa
+            arrays = [pa.array(rows[:, i].astype(np.int64) if i == self._cand else rows[:, i])
+                      for i in range(rows.shape[1])]
+            self._pq.write_table(pa.Table.from_arrays(arrays, schema=self._schema))
+        self.rows += rows.shape[0]
+
+    def __exit__(self, *exc):
+        try:
+            if self._pq is not None:
+                self._pq.close()
+        finally:
+            self._ctx.__exit__(*exc)
+        return False
 
 
 @dataclass
@@ -86,10 +179,12 @@ class Trajectory:
     def diverged(self) -> bool:
         return self.status == "diverged"
 
-    def table(self) -> np.ndarray:
-        """All signals as one float array with the columns of :func:`csv_columns`."""
-        parts = [self.t[:, None]] + [getattr(self, name) for name in _SIGNALS]
-        parts += [self.theta_hat, self.theta, self.candidate[:, None].astype(float), self.V[:, None]]
+    def table(self, rows: slice | None = None) -> np.ndarray:
+        """All signals as one float array with the columns of :func:`csv_columns` (only
+        ``rows``, a slice of the samples, if given)."""
+        r = slice(None) if rows is None else rows
+        parts = [self.t[r, None]] + [getattr(self, name)[r] for name in _SIGNALS]
+        parts += [self.theta_hat[r], self.theta[r], self.candidate[r, None].astype(float), self.V[r, None]]
         return np.hstack(parts)
 
     def columns(self) -> list[str]:
@@ -112,15 +207,48 @@ class Trajectory:
         df["candidate"] = self.candidate.astype(np.int64)
         return df
 
-    def write_csv(self, path) -> None:
-        """Write the CSV (header row, one row per control step) atomically."""
-        path = os.fspath(path)
-        cols = self.columns()
-        cand = cols.index("candidate")
-        fmt = ["%.10g"] * len(cols)
-        fmt[cand] = "%d"
-        with atomic_open(path, "w") as fh:
-            np.savetxt(fh, self.table(), delimiter=",", header=",".join(cols), comments="", fmt=fmt)
+    def write_csv(self, path, chunk_rows: int = CHUNK_ROWS) -> None:
+        """Write the CSV (header row, one row per control step) atomically, in chunks
+        (:class:`TrajectoryWriter`: the memory of one chunk, not of the whole table)."""
+        self.write(path, "csv", chunk_rows)
+
+    def write_parquet(self, path, chunk_rows: int = CHUNK_ROWS) -> None:
+        """Write the CSV's columns as Parquet (float64, the candidate int64), atomically, in
+        chunks (needs pyarrow: ``hsmc[dataframe]``)."""
+        self.write(path, "parquet", chunk_rows)
+
+    def write(self, path, fmt: str = "csv", chunk_rows: int = CHUNK_ROWS) -> None:
+        """Write the trajectory as ``fmt`` ("csv" or "parquet"), see :class:`TrajectoryWriter`."""
+        with TrajectoryWriter(path, self.columns(), fmt, chunk_rows) as w:
+            w.write(self)
+
+    def decimated(self, max_rows: int) -> "Trajectory":
+        """A lighter trajectory for plots: at most ``max_rows`` rows, each pair of rows the
+        minimum and the maximum of every signal over one bucket of consecutive samples (at
+        the bucket's first and middle times), so a dense plot keeps its envelope (chattering
+        torques, spikes) where a plain stride would alias it.  The switches, events and
+        labels are kept; ``self`` if it is short enough.  Not for metrics."""
+        rows = self.t.size
+        if max_rows < 2:
+            raise ValueError(f"max_rows must be >= 2 (got {max_rows})")
+        if rows <= max_rows:
+            return self
+        k = -(-rows // (max_rows // 2))  # samples per bucket
+        starts = np.arange(0, rows, k)
+        t = np.repeat(self.t[starts], 2)
+        t[1::2] = self.t[np.minimum(starts + k // 2, rows - 1)]
+
+        def env(a):
+            a = np.asarray(a)
+            out = np.empty((2 * starts.size,) + a.shape[1:], dtype=a.dtype)
+            out[0::2] = np.minimum.reduceat(a, starts, axis=0)
+            out[1::2] = np.maximum.reduceat(a, starts, axis=0)
+            return out
+
+        d = {name: env(getattr(self, name)) for name in _SIGNALS + ("theta_hat", "theta", "candidate", "V")}
+        return Trajectory(t=t, **d, switches=list(self.switches), status=self.status, message=self.message,
+                          path=self.path, period=self.period, param_names=self.param_names,
+                          joint_names=self.joint_names, event_times=list(self.event_times), title=self.title)
 
     def switch_table(self) -> list[dict]:
         """The switch log as a list of dicts (time, from, to and the deciding values)."""
