@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+import hsmc
 from hsmc import Scenario, Trajectory
 from hsmc import cli as cli_mod
 from hsmc.paper.experiments import config_path
@@ -160,3 +161,27 @@ def test_cli_max_output_and_format(tmp_path):
                                         ("2e3kB", 2e6), ("7", 7)])
 def test_sizes(text, size):
     assert cli_mod.parse_size(text) == size
+
+
+REFERENCES = {
+    "square": lambda: hsmc.PrefilteredSquareWave(),
+    "square-per-joint": lambda: hsmc.PrefilteredSquareWave(n=3, amplitude=(1.0, 0.5, 1.0), wn=(2.0, 5.0, 2.0),
+                                                          initial=(0.2, 0.0, 0.2)),
+    "sinusoid": lambda: hsmc.Sinusoid(),
+    "point-to-point": lambda: hsmc.PointToPoint([[0.0, 0.0], [1.0, 2.0], [0.0, 1.0]], [0.0, 3.0, 9.0]),
+    "sampled": lambda: hsmc.SampledTrajectory(np.linspace(0.0, 10.0, 50),
+                                              np.sin(np.linspace(0.0, 10.0, 50))[:, None] * [1.0, 2.0]),
+}
+
+
+@pytest.mark.parametrize("name", list(REFERENCES))
+def test_a_reference_in_segments_is_the_whole_grids_bit_for_bit(name):
+    ref = REFERENCES[name]()
+    period, n_samples = 1e-3, 12_345
+    whole = ref.sample(np.arange(n_samples) * period)
+    for segment in (7, 1000, n_samples, n_samples + 5):
+        parts = list(ref.sample_segments(period, n_samples, segment))
+        assert [k0 for k0, _ in parts] == list(range(0, n_samples, segment))
+        assert max(p[0].shape[0] for _, p in parts) == min(segment, n_samples)
+        for i in range(3):
+            np.testing.assert_array_equal(np.concatenate([p[i] for _, p in parts]), whole[i])

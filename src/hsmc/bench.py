@@ -14,6 +14,9 @@ Targets:
   ``Scenario.run()`` <= 1.3x the bare compiled loop;
 * >= 100x python-control and >= 20x solve_ivp on the same adaptive-SMC loop; 1681
   candidates <= 3x the cost of 41; >= 300 Fig. 3 runs/s over 1000 runs on all cores;
+  a 10,000-run sweep of Fig. 3 (theta and every event's theta in [0.5, 10]^2, as ``hsmc
+  sweep`` runs it: records, table) < 60 s on all cores, its memory flat (resident memory
+  after 1,000 and after 10,000 runs; :func:`sweep_bench`, 1,000 runs with ``--quick``);
   ``hsmc run configs/fig3.toml`` < 3 s as a whole process with a warm cache;
 * UR5 with a payload (Algorithm 2, measured criterion, 21 candidates, 20 s at 1 kHz RK4):
   <= 200 ms per run (>= 100x real time); >= 10x a lean Python loop calling Pinocchio's
@@ -402,6 +405,115 @@ def _ur5_batch(rows, log, quick, rep):
                      120.0, "<", note))
 
 
+# ---- the 10,000-run sweep -------------------------------------------------------------------
+
+#: the sweep of the issue's scale target: Fig. 3 (Algorithm 2) over theta in [0.5, 10]^2, every theta
+#: of the event schedule (at 0, 12 and 30 s) drawn independently
+SWEEP_RUNS = 10_000
+SWEEP_AXES = ({"key": "plant.theta", "dist": "uniform", "low": 0.5, "high": 10.0},
+              {"key": "events.*.theta", "dist": "uniform", "low": 0.5, "high": 10.0})
+
+
+def _rss_mb() -> float | None:
+    """This process's resident memory now (VmRSS), MB; None off Linux."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _peak_rss_mb() -> float | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def sweep_bench(runs: int = SWEEP_RUNS, workers: int | None = None, out=None, seed: int = 0,
+                marks=(1_000,)) -> dict:
+    """The 10,000-run sweep as ``hsmc sweep`` runs it: :class:`hsmc.study.sweep.Sweep` over
+    ``configs/fig3_alg2.toml`` with :data:`SWEEP_AXES`, in a :class:`SweepFolder` (identity,
+    lock), every record appended to sweep.jsonl, then results.parquet.
+
+    Returns the run count, statuses, the wall time (drawing and validating the scenarios,
+    simulating, recording, the table) and this process's resident memory after ``marks``
+    runs and at the end (MB), with its peak."""
+    from .paper.experiments import config_path
+    from .study.batch import run_batch
+    from .study.scenario import Scenario
+    from .study.sweep import Axis, Sweep, SweepFolder
+
+    base = Scenario.from_toml(config_path("fig3", "alg2"))
+    rss = {}
+    marks = sorted(m for m in marks if m < runs)
+
+    def progress(done, total):
+        if marks and done >= marks[0]:
+            rss[marks.pop(0)] = _rss_mb()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder_path = Path(out) if out is not None else Path(tmp) / "sweep"
+        t0 = time.perf_counter()
+        sw = Sweep(base, [Axis.from_dict(dict(a)) for a in SWEEP_AXES], runs, seed)
+        with SweepFolder(folder_path, sw.identity()) as folder:
+            res = run_batch(sw.points(), total=sw.total, workers=workers, checkpoint=folder.records,
+                            progress=progress)
+        rss[runs] = _rss_mb()
+        try:
+            res.to_parquet(folder_path / "results.parquet")
+            table = "results.parquet"
+        except ImportError:
+            table = None
+        wall = time.perf_counter() - t0
+        records = sum(1 for _ in open(folder_path / "sweep.jsonl", "rb"))
+    statuses = res.statuses
+    x = res.table()
+    return {"runs": len(res), "done": res.done, "records": records, "ok": statuses.count("ok"),
+            "diverged": statuses.count("diverged"), "errors": statuses.count("error"), "wall_s": wall,
+            "runs_per_s": len(res) / wall, "workers": workers or os.cpu_count(), "rss_mb": rss,
+            "peak_rss_mb": _peak_rss_mb(), "table": table, "drawn_keys": [k for k in x if k.startswith("x.")],
+            "theta_range": [min(min(v) for k, v in x.items() if k.startswith("x.")),
+                            max(max(v) for k, v in x.items() if k.startswith("x."))]}
+
+
+#: the sweep's size with --quick
+QUICK_SWEEP_RUNS = 1_000
+
+
+def _sweep_in_process(runs: int, marks) -> dict:
+    """:func:`sweep_bench` in a fresh Python process (its memory is the sweep's alone)."""
+    code = ("import json; from hsmc.bench import sweep_bench; "
+            f"print(json.dumps(sweep_bench({int(runs)}, marks={tuple(int(m) for m in marks)!r})))")
+    proc = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _fig3_sweep(rows, log, quick, rep):
+    """The 10,000-run sweep in a fresh process; 1,000 runs with --quick."""
+    runs = QUICK_SWEEP_RUNS if quick else SWEEP_RUNS
+    log(f"sweep: {runs:,} fig3_alg2 runs, theta and every event's theta in [0.5, 10]^2, {os.cpu_count()} cores, "
+        "as hsmc sweep runs it ...")
+    _sweep_in_process(min(runs, 100), ())  # warm-up: the compile cache, the page cache
+    first = max(runs // 10, 1)
+    r = _sweep_in_process(runs, (first,))
+    rss = {int(k): v for k, v in r["rss_mb"].items()}
+    note = (f"{r['runs_per_s']:.0f} runs/s; {r['ok']} ok, {r['diverged']} diverged, {r['errors']} errors; "
+            f"{r['records']} records")
+    target = 60.0 * runs / SWEEP_RUNS
+    rows.append(_row(f"sweep: {runs:,} fig3_alg2 runs (theta, every event's theta in [0.5, 10]^2), "
+                     f"{r['workers']} threads", r["wall_s"], "s", target, "<", note))
+    a, b = min(rss), max(rss)
+    rows.append(_row(f"sweep: resident memory growth from {a:,} to {b:,} runs", rss[b] - rss[a], "MB",
+                     note=f"RSS {rss[a]:.0f} MB after {a:,} runs, {rss[b]:.0f} MB after {b:,}; "
+                          f"peak {r['peak_rss_mb']:.0f} MB"))
+
+
 def _process(rows, log, quick, rep):
     from .paper.experiments import config_path
     log("hsmc run configs/fig3.toml as a whole process ...")
@@ -429,7 +541,7 @@ def _needs_pinocchio(section):
 
 
 #: the suite, in order; each section appends its rows
-SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch,
+SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
             _needs_pinocchio(_ur5), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
             _needs_pinocchio(_ur5_batch), _process)
 

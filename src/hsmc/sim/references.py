@@ -65,6 +65,19 @@ class Reference(ABC):
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q_d, q̇_d, q̈_d on the times ``t``."""
 
+    def sample_segments(self, period: float, n_samples: int, segment: int):
+        """``(k0, (qd, dqd, ddqd))`` for each segment of at most ``segment`` samples of the
+        control grid t_k = k ``period``, k = 0 .. n_samples - 1: bit for bit the rows k0 ..
+        of ``sample`` on the whole grid, with the memory of one segment (a long run's
+        reference in pieces).  This default samples each segment's own times, which is
+        right for a reference that is a function of t; a reference with a state (a
+        filter) carries it from segment to segment."""
+        if int(segment) < 1:
+            raise ValueError(f"segment must be >= 1 samples (got {segment})")
+        for k0 in range(0, int(n_samples), int(segment)):
+            k1 = min(k0 + int(segment), int(n_samples))
+            yield k0, self.sample(np.arange(k0, k1) * period)
+
 
 def _scalar_or_joints(name: str, value, owner: str):
     """``value`` as a float or a tuple of floats (a list or array becomes a tuple); ValueError
@@ -156,18 +169,49 @@ class PrefilteredSquareWave(Reference):
             ts.size, self.n)
 
     @staticmethod
-    def _filtered(t, h, amplitude, period, wn, initial) -> np.ndarray:
-        """(q_d, q̇_d, q̈_d) of one joint on the uniform grid t (len(t) x 3)."""
+    def _discretisation(h, wn):
+        """phi, gam of the exact ZOH discretisation of x' = A x + B r, A = [[0, 1], [-w^2, -2w]],
+        B = [0, w^2] (critically damped, closed form of expm): phi = e^{Ah}, gam = int_0^h e^{As} B ds."""
         w = float(wn)
-        x = np.array([float(initial), 0.0])
-        out = np.empty((t.size, 3))
-        # exact ZOH discretisation of x' = A x + B r, A = [[0, 1], [-w^2, -2w]], B = [0, w^2]
-        # (critically damped, closed form of expm): phi = e^{Ah}, gam = int_0^h e^{As} B ds
         ewh = np.exp(-w * h)
         phi = ewh * np.array([[1.0 + w * h, h], [-w * w * h, 1.0 - w * h]])
         gam = np.array([1.0 - (1.0 + w * h) * ewh, w * w * h * ewh])
-        prefiltered_square_into(t, float(amplitude), float(period), phi, gam, x, w, out)
+        return phi, gam
+
+    @staticmethod
+    def _filtered(t, h, amplitude, period, wn, initial) -> np.ndarray:
+        """(q_d, q̇_d, q̈_d) of one joint on the uniform grid t (len(t) x 3)."""
+        x = np.array([float(initial), 0.0])
+        out = np.empty((t.size, 3))
+        phi, gam = PrefilteredSquareWave._discretisation(h, wn)
+        prefiltered_square_into(t, float(amplitude), float(period), phi, gam, x, float(wn), out)
         return out
+
+    def sample_segments(self, period: float, n_samples: int, segment: int):
+        """:meth:`Reference.sample_segments` with the filter's state carried over: each
+        segment is filtered with one sample more, whose (q_d, q̇_d) starts the next, so the
+        pieces are bit for bit the rows of :meth:`sample` on the whole grid."""
+        if int(segment) < 1:
+            raise ValueError(f"segment must be >= 1 samples (got {segment})")
+        per_joint = list(zip(*(self.joint_values(k).tolist() for k in self._FIELDS)))
+        state = {key: np.array([float(key[3]), 0.0]) for key in per_joint}
+        disc = {key: self._discretisation(period, key[2]) for key in per_joint}
+        for k0 in range(0, int(n_samples), int(segment)):
+            k1 = min(k0 + int(segment), int(n_samples))
+            t = np.arange(k0, k1 + 1) * period
+            cols = [np.empty((k1 - k0, self.n)) for _ in range(3)]
+            done: dict = {}
+            for j, key in enumerate(per_joint):
+                if key not in done:
+                    out = np.empty((t.size, 3))
+                    prefiltered_square_into(t, float(key[0]), float(key[1]), *disc[key], state[key], float(key[2]),
+                                            out)
+                    done[key] = out
+                for i in range(3):
+                    cols[i][:, j] = done[key][:-1, i]
+            for key, out in done.items():
+                state[key] = out[-1, :2].copy()
+            yield k0, (cols[0], cols[1], cols[2])
 
     def sample(self, t):
         t = np.asarray(t, float)
@@ -234,10 +278,17 @@ class SampledTrajectory(Reference):
     def n(self) -> int:  # type: ignore[override]
         return self.q.shape[1]
 
+    def _spline(self):
+        spline = self.__dict__.get("_cubic")
+        if spline is None:  # built once: a sweep's runs, or a long run's segments, share it
+            spline = CubicSpline(self.t, self.q, axis=0)
+            object.__setattr__(self, "_cubic", spline)
+        return spline
+
     def sample(self, t):
         """Outside [t[0], t[-1]] the end points are held at rest (zero velocity and
         acceleration), so q_d stays consistent with its derivatives."""
-        spline = CubicSpline(self.t, self.q, axis=0)
+        spline = self._spline()
         t = np.asarray(t, float)
         tc = np.clip(t, self.t[0], self.t[-1])
         outside = ((t < self.t[0]) | (t > self.t[-1]))[:, None]

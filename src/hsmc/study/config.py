@@ -540,9 +540,24 @@ def _overflow(field, what, value, source, hint="give a smaller value"):
         raise ConfigError(field, f"{what} overflows float64; {hint}", source)
 
 
+#: references (with their timing and bound) already found in range: a sweep's scenarios share
+#: one reference table, which is then checked once (a pure function of the key)
+_RANGE_OK: set = set()
+
+
 def _check_reference_range(ref, n, sim, source) -> None:
     """Bad input, not a divergence: a reference whose values or derivatives overflow float64
     (e.g. wn = 1e300: q̈_d = wn² (r - q_d)) or that sits beyond the state bound."""
+    key = (ref.model_dump_json(), n, sim.duration, sim.control_period, sim.state_bound)
+    if key in _RANGE_OK:
+        return
+    _reference_range(ref, n, sim, source)
+    if len(_RANGE_OK) > 1024:
+        _RANGE_OK.clear()
+    _RANGE_OK.add(key)
+
+
+def _reference_range(ref, n, sim, source) -> None:
     j = lambda x: np.abs(np.broadcast_to(np.asarray(x, float), (n,)))  # noqa: E731
     with np.errstate(all="ignore"):  # every overflow is reported below, not warned about
         if ref.kind == "square_prefilter":

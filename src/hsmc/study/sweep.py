@@ -168,6 +168,16 @@ def _prune_for_kind(data, key, kind):
             return
 
 
+def _copy(x):
+    """A deep copy of config data (dicts, lists and immutable scalars), several times faster
+    than copy.deepcopy, which a sweep calls once per run."""
+    if isinstance(x, dict):
+        return {k: _copy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_copy(v) for v in x]
+    return x
+
+
 def _plain(x):
     """JSON-ready Python values (numpy scalars and arrays, tuples -> float/int/list)."""
     if isinstance(x, np.ndarray):
@@ -357,7 +367,7 @@ class Sweep:
             rng = np.random.default_rng(self.seed)  # the same draws at every grid point
             chosen = {i: v for (i, _), v in zip(grids, combo)}
             for _ in range(self.runs):
-                data = copy.deepcopy(self._data)
+                data = _copy(self._data)
                 drawn = {}
                 for i, ax in enumerate(self.axes):
                     for key in self._keys[i]:
