@@ -179,3 +179,22 @@ def test_sensitivity_files(tmp_path):
                                          "sensitivity_fig3_alg2_reeval_final.png"}
     lines = (tmp_path / "sensitivity_fig3_alg2_reeval.csv").read_text().splitlines()
     assert len(lines) == 3 and lines[0].startswith("forgetting,dwell,ratio_between_jumps")
+
+
+def test_report_shows_the_studies(tmp_path):
+    """hsmc report on a reproduce folder with --sensitivity/--noise outputs: their claims as
+    tables (with the hold counts) and their figures, the big JSON not dumped as text."""
+    from hsmc.study.report import write_report
+
+    g = R.sensitivity("fig3_alg2_reeval", axes={"controller.criterion.forgetting": (0.2, 5.0),
+                                                "controller.criterion.filter_bandwidth": (5.0,),
+                                                "controller.supervisor.dwell": (0.03,)})
+    R.write_sensitivity(g, tmp_path)
+    R.write_noise(R.noise_study(seeds=1, figures=("fig3",)), tmp_path)
+    (tmp_path / "claims.json").write_text("[]")
+    text = Path(write_report(tmp_path)).read_text()
+    assert 'sensitivity:fig3_alg2_reeval' in text and '"noise"' in text
+    assert "1 of 2" in text  # the [34, 40) claim fails at forgetting 0.2 with a 5 rad/s filter
+    assert text.count('data-source="sensitivity_fig3_alg2_reeval_') == 3
+    assert 'data-source="noise.png"' in text
+    assert "<summary>sensitivity_fig3_alg2_reeval.json</summary>" not in text

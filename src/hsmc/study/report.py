@@ -492,14 +492,55 @@ def _reproduce_report(folder: Path) -> tuple[str, list, list]:
         parts.append(_embed_pngs(folder, mine, notes))
         parts.append(_bundled_configs(figure, runs, variants))
         sections.append((f"fig-{figure}", f"{figure}", "".join(parts)))
+    robust, robust_files = _robustness_section(folder, pngs, notes)
+    if robust:
+        used.update(p for p in pngs if p.name in robust_files)
+        sections.append(("robustness", "Robustness: the settings grid and sensor noise", robust))
     rest = [p for p in pngs if p not in used]
     if rest:
         sections.append(("other-figures", "Other figures", _embed_pngs(folder, rest, notes)))
-    config = _config_section(folder, skip={"metrics.json", "claims.json"})
+    config = _config_section(folder, skip={"metrics.json", "claims.json"} | robust_files)
     if config:
         sections.append(("records", "Other records", config))
     sections.append(("files", "Files", _files_table(folder)))
     return "Reproduction of the paper's Section IV", sections, notes
+
+
+def _robustness_section(folder: Path, pngs: list, notes: list) -> tuple[str, set]:
+    """``reproduce --sensitivity`` (sensitivity_<config>.json) and ``--noise`` (noise.json):
+    their claims as tables and their figures; returns (html, names of the files shown)."""
+    parts, shown = [], set()
+    for p in sorted(folder.glob("sensitivity_*.json")):
+        grid = _read_json(p)
+        if not isinstance(grid, dict) or not isinstance(grid.get("claims"), list):
+            notes.append(f"{p.name} is not a sensitivity grid")
+            continue
+        n = grid.get("summary", {}).get("points")
+        rows = [[c.get("claim"), _Cell(_e(f"{c.get('hold')} of {n}"), "" if c.get("hold") == n else "no"),
+                 c.get("worst_margin"), ", ".join(f"{k} {v:g}" for k, v in (c.get("worst_at") or {}).items())]
+                for c in grid["claims"] if isinstance(c, dict)]
+        parts.append(_table(["claim", "holds at", "worst margin", "worst at"], rows,
+                            caption=f"Fig. 3 claims over the settings grid: {grid.get('config')}",
+                            kind=f"sensitivity:{grid.get('config')}"))
+        stem = p.stem
+        mine = [q for q in pngs if q.parent == folder and q.stem.startswith(stem + "_")]
+        parts.append(_embed_pngs(folder, mine, notes))
+        shown |= {p.name} | {q.name for q in mine}
+    p = folder / "noise.json"
+    if p.is_file():
+        study = _read_json(p)
+        if isinstance(study, dict) and isinstance(study.get("claims"), list):
+            rows = [[c.get("figure"), f"{c.get('sigma_q')}, {c.get('sigma_dq')}", c.get("claim"), c.get("value"),
+                     _Cell("yes" if c.get("holds") else "NO", "" if c.get("holds") else "no")]
+                    for c in study["claims"] if isinstance(c, dict)]
+            parts.append(_table(["figure", "sigma q, dq", "claim", "value", "holds"], rows,
+                                caption=f"sensor noise, {study.get('seeds')} seeds per level", kind="noise"))
+            mine = [q for q in pngs if q.parent == folder and q.name == "noise.png"]
+            parts.append(_embed_pngs(folder, mine, notes))
+            shown |= {p.name} | {q.name for q in mine}
+        else:
+            notes.append("noise.json is not a noise study")
+    return "".join(parts), shown
 
 
 def _bundled_configs(figure: str, runs: dict, variants: dict) -> str:
