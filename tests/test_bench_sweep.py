@@ -12,7 +12,7 @@ from hsmc import bench
 def test_the_sweep_benchmark_runs_every_run_and_draws_every_theta(tmp_path):
     r = bench.sweep_bench(24, workers=2, out=tmp_path / "sweep", marks=(8,))
     assert (r["runs"], r["done"], r["records"], r["ok"], r["diverged"], r["errors"]) == (24, 24, 24, 24, 0, 0)
-    assert r["table"] == "results.parquet" and set(r["rss_mb"]) == {8, 24}
+    assert r["table"] == "results.parquet" and set(r["rss_mb"]) == {8, 24, "tables"}
     assert all(v > 0 for v in r["rss_mb"].values()) and r["peak_rss_mb"] >= max(r["rss_mb"].values())
     keys = ["x.plant.theta.0", "x.plant.theta.1", "x.events.0.theta.0", "x.events.0.theta.1",
             "x.events.1.theta.0", "x.events.1.theta.1"]

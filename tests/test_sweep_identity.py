@@ -66,7 +66,8 @@ def test_a_locked_folder_is_refused(tmp_path):
 def test_two_concurrent_sweeps_do_not_duplicate_work(tmp_path):
     cfg = short_config(tmp_path, duration=20.0)
     out = tmp_path / "out"
-    cmd = CLI + [str(cfg), "--out", str(out), "--vary", "plant.theta=uniform:0.5:10", "--runs", "300",
+    # long enough (~5 s) that the second process starts (imports, validation) while it runs
+    cmd = CLI + [str(cfg), "--out", str(out), "--vary", "plant.theta=uniform:0.5:10", "--runs", "1500",
                  "--workers", "1"]
     first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -78,7 +79,7 @@ def test_two_concurrent_sweeps_do_not_duplicate_work(tmp_path):
     assert second.returncode == 2 and "another hsmc sweep is running" in second.stderr
     first.communicate(timeout=120)
     assert first.returncode == 0
-    assert len(records(out)) == 300
+    assert len(records(out)) == 1500
 
 
 def test_bad_input_leaves_no_folder(tmp_path):

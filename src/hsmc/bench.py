@@ -445,9 +445,9 @@ def sweep_bench(runs: int = SWEEP_RUNS, workers: int | None = None, out=None, se
     simulating, recording, the table) and this process's resident memory after ``marks``
     runs and at the end (MB), with its peak."""
     from .paper.experiments import config_path
-    from .study.batch import run_batch
+    from .study.batch import checkpoint_records, run_batch, write_checkpoint_parquet
     from .study.scenario import Scenario
-    from .study.sweep import Axis, Sweep, SweepFolder
+    from .study.sweep import Axis, Sweep, SweepFolder, summarize
 
     base = Scenario.from_toml(config_path("fig3", "alg2"))
     rss = {}
@@ -463,23 +463,28 @@ def sweep_bench(runs: int = SWEEP_RUNS, workers: int | None = None, out=None, se
         sw = Sweep(base, [Axis.from_dict(dict(a)) for a in SWEEP_AXES], runs, seed)
         with SweepFolder(folder_path, sw.identity()) as folder:
             res = run_batch(sw.points(), total=sw.total, workers=workers, checkpoint=folder.records,
-                            progress=progress)
+                            progress=progress, hold=False)
         rss[runs] = _rss_mb()
+        summary = summarize(rec["metrics"] for rec in checkpoint_records(folder.records, res.ids))
         try:
-            res.to_parquet(folder_path / "results.parquet")
+            import pyarrow.parquet as pq
+            write_checkpoint_parquet(folder.records, folder_path / "results.parquet", res.ids)
             table = "results.parquet"
+            names = pq.read_schema(folder_path / "results.parquet").names
+            columns = pq.read_table(folder_path / "results.parquet", columns=[c for c in names if c[:2] == "x."])
+            drawn = {c: columns.column(c).to_pylist() for c in columns.column_names}
         except ImportError:
-            table = None
+            table, drawn = None, {}
         wall = time.perf_counter() - t0
+        rss["tables"] = _rss_mb()
         records = sum(1 for _ in open(folder_path / "sweep.jsonl", "rb"))
     statuses = res.statuses
-    x = res.table()
     return {"runs": len(res), "done": res.done, "records": records, "ok": statuses.count("ok"),
             "diverged": statuses.count("diverged"), "errors": statuses.count("error"), "wall_s": wall,
             "runs_per_s": len(res) / wall, "workers": workers or os.cpu_count(), "rss_mb": rss,
-            "peak_rss_mb": _peak_rss_mb(), "table": table, "drawn_keys": [k for k in x if k.startswith("x.")],
-            "theta_range": [min(min(v) for k, v in x.items() if k.startswith("x.")),
-                            max(max(v) for k, v in x.items() if k.startswith("x."))]}
+            "peak_rss_mb": _peak_rss_mb(), "table": table, "drawn_keys": list(drawn),
+            "theta_range": [min(map(min, drawn.values())), max(map(max, drawn.values()))] if drawn else None,
+            "median_rms_error": summary["metrics"].get("rms_error", {}).get("median")}
 
 
 #: the sweep's size with --quick
@@ -502,7 +507,7 @@ def _fig3_sweep(rows, log, quick, rep):
     _sweep_in_process(min(runs, 100), ())  # warm-up: the compile cache, the page cache
     first = max(runs // 10, 1)
     r = _sweep_in_process(runs, (first,))
-    rss = {int(k): v for k, v in r["rss_mb"].items()}
+    rss = {int(k): v for k, v in r["rss_mb"].items() if k.isdigit()}
     note = (f"{r['runs_per_s']:.0f} runs/s; {r['ok']} ok, {r['diverged']} diverged, {r['errors']} errors; "
             f"{r['records']} records")
     target = 60.0 * runs / SWEEP_RUNS
@@ -510,8 +515,8 @@ def _fig3_sweep(rows, log, quick, rep):
                      f"{r['workers']} threads", r["wall_s"], "s", target, "<", note))
     a, b = min(rss), max(rss)
     rows.append(_row(f"sweep: resident memory growth from {a:,} to {b:,} runs", rss[b] - rss[a], "MB",
-                     note=f"RSS {rss[a]:.0f} MB after {a:,} runs, {rss[b]:.0f} MB after {b:,}; "
-                          f"peak {r['peak_rss_mb']:.0f} MB"))
+                     note=f"RSS {rss[a]:.0f} MB after {a:,} runs, {rss[b]:.0f} MB after {b:,}, "
+                          f"{r['rss_mb']['tables']:.0f} MB after the tables; peak {r['peak_rss_mb']:.0f} MB"))
 
 
 def _process(rows, log, quick, rep):

@@ -444,7 +444,7 @@ def _sweep_in(folder, sw, workers, client, stop):
         task = bar.add_task("sweep", total=sw.total)
         return run_batch(sw.points(), total=sw.total, workers=workers or None, client=client,
                          checkpoint=folder.records, progress=lambda done, total: bar.update(task, completed=done),
-                         stop=stop, keep=sw.keep, on_trajectory=on_trajectory, warn=warn)
+                         stop=stop, keep=sw.keep, on_trajectory=on_trajectory, warn=warn, hold=False)
 
 
 def _write_tables(sw, res, out: Path, spec: Path):
@@ -453,17 +453,20 @@ def _write_tables(sw, res, out: Path, spec: Path):
     Also after an interruption: then they hold the finished runs only, and summary.json
     says ``"complete": false`` with ``done`` of ``total``; a rerun that completes the sweep
     rewrites both.  sweep.jsonl stays the record of truth (a crash, SIGKILL, leaves
-    the tables of the last completed or interrupted invocation)."""
+    the tables of the last completed or interrupted invocation).  Both are streamed from
+    sweep.jsonl (the sweep holds each run's outcome only, not its metrics)."""
     from .paper.experiments import write_json
+    from .study.batch import checkpoint_records, write_checkpoint_parquet
     from .study.sweep import summarize
 
-    summary = summarize(res.metrics)
+    records = out / "sweep.jsonl"
+    summary = summarize(rec["metrics"] for rec in checkpoint_records(records, res.ids))
     summary.update(config=str(spec), identity=sw.identity_hash(), axes=[ax.to_dict() for ax in sw.axes],
                    seed=sw.seed, draws_per_point=sw.runs, resumed=res.resumed, complete=not res.interrupted,
                    done=res.done, total=len(res))
     outputs = [out / "sweep.jsonl"]
     try:
-        res.to_parquet(out / "results.parquet")
+        write_checkpoint_parquet(records, out / "results.parquet", res.ids)
         outputs.append(out / "results.parquet")
     except ImportError:
         err_console.print("note: results.parquet not written (needs pyarrow: pip install 'hsmc[dataframe]')",

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -31,11 +32,13 @@ import threading
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 
 from ..sim import compiled as fastpath
 from ..sim.simulator import simulate
 
-__all__ = ["run_batch", "BatchResult", "scenario_key", "run_id", "strict_json", "read_checkpoint"]
+__all__ = ["run_batch", "BatchResult", "scenario_key", "run_id", "strict_json", "read_checkpoint", "checkpoint_records",
+           "write_checkpoint_parquet"]
 
 STATUSES = ("ok", "diverged", "error")
 _TEXT_COLUMNS = ("run_id", "status", "error")
@@ -56,6 +59,23 @@ def strict_json(x):
 
 def _error_metrics(message: str) -> dict:
     return {"status": "error", "diverged": False, "error": message}
+
+
+#: what ``run_batch(hold=False)`` keeps of a run that ended without an error: one shared,
+#: read-only entry per outcome, so a long sweep's memory does not grow with its runs
+_SLIM = {(status, diverged): MappingProxyType({"status": status, "diverged": diverged})
+         for status in ("ok", "diverged") for diverged in (False, True)}
+
+
+_NO_VALUES = MappingProxyType({})  # the drawn values that hold=False does not keep
+
+
+def _slim(m: dict):
+    """The outcome of a run's metrics: status, diverged and error (the rest is in the checkpoint)."""
+    status, diverged, error = m.get("status", "ok"), bool(m.get("diverged")), m.get("error")
+    if error is None and (status, diverged) in _SLIM:
+        return _SLIM[status, diverged]
+    return {"status": status, "diverged": diverged, "error": error}
 
 
 @dataclass
@@ -99,18 +119,9 @@ class BatchResult:
         ``run_id``, ``status``, ``error``, ``x.<key>`` per drawn value, ``m.<name>`` per
         scalar metric and ``m.windows.<window>.<metric>`` per window metric."""
         rows = [i for i, m in enumerate(self.metrics) if m is not None]
-        flat = [_flat_metrics(self.metrics[i]) for i in rows]
-        drawn = [self.drawn[i] if i < len(self.drawn) else {} for i in rows]
-        xs = _ordered_keys(drawn)
-        ms = _ordered_keys(flat)
-        cols = {"run_id": [self.ids[i] if i < len(self.ids) else None for i in rows],
-                "status": [self.metrics[i].get("status", "ok") for i in rows],
-                "error": [self.metrics[i].get("error") for i in rows]}
-        for k in xs:
-            cols[f"x.{k}"] = [strict_json(d.get(k)) for d in drawn]
-        for k in ms:
-            cols[f"m.{k}"] = [f.get(k) for f in flat]
-        return cols
+        rows = [(self.ids[i] if i < len(self.ids) else None, self.metrics[i],
+                 self.drawn[i] if i < len(self.drawn) else {}) for i in rows]
+        return _table_columns(rows)
 
     def to_dataframe(self):
         """The results :meth:`table` as a pandas DataFrame (needs pandas)."""
@@ -134,6 +145,119 @@ class BatchResult:
         table = self.to_arrow()
         with atomic_open(path, "wb") as fh:
             pq.write_table(table, fh)
+
+
+def _table_columns(rows, keys=None) -> dict:
+    """``{column: list}`` of ``rows`` (run id, metrics, drawn values); ``keys``: the drawn
+    and metric keys, in order (default: those of ``rows``, in first-seen order)."""
+    flat = [_flat_metrics(m) for _, m, _ in rows]
+    drawn = [d for _, _, d in rows]
+    xs, ms = keys if keys is not None else (_ordered_keys(drawn), _ordered_keys(flat))
+    cols = {"run_id": [r for r, _, _ in rows], "status": [m.get("status", "ok") for _, m, _ in rows],
+            "error": [m.get("error") for _, m, _ in rows]}
+    for k in xs:
+        cols[f"x.{k}"] = [strict_json(d.get(k)) for d in drawn]
+    for k in ms:
+        cols[f"m.{k}"] = [f.get(k) for f in flat]
+    return cols
+
+
+def checkpoint_records(path, ids) -> "Iterator[dict]":
+    """The records of a checkpoint that belong to this batch, in run order: for run i the
+    first valid record with index i and id ``ids[i]`` (what a resumed :func:`run_batch`
+    takes).  Two passes over the file, holding one line at a time and the offsets of the
+    lines kept: the memory does not grow with the records' size."""
+    offsets = {}
+    with open(path, "rb") as fh:
+        pos = 0
+        for line in fh:
+            rec = _record_of(line)
+            if rec is not None and rec["index"] < len(ids) and rec["id"] == ids[rec["index"]]:
+                offsets.setdefault(rec["index"], pos)
+            pos += len(line)
+        for i in sorted(offsets):
+            fh.seek(offsets[i])
+            yield _record_of(fh.readline())
+
+
+def _record_of(line: bytes):
+    try:
+        rec = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError):
+        return None
+    return rec if _valid_record(rec) else None
+
+
+def write_checkpoint_parquet(checkpoint, path, ids, rows_per_group: int = 4096) -> int:
+    """Write the results table of the batch recorded in ``checkpoint`` (``ids``: its run
+    ids, :attr:`BatchResult.ids`) to ``path`` as Parquet, atomically, streaming: the same
+    table as :meth:`BatchResult.to_parquet` of the batch run with every metric held, with
+    the memory of ``rows_per_group`` rows.  Returns the number of rows."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from .._io import atomic_open
+
+    # pass 1: the columns (in first-seen order, as BatchResult.table) and their types
+    xs, ms, kinds = {}, {}, {}
+    for rec in checkpoint_records(checkpoint, ids):
+        for name, value in [(f"x.{k}", strict_json(v)) for k, v in rec.get("x", {}).items()] + \
+                [(f"m.{k}", v) for k, v in _flat_metrics(rec["metrics"]).items()]:
+            (xs if name[0] == "x" else ms).setdefault(name[2:], None)
+            kinds[name] = _merge_kind(kinds.get(name), value)
+    cols = ["run_id", "status", "error"] + [f"x.{k}" for k in xs] + [f"m.{k}" for k in ms]
+    types = {c: pa.string() if c in _TEXT_COLUMNS else _KIND_TYPES[_final_kind(kinds.get(c))](pa) for c in cols}
+    schema = pa.schema([(c, types[c]) for c in cols])
+    n = 0
+    with atomic_open(path, "wb") as fh:
+        writer = pq.ParquetWriter(fh, schema)
+        try:
+            group = []
+            for rec in itertools.chain(checkpoint_records(checkpoint, ids), [None]):
+                if rec is not None:
+                    group.append((rec["id"], rec["metrics"], rec.get("x", {})))
+                if group and (rec is None or len(group) == rows_per_group):
+                    table = _table_columns(group, (list(xs), list(ms)))
+                    arrays = []
+                    for c in cols:
+                        values = table[c]
+                        if types[c] == pa.string() and c not in _TEXT_COLUMNS:
+                            values = [v if v is None or isinstance(v, str) else json.dumps(v) for v in values]
+                        arrays.append(pa.array(values, type=types[c]))
+                    writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+                    n += len(group)
+                    group = []
+            if n == 0:
+                writer.write_table(schema.empty_table())
+        finally:
+            writer.close()
+    return n
+
+
+def _merge_kind(kind, value):
+    """:func:`_kind` of a column, one value at a time (None: no value yet)."""
+    if value is None:
+        return kind
+    if isinstance(value, bool):
+        new = "bool"
+    elif isinstance(value, int):
+        new = "int"
+    elif isinstance(value, float):
+        new = "float"
+    else:
+        new = "str"
+    if kind is None or kind == new:
+        return new
+    if {kind, new} <= {"int", "float"} or (kind == "float" and new == "int"):
+        return "float"
+    return "str"
+
+
+def _final_kind(kind):
+    return "float" if kind is None else kind
+
+
+_KIND_TYPES = {"bool": lambda pa: pa.bool_(), "int": lambda pa: pa.int64(), "float": lambda pa: pa.float64(),
+               "str": lambda pa: pa.string()}
 
 
 def _flat_metrics(m: dict) -> dict:
@@ -401,7 +525,7 @@ class _Dask:
 
 def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool = False,
               progress=None, checkpoint=None, client=None, drawn=None, stop=None, total: int | None = None,
-              keep=None, on_trajectory=None, warn=None) -> BatchResult:
+              keep=None, on_trajectory=None, warn=None, hold: bool = True) -> BatchResult:
     """Run ``scenarios`` (an iterable of :class:`hsmc.Scenario`) and return their metrics.
 
     * ``workers`` threads on this machine (default: all cores), or ``client``: a
@@ -420,12 +544,19 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
       an exception instead of a scenario (a draw the config rejected): that run's error;
     * ``drawn``: per run, the values a sweep drew (recorded as ``x``); ``keep``: run
       indices whose trajectories are kept even with a checkpoint, handed to
-      ``on_trajectory(index, trajectory)`` before the run is recorded.
+      ``on_trajectory(index, trajectory)`` before the run is recorded;
+    * ``hold=False`` (with a checkpoint): the result keeps of each run only its outcome
+      (status, diverged, error) and its id, not its metrics or drawn values, so the
+      memory of a long sweep does not grow with its runs; the table and the summary are
+      then read back from the checkpoint (:func:`write_checkpoint_parquet`,
+      :func:`checkpoint_records`), as ``hsmc sweep`` does.
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers must be a positive integer or None (got {workers!r})")
     if checkpoint is not None and keep_trajectories:
         raise ValueError("keep_trajectories cannot be combined with checkpoint (trajectories are not checkpointed)")
+    if not hold and checkpoint is None:
+        raise ValueError("hold=False needs a checkpoint (the metrics are read back from it)")
     if total is None:
         try:
             total = len(scenarios)
@@ -435,6 +566,9 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
     keep = frozenset(keep or ())
     digests = _FileDigests()
     records = read_checkpoint(checkpoint, warn=warn) if checkpoint is not None else {}
+    if not hold:  # the outcome of each recorded run, not its metrics
+        records = {i: {rid: {"metrics": _slim(rec["metrics"]), "path": rec["path"]} for rid, rec in by_id.items()}
+                   for i, by_id in records.items()}
     metrics, trajs, paths, ids, xs = [], [], [], [], []
     resumed = done = 0
     stop = stop or threading.Event()
@@ -453,6 +587,8 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
                 on_trajectory(i, traj)
             appender.write({"index": i, "id": ids[i], "status": m.get("status", "ok"), "error": m.get("error"),
                             "path": path, "x": strict_json(xs[i]), "metrics": m})
+            if not hold:
+                m, xs[i] = _slim(m), _NO_VALUES
         elif traj is not None and on_trajectory is not None:
             on_trajectory(i, traj)
         metrics[i], paths[i] = m, path
@@ -487,6 +623,8 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
                     rec = records.get(i, {}).get(ids[i])
                     if rec is not None:
                         metrics[i], paths[i] = rec["metrics"], rec["path"]
+                        if not hold:
+                            xs[i] = _NO_VALUES
                         resumed += 1
                         done += 1
                     else:
@@ -504,6 +642,8 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
                     metrics[i], paths[i] = rec["metrics"], rec["path"]
                     if not xs[i] and rec.get("x"):
                         xs[i] = rec["x"]
+                    if not hold:
+                        xs[i] = _NO_VALUES
                     resumed += 1
                     done += 1
                     if progress is not None:

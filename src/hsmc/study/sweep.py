@@ -57,7 +57,8 @@ __all__ = ["Variation", "parse_variation", "monte_carlo", "summarize", "SUMMARY_
 
 SUMMARY_METRICS = ("rms_error", "peak_error", "iae", "control_effort", "chattering", "peak_torque", "switches")
 WINDOW_METRICS = ("rms_error", "iae", "peak_error")
-#: the most runs one sweep may have (every run's metrics are held in memory, ~1 kB each)
+#: the most runs one sweep may have (``hsmc sweep`` holds a run's id and outcome, ~0.1 kB, and
+#: streams its metrics from sweep.jsonl into the tables)
 MAX_RUNS = 1_000_000
 _DISTS = ("uniform", "normal", "integers", "choice")
 _EVENT_MODES = ("keep", "scale", "same")
@@ -491,23 +492,48 @@ def _stats(vals) -> dict | None:
             "q95": float(q95)}
 
 
-def summarize(metrics: list) -> dict:
+def _number_or_none(v):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def summarize(metrics) -> dict:
     """Count, diverged and failed runs, and mean / std / 5-50-95 % quantiles of the
-    headline metrics and of the window metrics over the runs that ended normally."""
-    metrics = [m for m in metrics if m is not None]
-    ok = [m for m in metrics if not m.get("diverged") and m.get("status", "ok") == "ok"]
-    summary = {"runs": len(metrics), "diverged": sum(bool(m.get("diverged")) for m in metrics),
-               "errors": sum(m.get("status") == "error" for m in metrics), "metrics": {}, "windows": {}}
+    headline metrics and of the window metrics over the runs that ended normally.
+
+    ``metrics``: any iterable of metrics dicts (None entries are skipped), e.g. a batch's
+    ``metrics`` or the records of a checkpoint streamed from disk; one pass, holding 8
+    bytes per value summarized."""
+    from array import array
+
+    runs = diverged = errors = 0
+    values = {key: array("d") for key in SUMMARY_METRICS}
+    windows: dict = {}  # window -> metric -> values, in first-seen order
+    for m in metrics:
+        if m is None:
+            continue
+        runs += 1
+        diverged += bool(m.get("diverged"))
+        errors += m.get("status") == "error"
+        if m.get("diverged") or m.get("status", "ok") != "ok":
+            continue
+        for key in SUMMARY_METRICS:
+            v = _number_or_none(m.get(key))
+            if v is not None:
+                values[key].append(v)
+        for w, wm in (m.get("windows") or {}).items():
+            slot = windows.setdefault(w, {key: array("d") for key in WINDOW_METRICS})
+            for key in WINDOW_METRICS:
+                v = _number_or_none((wm or {}).get(key))
+                if v is not None:
+                    slot[key].append(v)
+    summary = {"runs": runs, "diverged": diverged, "errors": errors, "metrics": {}, "windows": {}}
     for key in SUMMARY_METRICS:
-        s = _stats(m.get(key) for m in ok)
+        s = _stats(values[key])
         if s:
             summary["metrics"][key] = s
-    names = []
-    for m in ok:
-        names += [w for w in m.get("windows", {}) if w not in names]
-    for w in names:
+    for w, slot in windows.items():
         for key in WINDOW_METRICS:
-            s = _stats(m.get("windows", {}).get(w, {}).get(key) for m in ok)
+            s = _stats(slot[key])
             if s:
                 summary["windows"].setdefault(w, {})[key] = s
     return summary
