@@ -139,7 +139,7 @@ def test_option_off_is_bit_identical_whatever_its_settings():
     sc = _scenario("fig3_alg2", FIG3_SHORT)
     a, _ = _run(sc)
     b, _ = _run(sc, dict(reevaluate=False, hysteresis=0.9, hysteresis_floor=3.0, min_excitation=7.0,
-                         switch_discount=0.5))
+                         switch_discount=0.5, detect_forgetting=20.0, detect_ratio=0.5))
     assert np.array_equal(a.table(), b.table())
     assert [(s.t, s.source, s.target) for s in a.switches] == [(s.t, s.source, s.target) for s in b.switches]
 
@@ -235,7 +235,9 @@ def test_fast_equals_general_with_the_option():
 
 @pytest.mark.parametrize("kw", [dict(reevaluate=1), dict(hysteresis=1.0), dict(hysteresis=-0.1),
                                 dict(hysteresis_floor=-1.0), dict(min_excitation=float("nan")),
-                                dict(switch_discount=0.0), dict(switch_discount=1.5), dict(hysteresis=True)])
+                                dict(switch_discount=0.0), dict(switch_discount=1.5), dict(hysteresis=True),
+                                dict(detect_forgetting=-1.0), dict(detect_forgetting=float("inf")),
+                                dict(detect_ratio=0.0)])
 def test_settings_are_validated(kw):
     with pytest.raises(ValueError):
         hsmc.Instantaneous(**kw)

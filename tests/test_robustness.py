@@ -150,7 +150,8 @@ SMALL = {"controller.criterion.forgetting": (0.5, 5.0), "controller.criterion.fi
 
 
 def test_sensitivity_corners_hold():
-    """16 corners of the grid on fig3_alg2_reeval: every Fig. 3 claim holds."""
+    """16 corners of the grid on fig3_alg2_reeval: every Fig. 3 claim holds (the full
+    540-point grid: hsmc reproduce --sensitivity, docs/reproduction.md)."""
     g = R.sensitivity("fig3_alg2_reeval", axes=SMALL)
     assert g["summary"]["points"] == 16
     assert g["holds"], g["summary"]["failing"]
@@ -158,15 +159,38 @@ def test_sensitivity_corners_hold():
     assert min(r["margin_between_jumps"] for r in g["rows"]) > 1.0
 
 
-def test_sensitivity_reports_the_failing_corner():
-    """The point where the documented grid fails (forgetting 0.2 /s with a 5 rad/s filter):
-    the second jump's ratio falls below 10 and the row says so."""
+def test_change_detection_holds_the_slow_memory_corner():
+    """The corner where the grid failed without change detection (forgetting 0.2 /s, a
+    5 rad/s filter, 30 ms dwell): with it (the config's detect_forgetting = 20 /s) the
+    [34, 40) ratio clears 10 with room; without it the ratio falls below 10 and the row
+    says the claim fails there."""
     axes = {"controller.criterion.forgetting": (0.2,), "controller.criterion.filter_bandwidth": (5.0,),
             "controller.supervisor.dwell": (0.03,)}
-    g = R.sensitivity("fig3_alg2_reeval", axes=axes)
-    (row,) = g["rows"]
-    assert row["margin_after_second_jump"] < 1.0 and not row["holds"] and not g["holds"]
-    assert g["summary"]["failing"] == [{"forgetting": 0.2, "filter_bandwidth": 5.0, "dwell": 0.03}]
+    on = R.sensitivity("fig3_alg2_reeval", axes=axes)
+    assert on["holds"] and on["rows"][0]["margin_after_second_jump"] > 3.0
+    off = R.sensitivity("fig3_alg2_reeval", axes={**axes, "controller.supervisor.detect_forgetting": (0.0,)})
+    (row,) = off["rows"]
+    assert row["margin_after_second_jump"] < 1.0 and not row["holds"] and not off["holds"]
+    assert off["summary"]["failing"] == [{"forgetting": 0.2, "filter_bandwidth": 5.0, "dwell": 0.03,
+                                          "detect_forgetting": 0.0}]
+
+
+def test_change_detection_makes_reidentification_independent_of_the_memory():
+    """With a 1 s memory the second jump (mid-plateau) is on 25 within 0.5 s with change
+    detection, and only at the next edge of the reference (> 1.5 s) without it."""
+    def settle(over):
+        tr = _sc("fig3_alg2_reeval", {"controller.criterion.forgetting": 1.0, **over}).run()
+        on = (tr.t >= 30.0) & (tr.candidate == 25)
+        return tr.t[on][0] - 30.0
+    assert settle({}) <= 0.5
+    assert settle({"controller.supervisor.detect_forgetting": 0.0}) > 1.5
+
+
+def test_change_detection_settings_are_validated():
+    with pytest.raises(hsmc.ConfigError, match="detect_ratio"):
+        _sc("fig3_alg2_reeval", {"controller.supervisor.detect_ratio": 0.0})
+    with pytest.raises(hsmc.ConfigError, match="detect_forgetting"):
+        _sc("fig3_alg2_reeval", {"controller.supervisor.detect_forgetting": -1.0})
 
 
 def test_sensitivity_files(tmp_path):
@@ -188,13 +212,14 @@ def test_report_shows_the_studies(tmp_path):
 
     g = R.sensitivity("fig3_alg2_reeval", axes={"controller.criterion.forgetting": (0.2, 5.0),
                                                 "controller.criterion.filter_bandwidth": (5.0,),
-                                                "controller.supervisor.dwell": (0.03,)})
+                                                "controller.supervisor.dwell": (0.03,),
+                                                "controller.supervisor.detect_forgetting": (0.0,)})
     R.write_sensitivity(g, tmp_path)
     R.write_noise(R.noise_study(seeds=1, figures=("fig3",)), tmp_path)
     (tmp_path / "claims.json").write_text("[]")
     text = Path(write_report(tmp_path)).read_text()
     assert 'sensitivity:fig3_alg2_reeval' in text and '"noise"' in text
-    assert "1 of 2" in text  # the [34, 40) claim fails at forgetting 0.2 with a 5 rad/s filter
+    assert "1 of 2" in text  # without change detection the [34, 40) claim fails at forgetting 0.2, 5 rad/s
     assert text.count('data-source="sensitivity_fig3_alg2_reeval_') == 3
     assert 'data-source="noise.png"' in text
     assert "<summary>sensitivity_fig3_alg2_reeval.json</summary>" not in text

@@ -490,6 +490,38 @@ def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate
 
 
 @njit(**JIT)
+def change_detected(yf, yf0, mn, row, theta, rmat, bvec, cval, beta_d, ratio, floor2):
+    """A change of plant, detected on the monitor's two horizons (Algorithm 2's
+    re-evaluation, option ``detect_forgetting``): True iff the mean square filtered torque
+    residual of ``theta`` over a short memory (beta_d = e^{-rho_d T}) exceeds
+    (1 + ratio) times its mean over the monitor's own memory, plus ``floor2``.
+
+    The short mean is kept in cval[2] (forgotten sum) and cval[3] (its weight); it counts
+    once its weight reaches 1/2 (ln 2 / rho_d seconds after a start or a detection).  The
+    long mean is (J(theta) - c + c) / w from the moments.  A two-window test for an abrupt
+    change of the residual's level (Basseville & Nikiforov, Detection of Abrupt Changes,
+    Prentice Hall, 1993, ch. 2); on a detection the caller discounts the moments, as in
+    variable forgetting driven by the prediction error (Fortescue, Kershenbaum & Ydstie,
+    Automatica 17(6), 1981), so that the data after the change decide, whatever the
+    monitor's memory.  The filtered torque is mn[row] (``monitor_update``).
+    """
+    n, p = yf.shape
+    res = 0.0
+    for j in range(n):
+        r = mn[row, j] - yf0[j]
+        for i in range(p):
+            r -= yf[j, i] * theta[i]
+        res += r * r
+    cval[2] = beta_d * cval[2] + (1.0 - beta_d) * res
+    cval[3] = beta_d * cval[3] + (1.0 - beta_d)
+    w = cval[1]
+    if not (w > 0.0 and cval[3] >= 0.5):
+        return False
+    slow = (quadratic_cost(theta, rmat, bvec) + cval[0]) / w
+    return cval[2] / cval[3] > (1.0 + ratio) * slow + floor2
+
+
+@njit(**JIT)
 def discount_moments(rmat, bvec, cval, factor):
     """R, b, c, w <- factor (R, b, c, w): the data before a detected change weigh ``factor``
     less against the data to come (their means R / w etc. are unchanged)."""

@@ -31,7 +31,9 @@ Contract:
    multiplies the monitor's moments by ``Supervision.discount``
    (``Instantaneous.switch_discount``).  A violation's choice of a *different*
    candidate must then pass the same test (and discounts too); a re-reset to the
-   candidate in the loop keeps the paper's rule.
+   candidate in the loop keeps the paper's rule.  With ``Supervision.detect`` also, right
+   after the monitor update (dwell passed): a change of plant detected on two horizons
+   (``_laws.change_detected``) discounts the moments the same way, with no switch.
 3. Parameters are named bundles, one per component (:class:`Law` and :class:`Table`
    from the controller, :class:`Supervision` from the supervisor, :class:`Criterion` from
    the criterion, gathered in :class:`Params`), built by the component objects, which own
@@ -96,6 +98,9 @@ class Supervision(NamedTuple):
     floor2: float  # the monitoring signal's absolute floor, a mean square torque
     gate2: float  # excitation gate: least mean square torque per unit parameter along the switch
     discount: float  # the monitor's moments are multiplied by it at a re-evaluation switch (1: kept)
+    detect: bool  # change detection on two horizons (contract 2a; _laws.change_detected)
+    detect_beta: float  # e^{-rho_d T} of its short memory
+    detect_ratio: float  # a change when the short mean residual > (1 + ratio) long mean + floor2
 
 
 class Criterion(NamedTuple):
@@ -128,7 +133,8 @@ class State(NamedTuple):
     mn: np.ndarray  # 8 x n
     rmat: np.ndarray  # p x p
     bvec: np.ndarray  # p
-    cval: np.ndarray  # 2: c, and w, the forgotten data's total weight (R / w is their mean)
+    cval: np.ndarray  # 4: c; w, the forgotten data's total weight (R / w is their mean); the change
+                      # detector's short-memory residual sum and weight
 
 
 class Work(NamedTuple):
@@ -158,7 +164,7 @@ class Work(NamedTuple):
 
 def new_state(n: int, p: int) -> State:
     return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((6, n, p)), np.zeros((8, n)),
-                 np.zeros((p, p)), np.zeros(p), np.zeros(2))
+                 np.zeros((p, p)), np.zeros(p), np.zeros(4))
 
 
 def copy_state(st: State) -> State:
@@ -264,6 +270,12 @@ def decide(P, X, W, k, theta_true, tau):
             else:
                 L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0,
                                  crit.g1, crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
+            if sup.reevaluate and sup.detect and k - ctr[1] >= sup.dwell_steps:
+                if L.change_detected(W.yf, W.yf0, X.mn, 5 if crit.order == 2 else 0, th, X.rmat, X.bvec, X.cval,
+                                     sup.detect_beta, sup.detect_ratio, sup.floor2):
+                    _discount(P, X)
+                    X.cval[2] = 0.0
+                    X.cval[3] = 0.0
         _law(P, W, th, idx, tau)
         if L.check_due(k, ctr[1], sup.dwell_steps, W.s, sup.dead_zone):
             # which law the inequality judges: the torque applied ("estimate"), or candidate

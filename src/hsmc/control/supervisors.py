@@ -73,15 +73,16 @@ class _Supervisor:
     def _max_resets(self, n_candidates: int) -> int:
         return -1
 
-    def _reevaluation(self):
-        """(reevaluate, h, floor^2, gate^2, discount) of the compiled bundle; off for Algorithm 1."""
-        return False, 0.0, 0.0, 0.0, 1.0
+    def _reevaluation(self, period: float):
+        """(reevaluate, h, floor^2, gate^2, discount, detect, detect_beta, detect_ratio) of the
+        compiled bundle; off for Algorithm 1."""
+        return False, 0.0, 0.0, 0.0, 1.0, False, 1.0, 0.0
 
     def bundle(self, period: float, n_candidates: int) -> S.Supervision:
         """The compiled settings (``control._step.Supervision``)."""
         return S.Supervision(SUPERVISOR.code(self.kind), JUDGE.code(self.judge), self.dwell_steps(period),
                              self._max_resets(n_candidates), float(self.sigma), float(self.dead_zone),
-                             *self._reevaluation())
+                             *self._reevaluation(float(period)))
 
 
 @dataclass(frozen=True)
@@ -141,7 +142,13 @@ class Instantaneous(_Supervisor):
     * ``min_excitation`` >= 0 (default 0: no gate): the RMS torque per unit parameter
       that the data must show along the switch; above what measurement noise alone
       produces at rest (1.0 suits Fig. 3, the UR5 and the Panda with q̇ noise 1e-3 rad/s);
-    * ``switch_discount`` in (0, 1] (default 0.1; 1: none).
+    * ``switch_discount`` in (0, 1] (default 0.1; 1: none);
+    * ``detect_forgetting`` rho_d >= 0 (1/s; default 0: off) and ``detect_ratio`` > 0
+      (default 3): change detection on two horizons.  At each sample past the dwell, if the
+      mean square filtered torque residual of the estimate in the loop over a memory of
+      1/rho_d exceeds (1 + detect_ratio) times its mean over the criterion's memory, plus
+      f^2, the monitor's moments are discounted as at a switch (no switch): the data after
+      a change then decide, whatever the criterion's forgetting (docs/method.md §7).
 
     The memory 1/rho of the criterion (``MeasuredCriterion.forgetting``) bounds how fast a
     jump is re-identified; rho = 5/s is the measured choice for the option.
@@ -152,13 +159,16 @@ class Instantaneous(_Supervisor):
     hysteresis_floor: float = 0.0
     min_excitation: float = 0.0
     switch_discount: float = 0.1
+    detect_forgetting: float = 0.0
+    detect_ratio: float = 3.0
     kind = "alg2"
 
     def __post_init__(self):
         super().__post_init__()
         if not isinstance(self.reevaluate, (bool, np.bool_)):
             raise ParameterError("reevaluate", f"must be true or false (got {self.reevaluate!r})")
-        for name in ("hysteresis", "hysteresis_floor", "min_excitation", "switch_discount"):
+        for name in ("hysteresis", "hysteresis_floor", "min_excitation", "switch_discount", "detect_forgetting",
+                     "detect_ratio"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
                 raise ParameterError(name, f"must be a finite number (got {v!r})")
@@ -169,12 +179,19 @@ class Instantaneous(_Supervisor):
                              f"(got {self.hysteresis_floor}, {self.min_excitation})")
         if not 0 < self.switch_discount <= 1:
             raise ParameterError("switch_discount", f"must be in (0, 1] (got {self.switch_discount})")
+        if self.detect_forgetting < 0:
+            raise ParameterError("detect_forgetting", f"must be >= 0 (got {self.detect_forgetting})")
+        if not self.detect_ratio > 0:
+            raise ParameterError("detect_ratio", f"must be > 0 (got {self.detect_ratio})")
 
-    def _reevaluation(self):
+    def _reevaluation(self, period: float):
+        detect = bool(self.reevaluate) and self.detect_forgetting > 0
         return (bool(self.reevaluate), float(self.hysteresis), float(self.hysteresis_floor) ** 2,
-                float(self.min_excitation) ** 2, float(self.switch_discount))
+                float(self.min_excitation) ** 2, float(self.switch_discount), detect,
+                float(np.exp(-float(self.detect_forgetting) * period)), float(self.detect_ratio))
 
 
 def neutral_supervision() -> S.Supervision:
     """The settings of a controller without a supervisor (never read)."""
-    return S.Supervision(SUPERVISOR.code("alg2"), JUDGE.code("estimate"), 1, -1, 0.0, 0.0, False, 0.0, 0.0, 0.0, 1.0)
+    return S.Supervision(SUPERVISOR.code("alg2"), JUDGE.code("estimate"), 1, -1, 0.0, 0.0, False, 0.0, 0.0, 0.0, 1.0,
+                         False, 1.0, 0.0)

@@ -154,6 +154,8 @@ class SupervisorConfig(_Strict):
     hysteresis_floor: float = 0.0  # f >= 0, an RMS torque
     min_excitation: float = 0.0  # >= 0: RMS torque per unit parameter along the switch (0: no gate)
     switch_discount: float = 0.1  # in (0, 1]: the monitor's memory is multiplied by it at a switch
+    detect_forgetting: float = 0.0  # >= 0, 1/s: change detection on a 1/rho_d memory (0: off)
+    detect_ratio: float = 3.0  # > 0: a change when that memory's residual > (1 + ratio) x the monitor's
 
 
 class CriterionConfig(_Strict):

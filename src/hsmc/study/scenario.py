@@ -303,7 +303,8 @@ class Scenario:
             kw["max_passes"] = s.max_passes
         if s.algorithm == "alg2":
             kw.update(reevaluate=s.reevaluate, hysteresis=s.hysteresis, hysteresis_floor=s.hysteresis_floor,
-                      min_excitation=s.min_excitation, switch_discount=s.switch_discount)
+                      min_excitation=s.min_excitation, switch_discount=s.switch_discount,
+                      detect_forgetting=s.detect_forgetting, detect_ratio=s.detect_ratio)
         return cls(**kw)
 
     @staticmethod
