@@ -12,6 +12,7 @@ from hsmc import bench
 def test_the_sweep_benchmark_runs_every_run_and_draws_every_theta(tmp_path):
     r = bench.sweep_bench(24, workers=2, out=tmp_path / "sweep", marks=(8,))
     assert (r["runs"], r["done"], r["records"], r["ok"], r["diverged"], r["errors"]) == (24, 24, 24, 24, 0, 0)
+    assert 0 < r["cpu_s"] and 0 < r["wall_s"]
     assert r["table"] == "results.parquet" and set(r["rss_mb"]) == {8, 24, "tables"}
     assert all(v > 0 for v in r["rss_mb"].values()) and r["peak_rss_mb"] >= max(r["rss_mb"].values())
     keys = ["x.plant.theta.0", "x.plant.theta.1", "x.events.0.theta.0", "x.events.0.theta.1",
@@ -32,6 +33,6 @@ def test_the_sweep_section_reports_its_rows(monkeypatch):
     bench._fig3_sweep(rows, lambda msg: None, True, 1)
     assert [r["unit"] for r in rows] == ["s", "MB"]
     assert rows[0]["name"].startswith("sweep: 30 fig3_alg2 runs") and rows[0]["value"] > 0
-    assert "30 ok, 0 diverged, 0 errors; 30 records" in rows[0]["note"]
+    assert "30 ok, 0 diverged, 0 errors; 30 records" in rows[0]["note"] and "CPU time" in rows[0]["note"]
     assert rows[0]["target"] == 60.0 * 30 / bench.SWEEP_RUNS and rows[0]["meets"] in (True, False)
     assert "after 3 runs" in rows[1]["note"] and "after 30" in rows[1]["note"]

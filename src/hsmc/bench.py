@@ -459,7 +459,7 @@ def sweep_bench(runs: int = SWEEP_RUNS, workers: int | None = None, out=None, se
 
     with tempfile.TemporaryDirectory() as tmp:
         folder_path = Path(out) if out is not None else Path(tmp) / "sweep"
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         sw = Sweep(base, [Axis.from_dict(dict(a)) for a in SWEEP_AXES], runs, seed)
         with SweepFolder(folder_path, sw.identity()) as folder:
             res = run_batch(sw.points(), total=sw.total, workers=workers, checkpoint=folder.records,
@@ -475,13 +475,13 @@ def sweep_bench(runs: int = SWEEP_RUNS, workers: int | None = None, out=None, se
             drawn = {c: columns.column(c).to_pylist() for c in columns.column_names}
         except ImportError:
             table, drawn = None, {}
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
         rss["tables"] = _rss_mb()
         records = sum(1 for _ in open(folder_path / "sweep.jsonl", "rb"))
     statuses = res.statuses
     return {"runs": len(res), "done": res.done, "records": records, "ok": statuses.count("ok"),
             "diverged": statuses.count("diverged"), "errors": statuses.count("error"), "wall_s": wall,
-            "runs_per_s": len(res) / wall, "workers": workers or os.cpu_count(), "rss_mb": rss,
+            "cpu_s": cpu, "runs_per_s": len(res) / wall, "workers": workers or os.cpu_count(), "rss_mb": rss,
             "peak_rss_mb": _peak_rss_mb(), "table": table, "drawn_keys": list(drawn),
             "theta_range": [min(map(min, drawn.values())), max(map(max, drawn.values()))] if drawn else None,
             "median_rms_error": summary["metrics"].get("rms_error", {}).get("median")}
@@ -508,8 +508,8 @@ def _fig3_sweep(rows, log, quick, rep):
     first = max(runs // 10, 1)
     r = _sweep_in_process(runs, (first,))
     rss = {int(k): v for k, v in r["rss_mb"].items() if k.isdigit()}
-    note = (f"{r['runs_per_s']:.0f} runs/s; {r['ok']} ok, {r['diverged']} diverged, {r['errors']} errors; "
-            f"{r['records']} records")
+    note = (f"{r['runs_per_s']:.0f} runs/s; CPU time {r['cpu_s']:.1f} s (all threads); {r['ok']} ok, "
+            f"{r['diverged']} diverged, {r['errors']} errors; {r['records']} records")
     target = 60.0 * runs / SWEEP_RUNS
     rows.append(_row(f"sweep: {runs:,} fig3_alg2 runs (theta, every event's theta in [0.5, 10]^2), "
                      f"{r['workers']} threads", r["wall_s"], "s", target, "<", note))
