@@ -13,8 +13,21 @@ with every component compiled:
         m RK4 steps of dt, applying the events due at each
         stop, marked diverged, when the state is non-finite or leaves the bound
 
-Contract: inputs are bundles checked by the driver (``sim.compiled``), which owns all
-shape checks; this function trusts them.  Returns (samples done, diverged, resets).
+Contract:
+
+1. Inputs are bundles checked by the driver (``sim.compiled``), which owns all shape
+   checks; :func:`run` trusts them.  It returns (samples done, diverged, resets).
+2. ``run(..., two_link=True)`` is the same loop compiled for the paper's arm.  numba
+   compiles ``run`` once per argument type and caches each; a process compiles only the
+   ones it calls.  With ``two_link`` given, ``run`` first checks that the robot is the
+   two-link form and that every n- or p-sized dimension of the bundles is 2
+   (:func:`sizes_are`; if not, it returns (-1, False, 0) and does nothing).  Past that
+   check the compiler knows the form and the sizes as constants: it drops the serial
+   chain's branches and unrolls every loop over joints and parameters, instead of
+   looping over sizes read from the arrays.  The operations and their order are the
+   same, so the trajectory is the same to the bit.  On Fig. 3 a control sample then
+   costs about 96 ns, against 140 ns with the sizes read at run time and 108 ns in the
+   legacy two-link loop (``benchmarks/fig3_loop_ratio.py``).
 """
 
 from __future__ import annotations
@@ -28,6 +41,7 @@ from .._jit import JIT, LOOP, borrowed, copy_into
 from ..control import _laws as L
 from ..control import _step as S
 from ..models import _dynamics as D
+from ..registry import FORM_TWOLINK
 
 
 class Plant(NamedTuple):
@@ -122,13 +136,49 @@ def measure(q, dq, noisy, noise_q, noise_dq, k, qm, dqm):
         dqm[j] = dq[j] + noise_dq[k, j] if noisy else dq[j]
 
 
-@njit(**LOOP)
-def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw):
-    """The loop of the module docstring.  Returns (samples done, diverged, resets)."""
-    rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
-    plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
-    n = plant.q0.shape[0]
-    p = plant.theta0.shape[0]
+@njit(**JIT)
+def _vec(a, m):
+    return a.shape[0] == m
+
+
+@njit(**JIT)
+def _mat(a, r, c):
+    return a.shape[0] == r and a.shape[1] == c
+
+
+@njit(**JIT)
+def _cols(a, c):
+    return a.shape[1] == c
+
+
+@njit(**JIT)
+def sizes_are(n, p, P, X, W, B, plant, sig, log):
+    """Every n- or p-sized dimension of the loop's arrays is n or p (leading dimensions that
+    count samples, candidates or monitor slots are not checked)."""
+    lw, cr = P.law, P.crit
+    return (_vec(W.e, n) and _vec(W.de, n) and _vec(W.s, n) and _vec(W.dqr, n) and _vec(W.ddqr, n)
+            and _mat(W.y, n, p) and _vec(W.y0, n) and _mat(W.w1, n, p) and _vec(W.w10, n) and _mat(W.w2, n, p)
+            and _vec(W.w20, n) and _mat(W.wsm, n, p) and _vec(W.wsm0, n) and _vec(W.tau_i, n) and _vec(W.rate, p)
+            and _vec(W.th_est, p) and _vec(W.th_used, p) and _mat(W.wa, p, p) and _mat(W.wl, p, p)
+            and _vec(W.wr, p) and _mat(W.yf, n, p) and _vec(W.yf0, n)
+            and _vec(X.theta_hat, p) and _vec(X.tau_prev, n) and X.mnp.shape[1] == n and X.mnp.shape[2] == p
+            and _cols(X.mn, n) and _mat(X.rmat, p, p) and _vec(X.bvec, p)
+            and _vec(B.q, n) and _vec(B.dq, n) and _vec(B.theta_now, p) and _vec(B.qm, n) and _vec(B.dqm, n)
+            and _vec(B.tau, n) and _mat(B.wv, n, p) and _vec(B.wv0, n) and _cols(B.rk, n)
+            and _vec(lw.lam, n) and _vec(lw.kd, n) and _vec(lw.tau_max, n) and _vec(lw.gamma, p)
+            and _vec(lw.lower, p) and _vec(lw.upper, p) and _vec(lw.delta, p)
+            and _cols(P.table.thetas, p) and _cols(P.table.k, n) and _cols(P.table.phi, n)
+            and _vec(cr.weight, p) and _vec(cr.lower, p) and _vec(cr.upper, p)
+            and _vec(plant.q0, n) and _vec(plant.dq0, n) and _vec(plant.theta0, p) and _cols(plant.ev_thetas, p)
+            and _cols(sig.qd, n) and _cols(sig.dqd, n) and _cols(sig.ddqd, n) and _cols(sig.noise_q, n)
+            and _cols(sig.noise_dq, n)
+            and _cols(log.q, n) and _cols(log.dq, n) and _cols(log.e, n) and _cols(log.s, n) and _cols(log.tau, n)
+            and _cols(log.theta_hat, p) and _cols(log.theta, p) and _vec(log.q_end, n) and _vec(log.dq_end, n))
+
+
+@njit(**JIT)
+def _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, n, p):
+    """The loop of the module docstring on borrowed bundles, with n joints and p parameters."""
     n_samples = sig.qd.shape[0]
     noisy = run_.noisy
     q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
@@ -187,3 +237,18 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw):
     copy_into(q, log.q_end)
     copy_into(dq, log.dq_end)
     return n_samples, False, n_sw
+
+
+@njit(**LOOP)
+def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
+    """The loop of the module docstring.  Returns (samples done, diverged, resets).
+
+    ``two_link``: None (any robot) or True (the paper's arm, contract 2).
+    """
+    rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
+    plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
+    if isinstance(two_link, bool):  # decided when numba compiles: only one branch is compiled
+        if not (rob[0] == FORM_TWOLINK and sizes_are(2, 2, P, X, W, B, plant, sig, log)):
+            return -1, False, 0
+        return _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, 2, 2)
+    return _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, plant.q0.shape[0], plant.theta0.shape[0])

@@ -13,7 +13,9 @@ Contract:
    a ``ValueError`` naming the mismatch.  Nothing reaches compiled code unchecked.
 3. :func:`simulate_fast` runs the loop; it gives the same trajectory as
    :func:`hsmc.simulate` on the same components (tests/test_equivalence.py), because
-   both call the same compiled control sample (``control._step``).
+   both call the same compiled control sample (``control._step``).  For the two-link
+   arm it runs the loop's specialisation with n = p = 2 compiled in (``sim._loop``,
+   contract 2), the same trajectory to the bit, faster.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, SwitchRecord
+from ..registry import FORM_TWOLINK
 from . import _loop
 from .results import Trajectory
 from .simulator import DivergenceError, divergence_message, event_schedule
@@ -122,8 +125,13 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
                         np.empty(max_sw), np.empty(max_sw), np.empty(max_sw), np.empty(max_sw))
     from ..control import _step
     X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
-    done, diverged, n_sw = _loop.run(form.record, form.workspace(), params, X, W, B, plant, run,
-                                     _loop.Signals(qd, dqd, ddqd, nq, ndq), log, sw)
+    args = (form.record, form.workspace(), params, X, W, B, plant, run, _loop.Signals(qd, dqd, ddqd, nq, ndq),
+            log, sw)
+    done = -1
+    if form.record[0] == FORM_TWOLINK and n == 2 and p == 2:  # contract 3: the loop compiled for these sizes
+        done, diverged, n_sw = _loop.run(*args, True)
+    if done < 0:  # any other robot (or, never in practice, a size the specialisation refused)
+        done, diverged, n_sw = _loop.run(*args)
     t = np.arange(N) * T
     switches = [SwitchRecord(float(t[sw.k[i]]), int(sw.source[i]), int(sw.target[i]), float(sw.vdot[i]),
                              float(sw.v[i]), float(sw.score_from[i]), float(sw.score_to[i])) for i in range(n_sw)]
