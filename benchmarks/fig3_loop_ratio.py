@@ -88,10 +88,10 @@ def check_identical(calls, logs, comp, ref):
         log = logs["new"]
         got = {"log_q": log.q, "log_tau": log.tau, "log_th_hat": log.theta_hat, "log_cand": log.candidate}
         if not all(np.array_equal(want[k], got[k]) for k in want):
-            raise SystemExit(f"{name}: the trajectory differs from the legacy loop's")
+            raise RuntimeError(f"{name}: the trajectory differs from the legacy loop's")
     a, b = fastpath.simulate_fast(comp, reference_samples=ref), legacy.simulate_fast(comp, reference_samples=ref)
     if not (np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau) and np.array_equal(a.theta_hat, b.theta_hat)):
-        raise SystemExit("simulate_fast: the trajectory differs from the legacy loop's")
+        raise RuntimeError("simulate_fast: the trajectory differs from the legacy loop's")
 
 
 def main(rounds: int = 41) -> None:

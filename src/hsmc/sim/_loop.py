@@ -27,7 +27,10 @@ Contract:
    looping over sizes read from the arrays.  The operations and their order are the
    same, so the trajectory is the same to the bit.  On Fig. 3 a control sample then
    costs about 96 ns, against 140 ns with the sizes read at run time and 108 ns in the
-   legacy two-link loop (``benchmarks/fig3_loop_ratio.py``).
+   legacy two-link loop (``benchmarks/fig3_loop_ratio.py``).  The loop is written once,
+   in :func:`run`, after the branch that sets n and p: each specialisation then compiles
+   one copy of it (a cold compile of either costs about what the loop did before the
+   specialisation; an inlined loop called from both branches took 2.5 times as long).
 """
 
 from __future__ import annotations
@@ -176,9 +179,22 @@ def sizes_are(n, p, P, X, W, B, plant, sig, log):
             and _cols(log.theta_hat, p) and _cols(log.theta, p) and _vec(log.q_end, n) and _vec(log.dq_end, n))
 
 
-@njit(**JIT)
-def _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, n, p):
-    """The loop of the module docstring on borrowed bundles, with n joints and p parameters."""
+@njit(**LOOP)
+def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
+    """The loop of the module docstring.  Returns (samples done, diverged, resets).
+
+    ``two_link``: None (any robot) or True (the paper's arm, contract 2).
+    """
+    rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
+    plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
+    if isinstance(two_link, bool):  # decided when numba compiles: only one branch is compiled
+        if not (rob[0] == FORM_TWOLINK and sizes_are(2, 2, P, X, W, B, plant, sig, log)):
+            return -1, False, 0
+        n = 2
+        p = 2
+    else:
+        n = plant.q0.shape[0]
+        p = plant.theta0.shape[0]
     n_samples = sig.qd.shape[0]
     noisy = run_.noisy
     q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
@@ -237,18 +253,3 @@ def _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, n, p):
     copy_into(q, log.q_end)
     copy_into(dq, log.dq_end)
     return n_samples, False, n_sw
-
-
-@njit(**LOOP)
-def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
-    """The loop of the module docstring.  Returns (samples done, diverged, resets).
-
-    ``two_link``: None (any robot) or True (the paper's arm, contract 2).
-    """
-    rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
-    plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
-    if isinstance(two_link, bool):  # decided when numba compiles: only one branch is compiled
-        if not (rob[0] == FORM_TWOLINK and sizes_are(2, 2, P, X, W, B, plant, sig, log)):
-            return -1, False, 0
-        return _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, 2, 2)
-    return _run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, plant.q0.shape[0], plant.theta0.shape[0])
