@@ -341,6 +341,15 @@ def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, work_a, work_l, wor
     estimate in the loop), so the measured trigger does not fire on no evidence.
     work_a, work_l are p x p and work_r is p scratch buffers.
     """
+    regularized_fit_into(rmat, bvec, mu, prior, work_a, work_l, work_r, out)
+    for i in range(bvec.shape[0]):
+        out[i] = min(hi[i], max(lo[i], out[i]))
+
+
+@njit(**JIT)
+def regularized_fit_into(rmat, bvec, mu, prior, work_a, work_l, work_r, out):
+    """(R + mu I)^-1 (b + mu prior), unclipped: the data's own regularised least-squares fit
+    (``regularized_estimate_into`` clips it to Omega; ``hysteresis_target`` takes its cost)."""
     p = bvec.shape[0]
     for i in range(p):
         for j in range(p):
@@ -348,8 +357,6 @@ def regularized_estimate_into(rmat, bvec, mu, prior, lo, hi, work_a, work_l, wor
         work_a[i, i] += mu
         work_r[i] = bvec[i] + mu * prior[i]
     spd_solve_into(work_a, work_r, work_l, out)
-    for i in range(p):
-        out[i] = min(hi[i], max(lo[i], out[i]))
 
 
 @njit(**JIT)
@@ -464,13 +471,8 @@ def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate
     jc = ji if use_candidate else je
     if not w > 0.0:
         return -1, jc, jb
+    regularized_fit_into(rmat, bvec, mu, theta_hat, work_a, work_l, work_r, th_ls)
     p = bvec.shape[0]
-    for i in range(p):
-        for j in range(p):
-            work_a[i, j] = rmat[i, j]
-        work_a[i, i] += mu
-        work_r[i] = bvec[i] + mu * theta_hat[i]
-    spd_solve_into(work_a, work_r, work_l, th_ls)
     jr = min(quadratic_cost(th_ls, rmat, bvec), min(jb, jc))
     g = 0.0
     dd = 0.0
