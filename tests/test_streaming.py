@@ -3,8 +3,11 @@ one chunk whatever its length (tracemalloc, two lengths compared), the CSV byte 
 the one written whole; ``hsmc run`` warns in one line, before simulating, when the file
 would exceed ``--max-output``; a long run is plotted from its min/max envelope.
 
-What is not flat yet: the compiled loop (sim/_loop.py) logs the whole run in memory, and
-cannot continue a run from its state (see docs/performance.md, "Long runs").
+A run is computed in segments (both paths; the compiled loop continues from the state
+the last call left): the pieces are the whole run's rows bit for bit (events, switches,
+noise, divergence, the serial chain), the metrics accumulated piece by piece are the
+whole run's, and ``Scenario.stream`` (what ``hsmc run`` does) needs the same memory for
+a run four times as long.
 """
 
 import subprocess
@@ -122,13 +125,13 @@ def test_run_warns_before_simulating_when_the_file_would_be_large(tmp_path, monk
     lines = []
     monkeypatch.setattr(cli_mod.err_console, "print", lambda text, **kw: lines.append(text))
     simulated = []
-    run = Scenario.run
+    run = Scenario.run_segments
 
     def watched(self, *a, **kw):
         simulated.append(list(lines))  # what had been said when the simulation started
         return run(self, *a, **kw)
 
-    monkeypatch.setattr(Scenario, "run", watched)
+    monkeypatch.setattr(Scenario, "run_segments", watched)
     cli_mod._run_scenario(sc, tmp_path / "out", None, "csv", cli_mod.parse_size("100kB"))
     assert len(simulated) == 1 and len(simulated[0]) == 1
     warning = simulated[0][0]
@@ -185,3 +188,127 @@ def test_a_reference_in_segments_is_the_whole_grids_bit_for_bit(name):
         assert max(p[0].shape[0] for _, p in parts) == min(segment, n_samples)
         for i in range(3):
             np.testing.assert_array_equal(np.concatenate([p[i] for _, p in parts]), whole[i])
+
+
+# ----- runs in segments --------------------------------------------------------------
+SIGNALS = ("t", "q", "dq", "q_des", "dq_des", "ddq_des", "e", "s", "tau", "theta_hat", "theta", "candidate", "V")
+
+
+def assert_same_run(a, b):
+    for name in SIGNALS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.shape == y.shape, name
+        np.testing.assert_array_equal(x, y, err_msg=name)
+    assert repr(a.switches) == repr(b.switches)  # repr: NaN fields compare equal
+    assert (a.status, a.message, a.path) == (b.status, b.message, b.path)
+
+
+#: events and switches (fig3), noise (robust), Algorithm 1 (fig1), adaptive SMC, the serial chain (UR5)
+SEGMENT_CASES = {"fig3_alg2": ("fig3", "alg2"), "fig3_alg2_robust": ("fig3", "alg2_robust"),
+                 "fig1_alg1": ("fig1", "alg1"), "fig2_asmc": ("fig2", "asmc"), "ur5_payload_reeval": None}
+
+
+def _scenario(name):
+    where = SEGMENT_CASES[name]
+    if where is None:
+        from importlib import resources
+        from pathlib import Path
+        return Scenario.from_toml(Path(str(resources.files("hsmc") / "configs")) / f"{name}.toml")
+    return Scenario.from_toml(config_path(*where))
+
+
+@pytest.mark.parametrize("name", list(SEGMENT_CASES))
+def test_a_compiled_run_in_segments_is_the_whole_run_bit_for_bit(name):
+    sc = _scenario(name)
+    whole = sc.run(path="fast", raise_on_divergence=False)
+    assert len(whole.switches) >= (0 if name == "fig2_asmc" else 2)
+    for segment in (997, 4000):
+        pieces = list(sc.run_segments(segment, path="fast"))
+        assert [p.t.size for p in pieces[:-1]] == [segment] * (len(pieces) - 1)
+        assert pieces[1].t[0] == segment * whole.period  # t on the run's grid
+        assert_same_run(Trajectory.concatenate(pieces), whole)
+
+
+@pytest.mark.parametrize("name", ["fig3_alg2_robust", "fig1_alg1"])
+def test_a_general_run_in_segments_is_the_whole_run_bit_for_bit(name):
+    sc = _scenario(name).with_overrides({"simulation.duration": 13.0, "events": []}
+                                        if name == "fig3_alg2_robust" else {})
+    whole = sc.run(path="general", raise_on_divergence=False)
+    assert_same_run(Trajectory.concatenate(list(sc.run_segments(1777, path="general"))), whole)
+
+
+def test_a_diverging_run_in_segments_stops_in_the_piece_where_it_diverged():
+    sc = Scenario.from_toml(config_path("fig2", "smc")).with_overrides(
+        {"controller.k": 100.0, "controller.boundary": "sign", "controller.phi": 1e-6, "simulation.state_bound": 2.2})
+    for path in ("fast", "general"):
+        whole = sc.run(path=path, raise_on_divergence=False)
+        assert whole.diverged and 40 < whole.t.size < 19_000, whole.t.size
+        pieces = list(sc.run_segments(17, path=path))
+        assert [p.status for p in pieces] == ["ok"] * (len(pieces) - 1) + ["diverged"]
+        assert_same_run(Trajectory.concatenate(pieces), whole)
+
+
+def test_noise_in_segments_is_the_whole_draw_bit_for_bit():
+    noise = hsmc.MeasurementNoise(q=(1e-3, 2e-3, 0.0), dq=1e-2, seed=7)
+    nq, ndq = noise.draw(10_001, 3)
+    for segment in (1, 999, 10_001, 20_000):
+        parts = list(noise.draw_segments(10_001, 3, segment))
+        assert [k0 for k0, _ in parts] == list(range(0, 10_001, segment))
+        np.testing.assert_array_equal(np.concatenate([a for _, (a, _) in parts]), nq)
+        np.testing.assert_array_equal(np.concatenate([b for _, (_, b) in parts]), ndq)
+
+
+def test_metrics_accumulated_piece_by_piece_are_the_whole_runs():
+    import json
+
+    from hsmc.study.metrics import MetricsAccumulator, compute_metrics
+    traj = synthetic(10_000, n=3, p=2, seed=3)
+    traj.candidate[5000:] = 7  # a switch on a piece boundary
+    windows = {"a": (0.0, 1.0), "straddle": (2.4995, 7.1234), "empty": (3.0, 3.0), "after": (20.0, 30.0),
+               "to_end": (9.5, np.inf)}
+    whole = compute_metrics(traj, 1.5, windows)
+    for cuts in ([5000], [1, 2, 2499, 2500, 9999], list(range(0, 10_000, 333))):
+        acc = MetricsAccumulator(traj.period, 3, 1.5, windows)
+        edges = [0] + [c for c in cuts if c > 0] + [10_000]
+        for a, b in zip(edges[:-1], edges[1:]):
+            acc.add(Trajectory(**{k: getattr(traj, k)[a:b] for k in SIGNALS}, period=traj.period))
+        assert json.dumps(acc.result(), sort_keys=True) == json.dumps(whole, sort_keys=True)
+    assert whole["switches"] >= 1 and np.isnan(whole["windows"]["empty"]["rms_error"])
+
+
+def test_the_envelope_piece_by_piece_is_the_whole_runs():
+    from hsmc.sim.results import envelope_bucket
+    traj = synthetic(100_003)
+    k = envelope_bucket(traj.t.size, 1000)
+    pieces = [Trajectory(**{name: getattr(traj, name)[a:a + 7 * k] for name in SIGNALS}, period=traj.period)
+              for a in range(0, traj.t.size, 7 * k)]
+    assert_same_run(Trajectory.concatenate([p.envelope(k) for p in pieces]), traj.decimated(1000))
+
+
+def _stream_peak(sc, path):
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    before = tracemalloc.get_traced_memory()[0]
+    done = sc.stream(path, "parquet", plot_rows=20_000, segment=20_000)
+    peak = tracemalloc.get_traced_memory()[1] - before
+    tracemalloc.stop()
+    return peak, done
+
+
+def test_a_streamed_run_writes_the_whole_run_with_flat_memory(tmp_path):
+    """``Scenario.stream`` (``hsmc run``): the file, the metrics and the plot are the whole
+    run's, and a run four times as long needs about the same memory (tracemalloc: numpy
+    reports its buffers); the whole run in memory would need four times as much."""
+    base = Scenario.from_toml(config_path("fig2", "asmc"))
+    short, long = (base.with_overrides({"simulation.duration": d}) for d in (60.0, 240.0))
+    _stream_peak(short.with_overrides({"simulation.duration": 21.0}), tmp_path / "warm.parquet")
+    p_short, _ = _stream_peak(short, tmp_path / "short.parquet")
+    p_long, done = _stream_peak(long, tmp_path / "long.parquet")
+    whole = long.run()
+    in_memory = sum(getattr(whole, name).nbytes for name in SIGNALS)  # 240,000 rows: about 44 MB
+    # measured: 16 MB and 17 MB (one piece, its Arrow chunk, the plot), against 44 MB held whole
+    assert p_long < in_memory / 2 and p_long < 1.25 * p_short + 2**20, (p_short, p_long, in_memory)
+    assert done.rows == 240_000 and done.bucket == 24 and done.plot.t.size == 20_000
+    np.testing.assert_array_equal(pq.read_table(tmp_path / "long.parquet").to_pandas().to_numpy(), whole.table())
+    assert done.metrics == long.metrics(whole)
+    assert_same_run(done.plot, whole.decimated(20_000))

@@ -7,6 +7,7 @@ marked); 2 bad input (a one-line message naming the field, no traceback, nothing
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 from enum import Enum
 from pathlib import Path
@@ -159,24 +160,22 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
             import pyarrow.parquet  # noqa: F401
         except ImportError:
             _fail("--format parquet: needs pyarrow (pip install 'hsmc[dataframe]')")
-    from .sim.simulator import DivergenceError
     _warn_size(sc, fmt, limit)
-    try:
-        traj = sc.run(path=path.value if path else None)
-    except DivergenceError as exc:
-        traj = exc.trajectory
-    except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
-        _fail(str(exc))
-    from .study.plots import plot_run, save_figure
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     traj_file = out / f"trajectory.{fmt}"
-    traj.write(traj_file, fmt)  # in chunks: no second copy of the table
-    m = sc.metrics(traj)
+    try:  # the run streamed to the file in pieces: flat memory whatever its length
+        done = sc.stream(traj_file, fmt, path=path.value if path else None, plot_rows=PLOT_MAX_ROWS)
+    except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
+        if created:
+            shutil.rmtree(out, ignore_errors=True)  # nothing was written: leave no folder
+        _fail(str(exc))
+    from .study.plots import plot_run, save_figure
+    traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
     write_json(out / "metrics.json", m)
-    shown = traj.decimated(PLOT_MAX_ROWS)  # a long run is plotted from its envelope
-    note = "" if shown is traj else f", envelope of {traj.t.size:,} samples"
-    save_figure(plot_run(shown, title=f"{traj.title or sc.name} ({traj.path} path{note})"), out / "trajectory.png")
+    note = f", envelope of {done.rows:,} samples" if done.bucket else ""
+    save_figure(plot_run(traj, title=f"{traj.title or sc.name} ({traj.path} path{note})"), out / "trajectory.png")
     table = Table(title=f"{sc.name}: {traj.status}, {traj.path} path")
     for col in ("RMS error [rad]", "peak error", "IAE", "peak |tau| [N m]", "switches", "final candidate"):
         table.add_column(col, justify="right")

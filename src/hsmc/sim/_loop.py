@@ -31,6 +31,14 @@ Contract:
    in :func:`run`, after the branch that sets n and p: each specialisation then compiles
    one copy of it (a cold compile of either costs about what the loop did before the
    specialisation; an inlined loop called from both branches took 2.5 times as long).
+3. A run can be cut into segments of consecutive samples, one call each (a long run with
+   the memory of one segment: ``sim.compiled.simulate_fast_segments``).  A call computes
+   the run's samples k0 .. k0 + N - 1 (N the rows of ``sig``; ``run_.k0``): events and
+   switches are numbered on the run's grid, the signals and the log by the call's rows.
+   With ``run_.resume`` it starts from the state the previous call left in B, X and W (the
+   plant's q, q̇ and theta, the controller's state) instead of the initial state, and
+   skips the events before step k0 m, which that call applied.  The same operations in
+   the same order: the segments' rows are the whole run's, bit for bit.
 """
 
 from __future__ import annotations
@@ -61,6 +69,8 @@ class Run(NamedTuple):
     state_bound: float
     full_log: bool
     noisy: bool
+    k0: int = 0  # the run's sample index of this call's first sample (contract 3)
+    resume: bool = False  # continue from the state left in the buffers (contract 3)
 
 
 class Signals(NamedTuple):
@@ -198,24 +208,28 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
     n_samples = sig.qd.shape[0]
     noisy = run_.noisy
     q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
-    copy_into(plant.q0, q)
-    copy_into(plant.dq0, dq)
-    copy_into(plant.theta0, theta_now)
-    measure(q, dq, noisy, sig.noise_q, sig.noise_dq, 0, qm, dqm)
-    S.start(rob, rws, P, X, W, qm, dqm)
+    m = run_.substeps
+    k0 = run_.k0
+    if not run_.resume:
+        copy_into(plant.q0, q)
+        copy_into(plant.dq0, dq)
+        copy_into(plant.theta0, theta_now)
+        measure(q, dq, noisy, sig.noise_q, sig.noise_dq, 0, qm, dqm)
+        S.start(rob, rws, P, X, W, qm, dqm)
     log_v = run_.full_log and not noisy
     next_ev = 0
+    while next_ev < plant.ev_steps.shape[0] and plant.ev_steps[next_ev] < k0 * m:  # applied before (contract 3)
+        next_ev += 1
     n_sw = 0
-    m = run_.substeps
     for k in range(n_samples):
-        step0 = k * m
+        step0 = (k0 + k) * m
         next_ev = apply_events(plant, next_ev, step0, theta_now)
         measure(q, dq, noisy, sig.noise_q, sig.noise_dq, k, qm, dqm)
         kin_at_q = not noisy  # the sample's kinematics are the plant's own q
-        rec = S.control_sample(rob, rws, P, X, W, k, qm, dqm, sig.qd[k], sig.dqd[k], sig.ddqd[k], theta_now, tau,
+        rec = S.control_sample(rob, rws, P, X, W, k0 + k, qm, dqm, sig.qd[k], sig.dqd[k], sig.ddqd[k], theta_now, tau,
                                log_v)
         if rec[0] == 1:
-            sw.k[n_sw] = k
+            sw.k[n_sw] = k0 + k
             sw.source[n_sw] = rec[1]
             sw.target[n_sw] = rec[2]
             sw.vdot[n_sw] = rec[3]

@@ -16,6 +16,10 @@ Contract:
    both call the same compiled control sample (``control._step``).  For the two-link
    arm it runs the loop's specialisation with n = p = 2 compiled in (``sim._loop``,
    contract 2), the same trajectory to the bit, faster.
+4. :func:`simulate_fast_segments` runs the same loop in pieces of consecutive samples
+   (``sim._loop``, contract 3), one call per piece, with the memory of one piece: the
+   pieces are the rows of :func:`simulate_fast`'s trajectory, bit for bit
+   (tests/test_streaming.py).  :func:`simulate_fast` is the run in one piece.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from . import _loop
 from .results import Trajectory
 from .simulator import DivergenceError, divergence_message, event_schedule
 
-__all__ = ["unsupported_reason", "simulate_fast", "check_shapes"]
+__all__ = ["unsupported_reason", "simulate_fast", "simulate_fast_segments", "check_shapes"]
 
 BUILT_IN_CONTROLLERS = (ComputedTorque, AdaptiveSMC, HybridSMC)
 
@@ -58,21 +62,30 @@ def _shape(name, arr, shape):
         raise ValueError(f"{name} must have shape {shape} for this robot (got {np.shape(arr)})")
 
 
-def check_shapes(comp, params, qd, dqd, ddqd, noise_q, noise_dq, ev_thetas) -> None:
-    """Contract 2: ValueError naming the first array whose shape disagrees with n and p."""
+def check_shapes(comp, params, qd=None, dqd=None, ddqd=None, noise_q=None, noise_dq=None, ev_thetas=None,
+                 rows: int | None = None) -> None:
+    """Contract 2: ValueError naming the first array whose shape disagrees with n and p.
+
+    The reference (``qd``, ``dqd``, ``ddqd``) and the noise, when given, must have ``rows``
+    rows (default: the run's samples; a segment's rows when the run is cut); the noise may
+    also have 0 rows (no noise).  The controller's bundle, theta, q0 and q̇0 are always
+    checked, the event thetas when given."""
     robot, ctrl = comp.robot, comp.controller
     n, p = robot.n, robot.p
     if (ctrl.model.n, ctrl.model.p) != (n, p):
         raise ValueError(f"the controller's model has n = {ctrl.model.n} joints and p = {ctrl.model.p} parameters, "
                          f"the plant n = {n} and p = {p}")
-    N = comp.timing.n_samples
-    for name, arr, shape in (("theta", comp.theta, (p,)), ("q0", comp.q0, (n,)), ("dq0", comp.dq0, (n,)),
-                             ("reference q_d", qd, (N, n)), ("reference dq_d", dqd, (N, n)),
-                             ("reference ddq_d", ddqd, (N, n)), ("event thetas", ev_thetas, (len(comp.events), p))):
+    N = comp.timing.n_samples if rows is None else rows
+    checks = [("theta", comp.theta, (p,)), ("q0", comp.q0, (n,)), ("dq0", comp.dq0, (n,))]
+    checks += [(name, arr, (N, n)) for name, arr in (("reference q_d", qd), ("reference dq_d", dqd),
+                                                        ("reference ddq_d", ddqd)) if arr is not None]
+    if ev_thetas is not None:
+        checks.append(("event thetas", ev_thetas, (len(comp.events), p)))
+    for name, arr, shape in checks:
         _shape(name, arr, shape)
-    if noise_q.shape[0]:
-        _shape("noise on q", noise_q, (N, n))
-        _shape("noise on dq", noise_dq, (N, n))
+    for name, arr in (("noise on q", noise_q), ("noise on dq", noise_dq)):
+        if arr is not None and np.shape(arr)[0]:
+            _shape(name, arr, (N, n))
     law, table, sup, crit = params.law, params.table, params.sup, params.crit
     for name, arr in (("lam", law.lam), ("kd", law.kd), ("tau_max", law.tau_max)):
         _shape(f"controller {name}", arr, (n,))
@@ -80,10 +93,10 @@ def check_shapes(comp, params, qd, dqd, ddqd, noise_q, noise_dq, ev_thetas) -> N
                       ("criterion weight", crit.weight), ("criterion lower", crit.lower),
                       ("criterion upper", crit.upper)):
         _shape(f"controller {name}", arr, (p,))
-    rows = table.thetas.shape[0] if table.thetas.ndim == 2 else -1
-    _shape("candidate table thetas", table.thetas, (max(rows, 1), p))
-    _shape("candidate table k", table.k, (max(rows, 1), n))
-    _shape("candidate table phi", table.phi, (max(rows, 1), n))
+    trows = table.thetas.shape[0] if table.thetas.ndim == 2 else -1
+    _shape("candidate table thetas", table.thetas, (max(trows, 1), p))
+    _shape("candidate table k", table.k, (max(trows, 1), n))
+    _shape("candidate table phi", table.phi, (max(trows, 1), n))
 
 
 def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None,
@@ -94,56 +107,90 @@ def simulate_fast(comp, raise_on_divergence: bool = True, reference_samples=None
     theta_hat, candidate, switches); the other signals of the returned trajectory are
     empty (0 rows).  Batches use it when no trajectory is asked for.
     """
+    N = comp.timing.n_samples
+    (traj,) = simulate_fast_segments(comp, N, reference_samples, metrics_only)
+    if traj.diverged and raise_on_divergence:
+        raise DivergenceError(traj.message, traj)
+    return traj
+
+
+def simulate_fast_segments(comp, segment: int, reference_samples=None, metrics_only: bool = False):
+    """The run of :func:`simulate_fast` in pieces of at most ``segment`` control samples:
+    a generator of :class:`Trajectory` pieces, rows k0 .. k1 - 1 of the whole run each
+    (t, the switches' times and the events on the run's grid), bit for bit the rows of
+    the whole run (contract 4; ``Trajectory.concatenate`` joins them).  Each piece is
+    computed when it is asked for, so a long run needs the memory of one segment: the
+    loop continues from the state the last call left (``sim._loop``, contract 3), the
+    reference and the noise are drawn per segment (``Reference.sample_segments``,
+    ``MeasurementNoise.draw_segments``).  A piece that diverged is the last, with
+    status "diverged" and the message; nothing is raised.  The whole run's arrays that
+    enter the loop (the parameters, the events, q0, q̇0) are checked once (contract 2),
+    each segment's signals as they come.
+    """
     reason = unsupported_reason(comp)
+    if reason is None and (isinstance(segment, bool) or int(segment) != segment or segment < 1):
+        raise ValueError(f"segment must be a whole number of samples >= 1 (got {segment!r})")
     if reason is not None:
         raise ValueError(f"the fast path cannot run this scenario: {reason}")
+    return _segments(comp, int(segment), reference_samples, metrics_only)
+
+
+def _segments(comp, segment, reference_samples, metrics_only):
     timing = comp.timing
     T = timing.control_period
     N, n, p = timing.n_samples, comp.robot.n, comp.robot.p
     f = lambda x: np.ascontiguousarray(x, dtype=np.float64)  # noqa: E731
-    if reference_samples is None:
-        reference_samples = comp.reference.sample(timing.grid())
-    qd, dqd, ddqd = (f(x) for x in reference_samples)
     ev_steps, ev_thetas = event_schedule(comp.theta, comp.events, timing)
-    if comp.noise is not None:
-        nq, ndq = (f(x) for x in comp.noise.draw(N, n))
-    else:
-        nq, ndq = np.zeros((0, n)), np.zeros((0, n))
     params = comp.controller.params(T)
-    check_shapes(comp, params, qd, dqd, ddqd, nq, ndq, ev_thetas)
+    check_shapes(comp, params, ev_thetas=ev_thetas)
     comp.robot.validate_theta(f(comp.theta))
+    if reference_samples is not None:
+        check_shapes(comp, params, *reference_samples, rows=N)
+        refs = ((k0, tuple(x[k0:k0 + segment] for x in reference_samples)) for k0 in range(0, N, segment))
+    else:
+        refs = comp.reference.sample_segments(T, N, segment)
+    noise = (comp.noise.draw_segments(N, n, segment) if comp.noise is not None else
+             ((k0, (np.zeros((0, n)), np.zeros((0, n)))) for k0 in range(0, N, segment)))
     form = comp.robot.compiled()
     plant = _loop.Plant(f(comp.theta), f(comp.q0), f(comp.dq0), np.ascontiguousarray(ev_steps, np.int64),
                         f(ev_thetas).reshape(len(comp.events), p))
-    run = _loop.Run(float(timing.dt), int(timing.substeps), float(comp.state_bound), not metrics_only,
-                    comp.noise is not None)
-    M = 0 if metrics_only else N
-    log = _loop.Log(np.empty((M, n)), np.empty((M, n)), np.empty((N, n)), np.empty((M, n)), np.empty((N, n)),
-                    np.empty((N, p)), np.empty((M, p)), np.zeros(N, np.int64), np.empty(M), np.empty(n), np.empty(n))
-    max_sw = N + 1
-    sw = _loop.Switches(np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64),
-                        np.empty(max_sw), np.empty(max_sw), np.empty(max_sw), np.empty(max_sw))
     from ..control import _step
     X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
-    args = (form.record, form.workspace(), params, X, W, B, plant, run, _loop.Signals(qd, dqd, ddqd, nq, ndq),
-            log, sw)
-    done = -1
-    if form.record[0] == FORM_TWOLINK and n == 2 and p == 2:  # contract 3: the loop compiled for these sizes
-        done, diverged, n_sw = _loop.run(*args, True)
-    if done < 0:  # any other robot (or, never in practice, a size the specialisation refused)
-        done, diverged, n_sw = _loop.run(*args)
-    t = np.arange(N) * T
-    switches = [SwitchRecord(float(t[sw.k[i]]), int(sw.source[i]), int(sw.target[i]), float(sw.vdot[i]),
-                             float(sw.v[i]), float(sw.score_from[i]), float(sw.score_to[i])) for i in range(n_sw)]
-    d = slice(0, done)
-    r = slice(0, 0) if metrics_only else d
-    # copies: the reference samples may be shared by a batch's runs
-    traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=qd[r].copy(), dq_des=dqd[r].copy(),
-                      ddq_des=ddqd[r].copy(), e=log.e[d], s=log.s[d], tau=log.tau[d], theta_hat=log.theta_hat[d],
-                      theta=log.theta[d], candidate=log.candidate[d], V=log.v[d], switches=switches,
-                      status="diverged" if diverged else "ok", path="fast", period=T)
-    if diverged:
-        traj.message = divergence_message(t[done - 1] + T, log.q_end, log.dq_end, comp.state_bound)
-        if raise_on_divergence:
-            raise DivergenceError(traj.message, traj)
-    return traj
+    rec, rws = form.record, form.workspace()
+    two_link = form.record[0] == FORM_TWOLINK and n == 2 and p == 2  # contract 3: the loop compiled for these sizes
+    for (k0, ref), (_, (nq, ndq)) in zip(refs, noise):
+        qd, dqd, ddqd = (f(x) for x in ref)
+        nq, ndq = f(nq), f(ndq)
+        rows = qd.shape[0]
+        check_shapes(comp, params, qd, dqd, ddqd, nq, ndq, rows=rows)
+        run = _loop.Run(float(timing.dt), int(timing.substeps), float(comp.state_bound), not metrics_only,
+                        comp.noise is not None, k0, k0 > 0)
+        M = 0 if metrics_only else rows
+        log = _loop.Log(np.empty((M, n)), np.empty((M, n)), np.empty((rows, n)), np.empty((M, n)),
+                        np.empty((rows, n)), np.empty((rows, p)), np.empty((M, p)), np.zeros(rows, np.int64),
+                        np.empty(M), np.empty(n), np.empty(n))
+        max_sw = rows + 1
+        sw = _loop.Switches(np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64),
+                            np.empty(max_sw), np.empty(max_sw), np.empty(max_sw), np.empty(max_sw))
+        args = (rec, rws, params, X, W, B, plant, run, _loop.Signals(qd, dqd, ddqd, nq, ndq), log, sw)
+        done = -1
+        if two_link:
+            done, diverged, n_sw = _loop.run(*args, True)
+        if done < 0:  # any other robot (or, never in practice, a size the specialisation refused)
+            done, diverged, n_sw = _loop.run(*args)
+        t = np.arange(k0, k0 + rows) * T
+        switches = [SwitchRecord(float(sw.k[i] * T), int(sw.source[i]), int(sw.target[i]), float(sw.vdot[i]),
+                                 float(sw.v[i]), float(sw.score_from[i]), float(sw.score_to[i]))
+                    for i in range(n_sw)]
+        d = slice(0, done)
+        r = slice(0, 0) if metrics_only else d
+        # copies: the reference samples may be shared by a batch's runs
+        traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=qd[r].copy(), dq_des=dqd[r].copy(),
+                          ddq_des=ddqd[r].copy(), e=log.e[d], s=log.s[d], tau=log.tau[d],
+                          theta_hat=log.theta_hat[d], theta=log.theta[d], candidate=log.candidate[d], V=log.v[d],
+                          switches=switches, status="diverged" if diverged else "ok", path="fast", period=T)
+        if diverged:
+            traj.message = divergence_message(t[done - 1] + T, log.q_end, log.dq_end, comp.state_bound)
+        yield traj
+        if diverged:
+            return

@@ -21,7 +21,8 @@ import numpy as np
 from .._io import atomic_open
 from ..control.controllers import SwitchRecord
 
-__all__ = ["Trajectory", "csv_columns", "TrajectoryWriter", "output_size", "FORMATS", "CHUNK_ROWS"]
+__all__ = ["Trajectory", "csv_columns", "TrajectoryWriter", "output_size", "envelope_bucket", "FORMATS",
+           "CHUNK_ROWS"]
 
 _SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des", "e", "s", "tau")
 #: rows formatted or converted at a time when a trajectory is written
@@ -56,6 +57,11 @@ def output_size(n: int, p: int, samples: int, fmt: str = "csv") -> int:
     if fmt not in FORMATS:
         raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
     return int(samples) * len(csv_columns(n, p)) * FORMATS[fmt]
+
+
+def envelope_bucket(rows: int, max_rows: int) -> int:
+    """Samples per bucket of :meth:`Trajectory.decimated`'s envelope of ``rows`` samples."""
+    return -(-int(rows) // (int(max_rows) // 2))
 
 
 class TrajectoryWriter:
@@ -222,6 +228,23 @@ class Trajectory:
         with TrajectoryWriter(path, self.columns(), fmt, chunk_rows) as w:
             w.write(self)
 
+    @classmethod
+    def concatenate(cls, pieces) -> "Trajectory":
+        """One trajectory from consecutive pieces of a run (``simulate_segments``,
+        ``simulate_fast_segments``): their rows and switches in order, the last piece's
+        status and message, the first's labels."""
+        pieces = list(pieces)
+        if not pieces:
+            raise ValueError("Trajectory.concatenate needs at least one piece")
+        first, last = pieces[0], pieces[-1]
+        if len(pieces) == 1:
+            return first
+        d = {name: np.concatenate([getattr(x, name) for x in pieces])
+             for name in ("t",) + _SIGNALS + ("theta_hat", "theta", "candidate", "V")}
+        return cls(**d, switches=[r for x in pieces for r in x.switches], status=last.status, message=last.message,
+                   path=first.path, period=first.period, param_names=first.param_names,
+                   joint_names=first.joint_names, event_times=list(first.event_times), title=first.title)
+
     def decimated(self, max_rows: int) -> "Trajectory":
         """A lighter trajectory for plots: at most ``max_rows`` rows, each pair of rows the
         minimum and the maximum of every signal over one bucket of consecutive samples (at
@@ -233,7 +256,15 @@ class Trajectory:
             raise ValueError(f"max_rows must be >= 2 (got {max_rows})")
         if rows <= max_rows:
             return self
-        k = -(-rows // (max_rows // 2))  # samples per bucket
+        return self.envelope(envelope_bucket(rows, max_rows))
+
+    def envelope(self, bucket: int) -> "Trajectory":
+        """Two rows (minimum, maximum of every signal) per ``bucket`` consecutive samples, as
+        :meth:`decimated`; the envelopes of consecutive pieces whose lengths are multiples
+        of ``bucket`` (but the last) are the whole run's envelope, piece by piece."""
+        rows, k = self.t.size, int(bucket)
+        if k < 1:
+            raise ValueError(f"bucket must be >= 1 samples (got {bucket})")
         starts = np.arange(0, rows, k)
         t = np.repeat(self.t[starts], 2)
         t[1::2] = self.t[np.minimum(starts + k // 2, rows - 1)]
@@ -241,8 +272,9 @@ class Trajectory:
         def env(a):
             a = np.asarray(a)
             out = np.empty((2 * starts.size,) + a.shape[1:], dtype=a.dtype)
-            out[0::2] = np.minimum.reduceat(a, starts, axis=0)
-            out[1::2] = np.maximum.reduceat(a, starts, axis=0)
+            if starts.size:
+                out[0::2] = np.minimum.reduceat(a, starts, axis=0)
+                out[1::2] = np.maximum.reduceat(a, starts, axis=0)
             return out
 
         d = {name: env(getattr(self, name)) for name in _SIGNALS + ("theta_hat", "theta", "candidate", "V")}

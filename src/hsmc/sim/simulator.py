@@ -26,7 +26,7 @@ from ..control.controllers import Observation
 from ..models.robot import Robot, advance
 from .results import Trajectory
 
-__all__ = ["ParameterJump", "MeasurementNoise", "simulate", "DivergenceError", "Timing"]
+__all__ = ["ParameterJump", "MeasurementNoise", "simulate", "simulate_segments", "DivergenceError", "Timing"]
 
 
 @dataclass(frozen=True)
@@ -40,13 +40,38 @@ class MeasurementNoise:
     dq: object = 0.0
     seed: int = 0
 
-    def draw(self, n_samples: int, n: int):
-        rng = np.random.default_rng(self.seed)
+    def _sigmas(self, n: int):
         sq = np.broadcast_to(np.asarray(self.q, float), (n,))
         sdq = np.broadcast_to(np.asarray(self.dq, float), (n,))
         if np.any(sq < 0) or np.any(sdq < 0) or not (np.all(np.isfinite(sq)) and np.all(np.isfinite(sdq))):
             raise ValueError("noise standard deviations must be finite and >= 0")
+        return sq, sdq
+
+    def draw(self, n_samples: int, n: int):
+        """(n_q, n_q̇), each n_samples x n: the q noise of every sample, then the q̇ noise,
+        from one generator."""
+        sq, sdq = self._sigmas(n)
+        rng = np.random.default_rng(self.seed)
         return rng.standard_normal((n_samples, n)) * sq, rng.standard_normal((n_samples, n)) * sdq
+
+    def draw_segments(self, n_samples: int, n: int, segment: int):
+        """``(k0, (n_q, n_q̇))`` for each segment of at most ``segment`` samples: bit for bit
+        the rows k0 .. of :meth:`draw`, with the memory of one segment.  The q̇ noise
+        follows all of the q noise in :meth:`draw`'s stream, so a second generator of the
+        same seed first skips n_samples x n draws (a segment at a time)."""
+        sq, sdq = self._sigmas(n)
+        segment, n_samples = int(segment), int(n_samples)
+        if segment < 1:
+            raise ValueError(f"segment must be >= 1 samples (got {segment})")
+        if segment >= n_samples:
+            yield 0, self.draw(n_samples, n)
+            return
+        rq, rdq = np.random.default_rng(self.seed), np.random.default_rng(self.seed)
+        for k0 in range(0, n_samples, segment):
+            rdq.standard_normal((min(segment, n_samples - k0), n))
+        for k0 in range(0, n_samples, segment):
+            rows = min(segment, n_samples - k0)
+            yield k0, (rq.standard_normal((rows, n)) * sq, rdq.standard_normal((rows, n)) * sdq)
 
 
 @dataclass(frozen=True)
@@ -127,7 +152,23 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
     divergence raises :class:`DivergenceError` (carrying the partial trajectory) unless
     ``raise_on_divergence`` is False.
     """
-    T, m, N = timing.control_period, timing.substeps, timing.n_samples
+    (traj,) = simulate_segments(plant, theta, q0, dq0, reference, controller, timing, events, state_bound, noise,
+                                segment=timing.n_samples)
+    if traj.diverged and raise_on_divergence:
+        raise DivergenceError(traj.message, traj)
+    return traj
+
+
+def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing, events=(),
+                      state_bound: float = 1e3, noise: MeasurementNoise | None = None, segment: int = 65536):
+    """:func:`simulate` in pieces of at most ``segment`` control samples: a generator of
+    :class:`Trajectory` pieces (rows k0 .. k1 - 1 of the whole run, t on the run's grid),
+    each computed when asked for, so a long run needs one segment's memory; the pieces are
+    the whole run's rows bit for bit (``Trajectory.concatenate`` joins them).  A piece that
+    diverged is the last (status "diverged", nothing raised)."""
+    if isinstance(segment, bool) or int(segment) != segment or segment < 1:
+        raise ValueError(f"segment must be a whole number of samples >= 1 (got {segment!r})")
+    T, N = timing.control_period, timing.n_samples
     model = getattr(controller, "model", None)
     if model is not None and model.n != plant.n:
         raise ValueError(f"the controller's model has n = {model.n} joints, the plant n = {plant.n}")
@@ -138,42 +179,54 @@ def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing
         if np.shape(val) != (size,):
             raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
     plant.validate_theta(np.asarray(theta, float))
-    t_grid = timing.grid()
-    qd, dqd, ddqd = reference.sample(t_grid)
-    ev_steps, ev_thetas = event_schedule(theta, events, timing)
+    ev = event_schedule(theta, events, timing)
+    segment = int(segment)
+    refs = reference.sample_segments(T, N, segment)
+    noises = (noise.draw_segments(N, plant.n, segment) if noise is not None else
+              ((k0, (None, None)) for k0 in range(0, N, segment)))
+    return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, noises)
+
+
+def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, noises):
+    T, m = timing.control_period, timing.substeps
+    ev_steps, ev_thetas = ev
     theta_now = np.array(theta, dtype=np.float64)
     q, dq = np.array(q0, dtype=np.float64), np.array(dq0, dtype=np.float64)
     truth = controller.requires_plant_truth
-    nq, ndq = noise.draw(N, plant.n) if noise is not None else (None, None)
-    state = controller.init(q, dq, T) if nq is None else controller.init(q + nq[0], dq + ndq[0], T)
-    log, switches = _new_log(N, plant.n, plant.p), []
-    status, message, next_ev, done = "ok", "", 0, N
-    for k in range(N):
-        step0 = k * m
-        while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0:
-            theta_now = ev_thetas[next_ev].copy()
-            next_ev += 1
-        qm, dqm = (q, dq) if nq is None else (q + nq[k], dq + ndq[k])  # what the controller measures
-        obs = _observation(k, t_grid[k], qm, dqm, qd[k], dqd[k], ddqd[k], theta_now if truth else None)
-        out, state = controller.step(state, obs, T)
-        _record(log, k, obs, out, q, dq, theta_now, plant)
-        if out.switch is not None:
-            switches.append(out.switch)
-        for j in range(m):
-            while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
+    state, next_ev = None, 0
+    for (k0, (qd, dqd, ddqd)), (_, (nq, ndq)) in zip(refs, noises):
+        rows = qd.shape[0]
+        if state is None:
+            state = controller.init(q, dq, T) if nq is None else controller.init(q + nq[0], dq + ndq[0], T)
+        t_grid = np.arange(k0, k0 + rows) * T
+        log, switches = _new_log(rows, plant.n, plant.p), []
+        status, message, done = "ok", "", rows
+        for i in range(rows):
+            k = k0 + i
+            step0 = k * m
+            while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0:
                 theta_now = ev_thetas[next_ev].copy()
                 next_ev += 1
-            q, dq = advance(plant, q, dq, out.tau, theta_now, timing.dt)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
-                and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
-            status, done = "diverged", k + 1
-            message = divergence_message(t_grid[k] + T, q, dq, state_bound)
-            break
-    traj = Trajectory(**{key: val[:done] for key, val in log.items()}, switches=switches,
-                      status=status, message=message, path="general", period=T)
-    if status != "ok" and raise_on_divergence:
-        raise DivergenceError(message, traj)
-    return traj
+            qm, dqm = (q, dq) if nq is None else (q + nq[i], dq + ndq[i])  # what the controller measures
+            obs = _observation(k, t_grid[i], qm, dqm, qd[i], dqd[i], ddqd[i], theta_now if truth else None)
+            out, state = controller.step(state, obs, T)
+            _record(log, i, obs, out, q, dq, theta_now, plant)
+            if out.switch is not None:
+                switches.append(out.switch)
+            for j in range(m):
+                while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
+                    theta_now = ev_thetas[next_ev].copy()
+                    next_ev += 1
+                q, dq = advance(plant, q, dq, out.tau, theta_now, timing.dt)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
+                    and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
+                status, done = "diverged", i + 1
+                message = divergence_message(t_grid[i] + T, q, dq, state_bound)
+                break
+        yield Trajectory(**{key: val[:done] for key, val in log.items()}, switches=switches,
+                         status=status, message=message, path="general", period=T)
+        if status != "ok":
+            return
 
 
 def divergence_message(t, q, dq, bound) -> str:

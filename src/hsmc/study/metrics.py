@@ -25,7 +25,7 @@ import numpy as np
 from ..sim.results import Trajectory
 from . import _metrics as K
 
-__all__ = ["compute_metrics", "rms", "iae"]
+__all__ = ["compute_metrics", "MetricsAccumulator", "rms", "iae"]
 
 
 def rms(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
@@ -47,52 +47,96 @@ def iae(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
 def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | None = None) -> dict:
     """All metrics of the module docstring as a JSON-ready dict; ``windows`` maps a name
     to (start, stop) in seconds."""
-    T = traj.period
-    rows, n = traj.e.shape
-    duration = rows * T
-    windows = dict(windows or {})
-    for name, (a, b) in windows.items():
-        if np.isnan(a) or np.isnan(b) or a > b:
-            raise ValueError(f"metrics window {name!r}: needs start <= stop (got [{a:g}, {b:g}))")
-    slices = [traj.window_slice(a, b) for a, b in windows.values()]
-    win = np.array([[sl.start, sl.stop] for sl in slices], dtype=np.int64).reshape(len(slices), 2)
-    e2_w, abs_w, peak_w = np.empty((len(slices), n)), np.empty((len(slices), n)), np.empty(len(slices))
-    i_after = traj.window_slice(transient, np.inf).start
-    e2, ab, peak_after, effort, dtau, peak_tau, switches = K.trajectory_sums(
-        np.ascontiguousarray(traj.e), np.ascontiguousarray(traj.tau), np.ascontiguousarray(traj.candidate),
-        i_after, win, e2_w, abs_w, peak_w)
-    nan = float("nan")
-    out = {
-        "status": traj.status,
-        "diverged": traj.diverged,
-        "path": traj.path,
-        "duration": float(duration),
-        "rms_error": float(np.sqrt(e2.sum() / (rows * n))) if rows else nan,
-        "rms_error_per_joint": np.sqrt(e2 / rows).tolist() if rows else [],
-        "peak_error": float(peak_after) if i_after < rows else nan,
-        "transient": float(transient),
-        "iae": float(ab.sum() * T),
-        "iae_per_joint": (ab * T).tolist(),
-        "control_effort": float(effort / rows) if rows else nan,
-        "chattering": float(dtau.sum() / duration),
-        "chattering_per_joint": (dtau / duration).tolist(),
-        "peak_torque": float(peak_tau.max()),
-        "peak_torque_per_joint": peak_tau.tolist(),
-        "switches": int(switches),
-        "resets": len(traj.switches),
-        "final_candidate": int(traj.candidate[-1]) if rows else 0,
-        "final_theta_hat": traj.theta_hat[-1].tolist() if rows else [],
-        "windows": {},
-    }
-    for w, (name, (a, b)) in enumerate(windows.items()):
-        m = win[w, 1] - win[w, 0]
-        out["windows"][name] = {
-            "start": float(a), "stop": float(b),
-            "rms_error": float(np.sqrt(e2_w[w].sum() / (m * n))) if m else nan,
-            "rms_error_per_joint": np.sqrt(e2_w[w] / m).tolist() if m else [],
-            "iae": float(abs_w[w].sum() * T) if m else nan,
-            "peak_error": float(peak_w[w]) if m else nan,
+    acc = MetricsAccumulator(traj.period, traj.e.shape[1], transient, windows)
+    acc.add(traj)
+    return acc.result()
+
+
+class MetricsAccumulator:
+    """The metrics of a run given piece by piece (a long run streamed to disk, see
+    ``Scenario.stream``)::
+
+        acc = MetricsAccumulator(period, n, transient, windows)
+        for piece in pieces:          # consecutive rows of one run, in order
+            acc.add(piece)
+        acc.result()                  # what compute_metrics gives on the whole run
+
+    The sums run over the rows in order whatever the pieces, so the result is
+    :func:`compute_metrics` of the joined run to the bit.  It holds n x (5 + 2 windows)
+    numbers, whatever the run's length."""
+
+    def __init__(self, period: float, n: int, transient: float = 2.0, windows: dict | None = None):
+        self.period, self.n, self.transient = float(period), int(n), float(transient)
+        self.windows = dict(windows or {})
+        for name, (a, b) in self.windows.items():
+            if np.isnan(a) or np.isnan(b) or a > b:
+                raise ValueError(f"metrics window {name!r}: needs start <= stop (got [{a:g}, {b:g}))")
+        self._win = np.array([self._rows(a, b) for a, b in self.windows.values()],
+                             dtype=np.int64).reshape(len(self.windows), 2)
+        self._i_after = self._rows(transient, np.inf)[0]
+        self._joint, self._scalar, self._win_sums = K.new_sums(self.n, len(self.windows))
+        self._resets, self._last = 0, None
+
+    def _rows(self, start: float, stop: float) -> tuple[int, int]:
+        """Run rows [i0, i1) with start <= t < stop (``Trajectory.window_slice`` without an end)."""
+        T = self.period
+        big = np.iinfo(np.int64).max // 2
+        i0 = int(min(max(np.ceil(start / T - 1e-9), 0), big)) if np.isfinite(start) else (0 if start < 0 else big)
+        i1 = int(min(max(np.ceil(stop / T - 1e-9), 0), big)) if np.isfinite(stop) else (big if stop > 0 else 0)
+        return i0, max(i0, i1)
+
+    def add(self, piece: Trajectory) -> None:
+        """Add the next rows of the run (a piece starting where the last one ended)."""
+        if piece.e.shape[1:] != (self.n,):
+            raise ValueError(f"the piece has {piece.e.shape[1:]} error columns, the accumulator n = {self.n}")
+        K.trajectory_sums(np.ascontiguousarray(piece.e), np.ascontiguousarray(piece.tau),
+                          np.ascontiguousarray(piece.candidate), int(self._scalar[K.ROWS]), self._i_after,
+                          self._win, self._joint, self._scalar, self._win_sums)
+        self._resets += len(piece.switches)
+        if piece.t.size or self._last is None:
+            self._last = piece
+
+    def result(self) -> dict:
+        """The metrics (:func:`compute_metrics`'s dict) of the rows added so far."""
+        if self._last is None:
+            raise ValueError("MetricsAccumulator.result: no piece was added")
+        last, T, n = self._last, self.period, self.n
+        rows = int(self._scalar[K.ROWS])
+        duration = rows * T
+        e2, ab, dtau, peak_tau = (self._joint[i] for i in (K.E2, K.AB, K.DTAU, K.PEAK_TAU))
+        nan = float("nan")
+        out = {
+            "status": last.status,
+            "diverged": last.diverged,
+            "path": last.path,
+            "duration": float(duration),
+            "rms_error": float(np.sqrt(e2.sum() / (rows * n))) if rows else nan,
+            "rms_error_per_joint": np.sqrt(e2 / rows).tolist() if rows else [],
+            "peak_error": float(self._scalar[K.PEAK_AFTER]) if self._i_after < rows else nan,
+            "transient": self.transient,
+            "iae": float(ab.sum() * T),
+            "iae_per_joint": (ab * T).tolist(),
+            "control_effort": float(self._scalar[K.EFFORT] / rows) if rows else nan,
+            "chattering": float(dtau.sum() / duration),
+            "chattering_per_joint": (dtau / duration).tolist(),
+            "peak_torque": float(peak_tau.max()),
+            "peak_torque_per_joint": peak_tau.tolist(),
+            "switches": int(self._scalar[K.CHANGES]),
+            "resets": self._resets,
+            "final_candidate": int(last.candidate[-1]) if rows else 0,
+            "final_theta_hat": last.theta_hat[-1].tolist() if rows else [],
+            "windows": {},
         }
-    if traj.diverged:
-        out["message"] = traj.message
-    return out
+        for w, (name, (a, b)) in enumerate(self.windows.items()):
+            m = min(self._win[w, 1], rows) - min(self._win[w, 0], rows)
+            ws = self._win_sums[w]
+            out["windows"][name] = {
+                "start": float(a), "stop": float(b),
+                "rms_error": float(np.sqrt(ws[:n].sum() / (m * n))) if m else nan,
+                "rms_error_per_joint": np.sqrt(ws[:n] / m).tolist() if m else [],
+                "iae": float(ws[n:2 * n].sum() * T) if m else nan,
+                "peak_error": float(ws[2 * n]) if m else nan,
+            }
+        if last.diverged:
+            out["message"] = last.message
+        return out

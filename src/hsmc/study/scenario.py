@@ -18,6 +18,7 @@ import dataclasses
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,7 +35,27 @@ from .config import (ConfigError, ScenarioConfig, build_plant_robot, load_config
                      parse_config, plant_values, point_to_point)
 from .metrics import compute_metrics
 
-__all__ = ["Scenario", "Components", "inertia_scale"]
+__all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "SEGMENT_ROWS"]
+
+#: control samples per piece when a run is streamed (``Scenario.stream``): about 14 MB of a
+#: 6-joint arm's trajectory at a time
+SEGMENT_ROWS = 65536
+
+
+class StreamedRun(NamedTuple):
+    """What :meth:`Scenario.stream` returns: the run's ``metrics`` (``Scenario.metrics``'s
+    dict), the ``plot`` trajectory (the run, or its envelope of 2 rows per ``bucket``
+    samples when ``bucket`` > 0), ``rows`` written."""
+
+    metrics: dict
+    plot: Trajectory
+    rows: int
+    bucket: int
+
+    @property
+    def diverged(self) -> bool:
+        return self.plot.diverged
+
 
 
 def inertia_scale(robot, q0, theta) -> np.ndarray:
@@ -321,22 +342,16 @@ class Scenario:
     def run(self, path: str | None = None, raise_on_divergence: bool = True) -> Trajectory:
         """Simulate; ``path`` "auto" (config default) picks the compiled fast path when
         every component has one, "fast" requires it, "general" forces the Python path."""
-        path = path or self.config.simulation.path
-        PATH.code(path)  # ValueError naming the valid paths
         comp = self.components()
         from ..sim import compiled as fastpath
-        if path != "general":
-            reason = fastpath.unsupported_reason(comp)
-            if reason is None:
-                try:
-                    return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence,
-                                                                reference_samples=self._reference_samples(comp)),
-                                         comp)
-                except DivergenceError as exc:
-                    self.describe(exc.trajectory, comp)
-                    raise
-            if path == "fast":
-                raise ValueError(f"the fast path cannot run this scenario: {reason}")
+        if self._fast(comp, path):
+            try:
+                return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence,
+                                                            reference_samples=self._reference_samples(comp)),
+                                     comp)
+            except DivergenceError as exc:
+                self.describe(exc.trajectory, comp)
+                raise
         try:
             return self.describe(simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
                                           comp.timing, comp.events, comp.state_bound, raise_on_divergence,
@@ -344,6 +359,72 @@ class Scenario:
         except DivergenceError as exc:
             self.describe(exc.trajectory, comp)
             raise
+
+    def _fast(self, comp, path) -> bool:
+        """Whether ``path`` (None: the config's) runs these components compiled; ValueError
+        for an unknown path, or "fast" on components without a compiled form."""
+        path = path or self.config.simulation.path
+        PATH.code(path)  # ValueError naming the valid paths
+        if path == "general":
+            return False
+        from ..sim import compiled as fastpath
+        reason = fastpath.unsupported_reason(comp)
+        if reason is not None and path == "fast":
+            raise ValueError(f"the fast path cannot run this scenario: {reason}")
+        return reason is None
+
+    def run_segments(self, segment: int = SEGMENT_ROWS, path: str | None = None):
+        """The run of :meth:`run` in pieces of at most ``segment`` control samples, each a
+        labelled :class:`Trajectory` computed when asked for (``simulate_fast_segments``
+        or ``simulate_segments``): a long run with the memory of one piece.  The pieces are
+        the rows of :meth:`run`'s trajectory, bit for bit; a diverged piece is the last
+        (nothing is raised).  Nothing is simulated before the first piece is asked for."""
+        comp = self.components()
+        from ..sim import compiled as fastpath
+        from ..sim.simulator import simulate_segments
+        if self._fast(comp, path):
+            pieces = fastpath.simulate_fast_segments(comp, segment)
+        else:
+            pieces = simulate_segments(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
+                                       comp.timing, comp.events, comp.state_bound, comp.noise, segment)
+        return (self.describe(piece, comp) for piece in pieces)
+
+    def stream(self, file, fmt: str = "csv", path: str | None = None, plot_rows: int = 100_000,
+               segment: int = SEGMENT_ROWS) -> "StreamedRun":
+        """Run and write the trajectory to ``file`` (CSV or Parquet, ``TrajectoryWriter``)
+        piece by piece, with flat memory whatever the run's length: the metrics are
+        accumulated (``MetricsAccumulator``, the same numbers as :meth:`metrics` of the
+        whole run) and a plot's trajectory is kept (the run itself up to ``plot_rows``
+        rows, else its min/max envelope, ``Trajectory.decimated``'s).  The file appears only
+        when the run is done (atomic; a diverged run's samples are written too).  Returns a
+        :class:`StreamedRun`."""
+        from contextlib import ExitStack
+
+        from ..sim.results import TrajectoryWriter, envelope_bucket
+        from .metrics import MetricsAccumulator
+        sim = self.config.simulation
+        N = int(round(sim.duration / sim.control_period))
+        bucket = envelope_bucket(N, plot_rows) if N > plot_rows else 0
+        # pieces of whole buckets, so that each piece's envelope is the run's, piece by piece;
+        # a run short enough to plot whole is one piece
+        segment = bucket * max(1, int(segment) // bucket) if bucket else N
+        m = self.config.metrics
+        acc = writer = None
+        shown, switches = [], []
+        with ExitStack() as stack:
+            for piece in self.run_segments(segment, path):
+                if writer is None:
+                    writer = stack.enter_context(TrajectoryWriter(file, piece.columns(), fmt))
+                    acc = MetricsAccumulator(piece.period, piece.n, m.transient, dict(m.windows))
+                writer.write(piece)
+                acc.add(piece)
+                switches += piece.switches
+                shown.append(piece.envelope(bucket) if bucket else piece)
+        plot = Trajectory.concatenate(shown)
+        plot.switches = switches
+        metrics = acc.result()
+        metrics["scenario"] = self.name
+        return StreamedRun(metrics, plot, writer.rows, bucket)
 
     def _reference_samples(self, comp):
         """The reference on the control grid, sampled once per scenario (references are
