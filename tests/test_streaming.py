@@ -312,3 +312,14 @@ def test_a_streamed_run_writes_the_whole_run_with_flat_memory(tmp_path):
     np.testing.assert_array_equal(pq.read_table(tmp_path / "long.parquet").to_pandas().to_numpy(), whole.table())
     assert done.metrics == long.metrics(whole)
     assert_same_run(done.plot, whole.decimated(20_000))
+
+
+def test_a_runs_reference_columns_are_read_only_views_of_the_shared_samples():
+    """The compiled path does not copy the reference into each trajectory: the scenario's
+    samples are shared by its runs, so a trajectory's q_des cannot be written through."""
+    sc = Scenario.from_toml(config_path("fig3", "alg2")).with_overrides({"simulation.duration": 2.0, "events": []})
+    a, b = sc.run(), sc.run()
+    assert np.shares_memory(a.q_des, b.q_des) and not a.q_des.flags.writeable
+    with pytest.raises(ValueError):
+        a.q_des[0, 0] = 5.0
+    assert b.q_des[0, 0] != 5.0 and b.q_des[0, 0] == sc.run().q_des[0, 0]

@@ -57,6 +57,11 @@ def unsupported_reason(comp) -> str | None:
     return None
 
 
+def _read_only(view):
+    view.flags.writeable = False
+    return view
+
+
 def _shape(name, arr, shape):
     if np.shape(arr) != shape:
         raise ValueError(f"{name} must have shape {shape} for this robot (got {np.shape(arr)})")
@@ -184,9 +189,11 @@ def _segments(comp, segment, reference_samples, metrics_only):
                     for i in range(n_sw)]
         d = slice(0, done)
         r = slice(0, 0) if metrics_only else d
-        # copies: the reference samples may be shared by a batch's runs
-        traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=qd[r].copy(), dq_des=dqd[r].copy(),
-                          ddq_des=ddqd[r].copy(), e=log.e[d], s=log.s[d], tau=log.tau[d],
+        # the reference samples may be shared by a batch's runs: the trajectory holds
+        # read-only views of them (no copy, no fresh memory)
+        q_des, dq_des, ddq_des = (_read_only(x[r]) for x in (qd, dqd, ddqd))
+        traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=q_des, dq_des=dq_des,
+                          ddq_des=ddq_des, e=log.e[d], s=log.s[d], tau=log.tau[d],
                           theta_hat=log.theta_hat[d], theta=log.theta[d], candidate=log.candidate[d], V=log.v[d],
                           switches=switches, status="diverged" if diverged else "ok", path="fast", period=T)
         if diverged:

@@ -56,6 +56,39 @@ def prefiltered_square_into(t, amplitude, period, phi, gam, x0, wn, out):
         x0_, x1_ = a, b
 
 
+@njit(**LOOP)
+def prefiltered_square_columns(t, amplitude, period, phi, gam, x0, wn, j, qd, dqd, ddqd):
+    """:func:`prefiltered_square_into` written straight into column j of (q_d, q̇_d, q̈_d)
+    (the same operations: the same numbers)."""
+    x0_, x1_ = x0[0], x0[1]
+    for k in range(t.shape[0]):
+        r = square_wave(t[k], amplitude, period)
+        qd[k, j] = x0_
+        dqd[k, j] = x1_
+        ddqd[k, j] = wn * wn * (r - x0_) - 2.0 * wn * x1_
+        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r
+        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r
+        x0_, x1_ = a, b
+
+
+@njit(**JIT)
+def uniform_from_zero(t):
+    """Whether t starts at 0 and its steps differ by at most 1e-9 of the first (the check
+    of ``PrefilteredSquareWave.sample``, without temporaries)."""
+    if t.shape[0] == 0:
+        return True
+    if abs(t[0]) > 1e-12:
+        return False
+    if t.shape[0] <= 2:
+        return True
+    lo = hi = t[1] - t[0]
+    for k in range(2, t.shape[0]):
+        d = t[k] - t[k - 1]
+        lo = min(lo, d)
+        hi = max(hi, d)
+    return not (hi - lo > 1e-9 * abs(t[1] - t[0]))
+
+
 class Reference(ABC):
     """Base class: ``n`` joints and ``sample(t)`` returning (qd, dqd, ddqd), each len(t) x n."""
 
@@ -178,15 +211,6 @@ class PrefilteredSquareWave(Reference):
         gam = np.array([1.0 - (1.0 + w * h) * ewh, w * w * h * ewh])
         return phi, gam
 
-    @staticmethod
-    def _filtered(t, h, amplitude, period, wn, initial) -> np.ndarray:
-        """(q_d, q̇_d, q̈_d) of one joint on the uniform grid t (len(t) x 3)."""
-        x = np.array([float(initial), 0.0])
-        out = np.empty((t.size, 3))
-        phi, gam = PrefilteredSquareWave._discretisation(h, wn)
-        prefiltered_square_into(t, float(amplitude), float(period), phi, gam, x, float(wn), out)
-        return out
-
     def sample_segments(self, period: float, n_samples: int, segment: int):
         """:meth:`Reference.sample_segments` with the filter's state carried over: each
         segment is filtered with one sample more, whose (q_d, q̇_d) starts the next, so the
@@ -214,20 +238,23 @@ class PrefilteredSquareWave(Reference):
             yield k0, (cols[0], cols[1], cols[2])
 
     def sample(self, t):
-        t = np.asarray(t, float)
-        if t.size and (abs(t[0]) > 1e-12 or (t.size > 2 and np.ptp(np.diff(t)) > 1e-9 * abs(t[1] - t[0]))):
+        tc = np.ascontiguousarray(np.atleast_1d(np.asarray(t, float)))
+        if tc.ndim != 1 or not uniform_from_zero(tc):
             raise ValueError("PrefilteredSquareWave.sample needs a uniform grid starting at t = 0 "
                              "(the filter starts at rest at t = 0)")
-        h = t[1] - t[0] if t.size > 1 else 0.0
-        tc = np.ascontiguousarray(t)
+        h = tc[1] - tc[0] if tc.size > 1 else 0.0
         per_joint = list(zip(*(self.joint_values(k).tolist() for k in self._FIELDS)))
         done: dict = {}  # joints with equal settings share one filter run
-        cols = [np.empty((t.size, self.n)) for _ in range(3)]
+        cols = [np.empty((tc.size, self.n)) for _ in range(3)]
         for j, key in enumerate(per_joint):
-            if key not in done:
-                done[key] = self._filtered(tc, h, *key)
-            for i in range(3):
-                cols[i][:, j] = done[key][:, i]
+            if key in done:
+                for c in cols:
+                    c[:, j] = c[:, done[key]]
+                continue
+            done[key] = j
+            phi, gam = self._discretisation(h, key[2])
+            prefiltered_square_columns(tc, float(key[0]), float(key[1]), phi, gam, np.array([float(key[3]), 0.0]),
+                                       float(key[2]), j, *cols)
         return cols[0], cols[1], cols[2]
 
 
