@@ -41,25 +41,10 @@ def square_wave(t, amplitude, period):
 
 
 @njit(**LOOP)
-def prefiltered_square_into(t, amplitude, period, phi, gam, x0, wn, out):
-    """The square wave through the critically damped prefilter on a uniform grid t:
-    x_{k+1} = phi x_k + gam r_k (exact for r held between samples), out[k] = (q_d, q̇_d,
-    q̈_d) with q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
-    x0_, x1_ = x0[0], x0[1]
-    for k in range(t.shape[0]):
-        r = square_wave(t[k], amplitude, period)
-        out[k, 0] = x0_
-        out[k, 1] = x1_
-        out[k, 2] = wn * wn * (r - x0_) - 2.0 * wn * x1_
-        a = phi[0, 0] * x0_ + phi[0, 1] * x1_ + gam[0] * r
-        b = phi[1, 0] * x0_ + phi[1, 1] * x1_ + gam[1] * r
-        x0_, x1_ = a, b
-
-
-@njit(**LOOP)
 def prefiltered_square_columns(t, amplitude, period, phi, gam, x0, wn, j, qd, dqd, ddqd):
-    """:func:`prefiltered_square_into` written straight into column j of (q_d, q̇_d, q̈_d)
-    (the same operations: the same numbers)."""
+    """The square wave through the critically damped prefilter on a uniform grid t, into
+    column j of (q_d, q̇_d, q̈_d): x_{k+1} = phi x_k + gam r_k (exact for r held between
+    samples) from x_0 = x0, with q̈_d = wn^2 (r - q_d) - 2 wn q̇_d (Section II.A)."""
     x0_, x1_ = x0[0], x0[1]
     for k in range(t.shape[0]):
         r = square_wave(t[k], amplitude, period)
@@ -223,19 +208,19 @@ class PrefilteredSquareWave(Reference):
         for k0 in range(0, int(n_samples), int(segment)):
             k1 = min(k0 + int(segment), int(n_samples))
             t = np.arange(k0, k1 + 1) * period
-            cols = [np.empty((k1 - k0, self.n)) for _ in range(3)]
+            cols = [np.empty((k1 - k0 + 1, self.n)) for _ in range(3)]
             done: dict = {}
             for j, key in enumerate(per_joint):
-                if key not in done:
-                    out = np.empty((t.size, 3))
-                    prefiltered_square_into(t, float(key[0]), float(key[1]), *disc[key], state[key], float(key[2]),
-                                            out)
-                    done[key] = out
-                for i in range(3):
-                    cols[i][:, j] = done[key][:-1, i]
-            for key, out in done.items():
-                state[key] = out[-1, :2].copy()
-            yield k0, (cols[0], cols[1], cols[2])
+                if key in done:
+                    for c in cols:
+                        c[:, j] = c[:, done[key]]
+                    continue
+                done[key] = j
+                prefiltered_square_columns(t, float(key[0]), float(key[1]), *disc[key], state[key], float(key[2]), j,
+                                           *cols)
+            for key, j in done.items():
+                state[key] = np.array([cols[0][-1, j], cols[1][-1, j]])
+            yield k0, (cols[0][:-1], cols[1][:-1], cols[2][:-1])
 
     def sample(self, t):
         tc = np.ascontiguousarray(np.atleast_1d(np.asarray(t, float)))
