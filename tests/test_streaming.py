@@ -323,3 +323,15 @@ def test_a_runs_reference_columns_are_read_only_views_of_the_shared_samples():
     with pytest.raises(ValueError):
         a.q_des[0, 0] = 5.0
     assert b.q_des[0, 0] != 5.0 and b.q_des[0, 0] == sc.run().q_des[0, 0]
+
+
+@pytest.mark.parametrize("field, value", [("segment", 0), ("segment", 1.5), ("segment", True), ("segment", "a"),
+                                          ("segment", None), ("segment", float("inf")), ("plot_rows", 1),
+                                          ("plot_rows", -1), ("plot_rows", 2.5)])
+def test_bad_segment_or_plot_rows_is_a_value_error_naming_it(tmp_path, field, value):
+    sc = Scenario.from_toml(config_path("fig2", "asmc"))
+    for call in ([lambda: next(iter(sc.run_segments(value, path=p))) for p in ("fast", "general")]
+                 if field == "segment" else []) + [lambda: sc.stream(tmp_path / "t.csv", **{field: value})]:
+        with pytest.raises(ValueError, match=f"^{field} must be a whole number"):
+            call()
+    assert not (tmp_path / "t.csv").exists()

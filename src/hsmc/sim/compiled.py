@@ -30,7 +30,7 @@ from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, Switch
 from ..registry import FORM_TWOLINK
 from . import _loop
 from .results import Trajectory
-from .simulator import DivergenceError, divergence_message, event_schedule
+from .simulator import DivergenceError, divergence_message, event_schedule, whole_count
 
 __all__ = ["unsupported_reason", "simulate_fast", "simulate_fast_segments", "check_shapes"]
 
@@ -132,12 +132,11 @@ def simulate_fast_segments(comp, segment: int, reference_samples=None, metrics_o
     enter the loop (the parameters, the events, q0, q̇0) are checked once (contract 2),
     each segment's signals as they come.
     """
+    segment = whole_count("segment", segment)
     reason = unsupported_reason(comp)
-    if reason is None and (isinstance(segment, bool) or int(segment) != segment or segment < 1):
-        raise ValueError(f"segment must be a whole number of samples >= 1 (got {segment!r})")
     if reason is not None:
         raise ValueError(f"the fast path cannot run this scenario: {reason}")
-    return _segments(comp, int(segment), reference_samples, metrics_only)
+    return _segments(comp, segment, reference_samples, metrics_only)
 
 
 def _segments(comp, segment, reference_samples, metrics_only):

@@ -166,8 +166,7 @@ def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timin
     each computed when asked for, so a long run needs one segment's memory; the pieces are
     the whole run's rows bit for bit (``Trajectory.concatenate`` joins them).  A piece that
     diverged is the last (status "diverged", nothing raised)."""
-    if isinstance(segment, bool) or int(segment) != segment or segment < 1:
-        raise ValueError(f"segment must be a whole number of samples >= 1 (got {segment!r})")
+    segment = whole_count("segment", segment)
     T, N = timing.control_period, timing.n_samples
     model = getattr(controller, "model", None)
     if model is not None and model.n != plant.n:
@@ -180,7 +179,6 @@ def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timin
             raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
     plant.validate_theta(np.asarray(theta, float))
     ev = event_schedule(theta, events, timing)
-    segment = int(segment)
     refs = reference.sample_segments(T, N, segment)
     noises = (noise.draw_segments(N, plant.n, segment) if noise is not None else
               ((k0, (None, None)) for k0 in range(0, N, segment)))
@@ -227,6 +225,15 @@ def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, no
                          status=status, message=message, path="general", period=T)
         if status != "ok":
             return
+
+
+def whole_count(name: str, value, minimum: int = 1) -> int:
+    """``value`` as an int if it is a whole number >= ``minimum`` (not a bool), else a
+    ValueError naming ``name``."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    if not ok or not np.isfinite(value) or value != int(value) or value < minimum:
+        raise ValueError(f"{name} must be a whole number >= {minimum} (got {value!r})")
+    return int(value)
 
 
 def divergence_message(t, q, dq, bound) -> str:

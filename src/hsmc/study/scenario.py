@@ -402,12 +402,17 @@ class Scenario:
 
         from ..sim.results import TrajectoryWriter, envelope_bucket
         from .metrics import MetricsAccumulator
+        from ..sim.results import FORMATS
+        from ..sim.simulator import whole_count
+        plot_rows, segment = whole_count("plot_rows", plot_rows, 2), whole_count("segment", segment)
+        if fmt not in FORMATS:
+            raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
         sim = self.config.simulation
         N = int(round(sim.duration / sim.control_period))
         bucket = envelope_bucket(N, plot_rows) if N > plot_rows else 0
         # pieces of whole buckets, so that each piece's envelope is the run's, piece by piece;
         # a run short enough to plot whole is one piece
-        segment = bucket * max(1, int(segment) // bucket) if bucket else N
+        segment = bucket * max(1, segment // bucket) if bucket else N
         m = self.config.metrics
         acc = writer = None
         shown, switches = [], []
