@@ -400,10 +400,9 @@ class Scenario:
         :class:`StreamedRun`."""
         from contextlib import ExitStack
 
-        from ..sim.results import TrajectoryWriter, envelope_bucket
-        from .metrics import MetricsAccumulator
-        from ..sim.results import FORMATS
+        from ..sim.results import FORMATS, TrajectoryWriter, envelope_bucket
         from ..sim.simulator import whole_count
+        from .metrics import MetricsAccumulator
         plot_rows, segment = whole_count("plot_rows", plot_rows, 2), whole_count("segment", segment)
         if fmt not in FORMATS:
             raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
