@@ -335,3 +335,28 @@ def test_bad_segment_or_plot_rows_is_a_value_error_naming_it(tmp_path, field, va
         with pytest.raises(ValueError, match=f"^{field} must be a whole number"):
             call()
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path):
+    """SIGINT while ``hsmc run`` writes a long run: exit 130 at once, one line, and no
+    trajectory file, metrics or folder left behind."""
+    import signal
+    import time
+    text = config_path("fig3", "alg2").read_text().replace("duration = 40.0", "duration = 20000.0")
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(CLI + ["run", str(cfg), "--out", str(out), "--format", "parquet", "--max-output", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not any(out.glob("*.tmp*")) and not any(out.glob(".*")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # until the writer has opened its temporary file: the run is under way
+    time.sleep(0.5)
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    took = time.monotonic() - sent
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["interrupted: nothing written"]
+    assert took < 5.0  # a piece of Fig. 3 takes about 10 ms to compute and 0.1 s to write; the whole run 30 s or more
+    assert not out.exists()

@@ -170,6 +170,11 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
         if created:
             shutil.rmtree(out, ignore_errors=True)  # nothing was written: leave no folder
         _fail(str(exc))
+    except KeyboardInterrupt:  # within one piece of the run; the trajectory file is atomic
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        err_console.print("interrupted: nothing written", markup=False, emoji=False, highlight=False)
+        raise typer.Exit(130)
     from .study.plots import plot_run, save_figure
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
