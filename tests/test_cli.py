@@ -329,3 +329,19 @@ def test_run_rejects_an_out_folder_under_a_file(tmp_path):
     assert proc.returncode == 2
     assert_one_line_error(proc, "--out")
     assert blocker.read_text() == "x"
+
+
+def test_ctrl_c_in_any_command_is_one_line_and_exit_130(tmp_path):
+    """typer turns a Ctrl-C inside a command into a silent exit 130; hsmc says so in one
+    line (commands with their own message, run and sweep, say only theirs)."""
+    import signal
+    import time
+    proc = subprocess.Popen([sys.executable, "-m", "hsmc.cli", "reproduce", "all", "--out", str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "r").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)  # the command is under way
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and stderr.splitlines() == ["interrupted"], stderr

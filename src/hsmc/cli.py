@@ -38,6 +38,16 @@ def _check_out(out: Path):
         _fail(f"--out: cannot create {out} ({parent} is not a writable folder)")
 
 
+_INTERRUPT_SAID = []  # set by _interrupted: main() then adds no line of its own
+
+
+def _interrupted(message: str):
+    """Ctrl-C (or SIGTERM) handled by a command: its one line, then exit 130."""
+    err_console.print(message, markup=False, emoji=False, highlight=False, soft_wrap=True)
+    _INTERRUPT_SAID.append(message)
+    raise typer.Exit(130)
+
+
 def _fail(message: str, code: int = 2):
     err_console.print(f"error: {message}", markup=False, emoji=False, highlight=False, soft_wrap=True)
     raise typer.Exit(code)
@@ -173,8 +183,7 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
     except KeyboardInterrupt:  # within one piece of the run; the trajectory file is atomic
         if created:
             shutil.rmtree(out, ignore_errors=True)
-        err_console.print("interrupted: nothing written", markup=False, emoji=False, highlight=False)
-        raise typer.Exit(130)
+        _interrupted("interrupted: nothing written")
     from .study.plots import plot_run, save_figure
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
@@ -372,9 +381,7 @@ def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml)
             _write_tables(sw, res, out, spec)  # what finished, marked incomplete (atomic writes)
         except typer.Exit:  # it could not write them (said in one line): still an interruption
             pass
-        err_console.print(f"interrupted: {res.done} of {len(res)} done; rerun to resume", markup=False,
-                          emoji=False, highlight=False)
-        raise typer.Exit(130)
+        _interrupted(f"interrupted: {res.done} of {len(res)} done; rerun to resume")
     _sweep_report(sw, res, out, spec)
 
 
@@ -560,8 +567,9 @@ def main():
                           soft_wrap=True)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
-        err_console.print("interrupted")
-        sys.exit(130)
+        code = 130
+    if code == 130 and not _INTERRUPT_SAID:  # typer turns a Ctrl-C in a command into a silent exit 130
+        err_console.print("interrupted", markup=False, emoji=False, highlight=False)
     sys.exit(code if isinstance(code, int) else 0)
 
 
