@@ -337,9 +337,10 @@ def test_bad_segment_or_plot_rows_is_a_value_error_naming_it(tmp_path, field, va
     assert not (tmp_path / "t.csv").exists()
 
 
-def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path):
-    """SIGINT while ``hsmc run`` writes a long run: exit 130 at once, one line, and no
-    trajectory file, metrics or folder left behind."""
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path, sig):
+    """SIGINT or SIGTERM while ``hsmc run`` writes a long run: exit 130 at once, one line,
+    and no trajectory file (or its temporary file), metrics or folder left behind."""
     import signal
     import time
     text = config_path("fig3", "alg2").read_text().replace("duration = 40.0", "duration = 20000.0")
@@ -353,7 +354,7 @@ def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path):
         time.sleep(0.05)  # until the writer has opened its temporary file: the run is under way
     time.sleep(0.5)
     sent = time.monotonic()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, sig))
     stdout, stderr = proc.communicate(timeout=60)
     took = time.monotonic() - sent
     assert proc.returncode == 130, stderr

@@ -174,16 +174,20 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     traj_file = out / f"trajectory.{fmt}"
+    restore = _interrupt_on_sigterm()
     try:  # the run streamed to the file in pieces: flat memory whatever its length
         done = sc.stream(traj_file, fmt, path=path.value if path else None, plot_rows=PLOT_MAX_ROWS)
     except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
         if created:
             shutil.rmtree(out, ignore_errors=True)  # nothing was written: leave no folder
         _fail(str(exc))
-    except KeyboardInterrupt:  # within one piece of the run; the trajectory file is atomic
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM, within one piece; the trajectory file is atomic
+        _ignore_signals()  # a further signal must not interrupt the clean-up
         if created:
             shutil.rmtree(out, ignore_errors=True)
         _interrupted("interrupted: nothing written")
+    finally:
+        restore()
     from .study.plots import plot_run, save_figure
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
@@ -418,6 +422,21 @@ def _stop_on_signals():
         for s, h in old.items():
             signal.signal(s, h)
     return stop, restore
+
+
+def _interrupt_on_sigterm():
+    """SIGTERM raises KeyboardInterrupt as Ctrl-C does (so the atomic writers remove their
+    temporary files); returns the function that puts the old handler back."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        old = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        return lambda: None
+    return lambda: signal.signal(signal.SIGTERM, old)
 
 
 def _ignore_signals():
