@@ -128,11 +128,22 @@ def test_user_components_fall_back_to_the_general_path():
 
 def test_compiled_code_is_cached_on_disk():
     """numba's cache files for the loop exist in hsmc's cache folder, keyed on a hash of
-    every compiled source (hsmc._jit), so a new process loads them instead of compiling."""
-    Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}}).run()
+    every compiled source (hsmc._jit), and a new process loads the loop from them instead
+    of compiling it (numba's own counters: a cache hit, no miss).  numba checks a cache
+    entry against a hash of the source's content, not its time stamp."""
+    import json
+    import subprocess
+    import sys
+    Scenario.from_dict({**BASE, "controller": {"kind": "adaptive_smc"}}).run()  # cached by now
     root = Path(numba.config.CACHE_DIR)
     assert root.name.startswith("hsmc-")
-    index = list(root.rglob("_loop.run-*.nbi"))
-    assert index, "no numba cache index for the compiled loop"
-    assert max(f.stat().st_mtime for f in index) >= Path(_loop.__file__).stat().st_mtime  # written for this source
+    assert list(root.rglob("_loop.run-*.nbi")), "no numba cache index for the compiled loop"
     assert list(root.rglob("_loop.run-*.nbc"))
+    code = ("import json, numba; from hsmc import Scenario; from hsmc.sim import _loop; "
+            f"Scenario.from_dict({{**{BASE!r}, 'controller': {{'kind': 'adaptive_smc'}}}}).run(); "
+            "s = _loop.run.stats; print(json.dumps([sum(s.cache_hits.values()), sum(s.cache_misses.values()), "
+            "numba.config.CACHE_DIR]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    hits, misses, cache_dir = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (hits, misses, cache_dir) == (1, 0, str(root))
