@@ -202,25 +202,37 @@ class PrefilteredSquareWave(Reference):
         pieces are bit for bit the rows of :meth:`sample` on the whole grid."""
         if int(segment) < 1:
             raise ValueError(f"segment must be >= 1 samples (got {segment})")
-        per_joint = list(zip(*(self.joint_values(k).tolist() for k in self._FIELDS)))
-        state = {key: np.array([float(key[3]), 0.0]) for key in per_joint}
-        disc = {key: self._discretisation(period, key[2]) for key in per_joint}
+        state = self._rest()
         for k0 in range(0, int(n_samples), int(segment)):
             k1 = min(k0 + int(segment), int(n_samples))
-            t = np.arange(k0, k1 + 1) * period
-            cols = [np.empty((k1 - k0 + 1, self.n)) for _ in range(3)]
-            done: dict = {}
-            for j, key in enumerate(per_joint):
-                if key in done:
-                    for c in cols:
-                        c[:, j] = c[:, done[key]]
-                    continue
-                done[key] = j
-                prefiltered_square_columns(t, float(key[0]), float(key[1]), *disc[key], state[key], float(key[2]), j,
-                                           *cols)
-            for key, j in done.items():
+            cols, first = self._columns(np.arange(k0, k1 + 1) * period, period, state)
+            for key, j in first.items():
                 state[key] = np.array([cols[0][-1, j], cols[1][-1, j]])
             yield k0, (cols[0][:-1], cols[1][:-1], cols[2][:-1])
+
+    def _rest(self) -> dict:
+        """The filter's initial state (q_d(0) = initial, at rest) per distinct joint setting."""
+        return {key: np.array([float(key[3]), 0.0]) for key in self._per_joint()}
+
+    def _per_joint(self) -> list:
+        """(amplitude, period, wn, initial) of each joint."""
+        return list(zip(*(self.joint_values(k).tolist() for k in self._FIELDS)))
+
+    def _columns(self, t, h, state):
+        """(q_d, q̇_d, q̈_d) on the uniform grid t of step h from the filter states ``state``
+        (per distinct joint setting), and the first joint of each setting: joints with
+        equal settings share one filter run."""
+        cols = [np.empty((t.size, self.n)) for _ in range(3)]
+        first: dict = {}
+        for j, key in enumerate(self._per_joint()):
+            if key in first:
+                for c in cols:
+                    c[:, j] = c[:, first[key]]
+                continue
+            first[key] = j
+            phi, gam = self._discretisation(h, key[2])
+            prefiltered_square_columns(t, float(key[0]), float(key[1]), phi, gam, state[key], float(key[2]), j, *cols)
+        return cols, first
 
     def sample(self, t):
         tc = np.ascontiguousarray(np.atleast_1d(np.asarray(t, float)))
@@ -228,18 +240,7 @@ class PrefilteredSquareWave(Reference):
             raise ValueError("PrefilteredSquareWave.sample needs a uniform grid starting at t = 0 "
                              "(the filter starts at rest at t = 0)")
         h = tc[1] - tc[0] if tc.size > 1 else 0.0
-        per_joint = list(zip(*(self.joint_values(k).tolist() for k in self._FIELDS)))
-        done: dict = {}  # joints with equal settings share one filter run
-        cols = [np.empty((tc.size, self.n)) for _ in range(3)]
-        for j, key in enumerate(per_joint):
-            if key in done:
-                for c in cols:
-                    c[:, j] = c[:, done[key]]
-                continue
-            done[key] = j
-            phi, gam = self._discretisation(h, key[2])
-            prefiltered_square_columns(tc, float(key[0]), float(key[1]), phi, gam, np.array([float(key[3]), 0.0]),
-                                       float(key[2]), j, *cols)
+        cols, _ = self._columns(tc, h, self._rest())
         return cols[0], cols[1], cols[2]
 
 
