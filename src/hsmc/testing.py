@@ -129,6 +129,7 @@ import dataclasses
 import inspect
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -604,6 +605,7 @@ def check_robot(robot, *, seed: int = 0, n_states: int = 8, rtol: float = 1e-8) 
     fd_bias = _is_default(robot, "bias_regressor") and _is_default(robot, "filter_regressors")
     fd_filter = _is_default(robot, "filter_regressors")
     form = _compiled_form(robot, n, p, led)
+    setup = _Setup(robot, call, led, n, p, rtol, fd_bias, fd_filter, has_advance, form)
     known_part = False
     first_pd_theta = None
     states = []
@@ -611,27 +613,58 @@ def check_robot(robot, *, seed: int = 0, n_states: int = 8, rtol: float = 1e-8) 
         q, dq, v, a, x = smp.q(), smp.vec(), smp.vec(), smp.vec(), smp.vec()
         v2, a2 = smp.vec(), smp.vec()
         alpha, beta = smp.rng.uniform(-2.0, 2.0, 2)
-        theta = smp.theta()
+        state = _State(q, dq, v, a, x, v2, a2, alpha, beta, smp.theta())
         where = f"state {i} (q = {np.round(q, 3).tolist()})"
         try:
-            st = _robot_state(robot, call, led, n, p, q, dq, v, a, x, v2, a2, alpha, beta, theta, where, rtol,
-                              fd_bias, fd_filter, has_advance, form)
+            st = _robot_state(setup, state, where)
         except Exception as e:  # noqa: BLE001 - a checker bug must still not hide the other results
             led.fail("attributes", f"the checker itself raised {_exc(e)}", where=where)
             continue
         states.append(st)
         known_part = known_part or st["known_part"]
         if first_pd_theta is None and st["pd"]:
-            first_pd_theta = theta
+            first_pd_theta = state.theta
     _validate_theta_checks(robot, led, call, p, first_pd_theta, known_part)
     if not has_advance:
         led.skip("advance", "the robot has no advance() (the engine integrates forward_dynamics by RK4)")
     return led.finish()
 
 
-def _robot_state(robot, call, led, n, p, q, dq, v, a, x, v2, a2, alpha, beta, theta, w, rtol, fd_bias, fd_filter,
-                 has_advance, form):
+class _Setup(NamedTuple):
+    """What every per-state check of :func:`check_robot` shares."""
+
+    robot: object
+    call: object  # _RobotCalls
+    led: object  # _Ledger
+    n: int
+    p: int
+    rtol: float
+    fd_bias: bool  # the bias regressor is the base class's finite differences
+    fd_filter: bool  # so are the filter regressors
+    has_advance: bool
+    form: object  # the robot's compiled form, or None
+
+
+class _State(NamedTuple):
+    """One random state of :func:`check_robot`: q, q̇, the regressor's v and a, a vector x,
+    a second (v, a) and the weights of their combination, and theta."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    x: np.ndarray
+    v2: np.ndarray
+    a2: np.ndarray
+    alpha: float
+    beta: float
+    theta: np.ndarray
+
+
+def _robot_state(setup: _Setup, state: _State, w: str):
     """Every per-state check (R2-R14, R16, R18) at one state."""
+    _, call, led, n, _, rtol, fd_bias, fd_filter, has_advance, form = setup
+    q, dq, v, a, x, v2, a2, alpha, beta, theta = state
     Y = call("regressor", q, dq, v, a, where=w)
     aff = call("affine_regressor", q, dq, v, a, where=w)
     M = call("mass_matrix", q, theta, where=w)
@@ -726,8 +759,7 @@ def _robot_state(robot, call, led, n, p, q, dq, v, a, x, v2, a2, alpha, beta, th
             err = max(_step_score(adv[0], ref[0], q), _step_score(adv[1], ref[1], dq))
             led.value("advance", err, ADVANCE_TOL, w + f", h = {ADVANCE_STEP}")
     if form is not None:
-        _kernel_checks(form, led, n, p, q, dq, v, a, x, theta, tau, ref, aff, mom, bias, call, w, rtol, solve_tol,
-                       fd_bias)
+        _kernel_checks(setup, state, w, tau, ref, aff, mom, bias, solve_tol)
     return st
 
 
@@ -850,13 +882,15 @@ def _rk4_extra(kernel):
     return None
 
 
-def _kernel_checks(form, led, n, p, q, dq, v, a, x, theta, tau, ref, aff, mom, bias, call, w, rtol, solve_tol,
-                   fd_bias):
-    """R18 at one state."""
+def _kernel_checks(setup: _Setup, state: _State, w: str, tau, ref, aff, mom, bias, solve_tol):
+    """R18 at one state: the compiled kernels against the robot's methods (``tau``,
+    ``ref``, ``aff``, ``mom``, ``bias``: what they returned at ``state``)."""
     from .models import _dynamics as D
 
+    form, led, n, p, call, rtol, fd_bias = setup.form, setup.led, setup.n, setup.p, setup.call, setup.rtol, \
+        setup.fd_bias
     rob, f64 = form.record, (lambda z: np.ascontiguousarray(z, dtype=np.float64))
-    q, dq, v, a, x, theta = (f64(z) for z in (q, dq, v, a, x, theta))
+    q, dq, v, a, x, theta = (f64(z) for z in (state.q, state.dq, state.v, state.a, state.x, state.theta))
 
     def run(check, body):
         try:
