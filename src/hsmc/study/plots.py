@@ -438,28 +438,7 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
         grid = []
         for j in range(n):
             ax = panel(sub[j // ncols, j % ncols], role, j)
-            name = _joint_label(traj, j)
-            if role == "position":
-                ax.plot(traj.t, traj.q[:, j], color="black", linewidth=0.9, label=f"$q_{{{j + 1}}}$")
-                ax.plot(traj.t, traj.q_des[:, j], color="black", linestyle="--", linewidth=0.9,
-                        label=f"$q_{{d{j + 1}}}$")
-                ax.set_title(f"$q_{{{j + 1}}}$ · {name}", fontsize=9)
-                _no_offset(ax)
-                unit = "position (rad)"
-            elif role == "error":
-                ax.plot(traj.t, traj.e[:, j], color=ERROR_COLOR, linewidth=0.8, label=f"$e_{{{j + 1}}}$")
-                _switch_lines(ax, traj)
-                ax.axhline(0.0, color="0.6", linewidth=0.5, zorder=0.6)
-                if zoom is not None:
-                    ax.set_ylim(-zoom[j], zoom[j])
-                ax.set_title(f"$e_{{{j + 1}}}$ · {name}", fontsize=9)
-                _scaled_ticks(ax, e_factor)
-                unit = f"error ({e_prefix}rad)" + ("" if zoom is None else f", t ≥ {zoom_after:g} s")
-            else:
-                ax.plot(traj.t, traj.tau[:, j], color="black", linewidth=0.6, label=fr"$\tau_{{{j + 1}}}$")
-                _no_offset(ax)
-                ax.set_title(fr"$\tau_{{{j + 1}}}$ · {name}", fontsize=9)
-                unit = "torque (N·m)"
+            unit = _joint_panel(ax, traj, role, j, zoom, zoom_after, e_factor, e_prefix)
             if j % ncols == 0:
                 ax.set_ylabel(unit, fontsize=8)
             grid.append(ax)
@@ -473,33 +452,12 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
         bottom_panels = []
         for i, k in enumerate(shown):
             ax = panel(cells[i], "parameter", k)
-            ax.plot(traj.t, traj.theta_hat[:, k], color=ESTIMATE_COLOR, linewidth=1.0,
-                    label=fr"$\hat\theta$ {_param_label(traj, k)}")
-            ax.plot(traj.t, traj.theta[:, k], color="black", linestyle="--", linewidth=1.0,
-                    label=fr"$\theta$ {_param_label(traj, k)}")
-            _switch_lines(ax, traj)
-            _no_offset(ax)
-            label = _param_label(traj, k)
-            unit = parameter_unit(traj.param_names[k] if traj.param_names is not None else None)
-            # the name is the title; with many panels the y label is only the unit (long names
-            # would run into the neighbouring panel), with few (payload_mass) name and unit
-            if unit:
-                ax.set_ylabel(unit if note else f"{label} ({unit})", fontsize=8)
-            heading = label
-            if i == 0 and note:  # wrapped to the panel's width: it must not run over its neighbour
-                heading = textwrap.fill(note, width=max(20, int(12 * width / bcols))) + "\n" + label
-            ax.set_title(heading, fontsize=9, loc="left" if (i == 0 and note) else "center")
+            # the first panel carries the note, wrapped to its width (it must not run over its neighbour)
+            _parameter_panel(ax, traj, k, note, note if i == 0 else "", max(20, int(12 * width / bcols)))
             bottom_panels.append(ax)
         if hybrid:
             ax = panel(cells[len(shown)], "candidate", 0)
-            ax.step(traj.t, traj.candidate, where="post", color=ESTIMATE_COLOR, linewidth=0.9, label="candidate")
-            recs = traj.switches or []
-            ax.plot([r.t for r in recs], [r.target for r in recs], linestyle="none", marker="o", markersize=3.5,
-                    markerfacecolor="white", markeredgecolor="tab:orange", markeredgewidth=1.0, label="resets")
-            _switch_lines(ax, traj)
-            ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=5))
-            ax.set_ylabel("candidate i (0 = none)", fontsize=8)
-            ax.set_title(f"candidate in the loop, {len(recs)} reset{'s' if len(recs) != 1 else ''}", fontsize=9)
+            _candidate_panel(ax, traj)
             bottom_panels.append(ax)
         _hide_inner_ticks(bottom_panels, nbottom, bcols)
         bottom_axes = [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
@@ -509,19 +467,7 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     if first is not None:
         _finish_time_axis(first, traj)
 
-    handles = [Line2D([], [], color=ERROR_COLOR, linewidth=1.0, label="tracking error $e_j$")]
-    if positions:
-        handles = _position_handles() + handles
-    if shown:
-        handles += [Line2D([], [], color=ESTIMATE_COLOR, linewidth=1.0, label=r"estimate $\hat\theta$"),
-                    Line2D([], [], color="black", linestyle="--", linewidth=1.0, label=r"true $\theta$")]
-    if hybrid:
-        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=4, markerfacecolor="white",
-                              markeredgecolor="tab:orange", label="reset to candidate"))
-    if traj.switches:
-        handles.append(_switch_handle())
-    if traj.event_times:
-        handles.append(_event_handle())
+    handles = _run_legend(traj, positions, bool(shown), hybrid)
     fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(width // 1.7))),
                fontsize=8, frameon=False)
 
@@ -533,6 +479,79 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     if heading:
         fig.suptitle(heading, fontsize=11)
     return fig
+
+
+def _joint_panel(ax, traj, role, j, zoom, zoom_after, e_factor, e_prefix) -> str:
+    """Joint j's panel of :func:`plot_run`'s ``role`` section ("position", "error" or
+    "torque"); returns its y label."""
+    name = _joint_label(traj, j)
+    if role == "position":
+        ax.plot(traj.t, traj.q[:, j], color="black", linewidth=0.9, label=f"$q_{{{j + 1}}}$")
+        ax.plot(traj.t, traj.q_des[:, j], color="black", linestyle="--", linewidth=0.9, label=f"$q_{{d{j + 1}}}$")
+        ax.set_title(f"$q_{{{j + 1}}}$ · {name}", fontsize=9)
+        _no_offset(ax)
+        return "position (rad)"
+    if role == "error":
+        ax.plot(traj.t, traj.e[:, j], color=ERROR_COLOR, linewidth=0.8, label=f"$e_{{{j + 1}}}$")
+        _switch_lines(ax, traj)
+        ax.axhline(0.0, color="0.6", linewidth=0.5, zorder=0.6)
+        if zoom is not None:
+            ax.set_ylim(-zoom[j], zoom[j])
+        ax.set_title(f"$e_{{{j + 1}}}$ · {name}", fontsize=9)
+        _scaled_ticks(ax, e_factor)
+        return f"error ({e_prefix}rad)" + ("" if zoom is None else f", t ≥ {zoom_after:g} s")
+    ax.plot(traj.t, traj.tau[:, j], color="black", linewidth=0.6, label=fr"$\tau_{{{j + 1}}}$")
+    _no_offset(ax)
+    ax.set_title(fr"$\tau_{{{j + 1}}}$ · {name}", fontsize=9)
+    return "torque (N·m)"
+
+
+def _parameter_panel(ax, traj, k, note, heading_note, wrap) -> None:
+    """Parameter k's panel of :func:`plot_run`: theta_hat against theta; ``note`` (some
+    parameters left out) shortens the y label to the unit, ``heading_note`` (that note, on
+    the first panel only) goes above the title, wrapped at ``wrap`` characters."""
+    label = _param_label(traj, k)
+    ax.plot(traj.t, traj.theta_hat[:, k], color=ESTIMATE_COLOR, linewidth=1.0, label=fr"$\hat\theta$ {label}")
+    ax.plot(traj.t, traj.theta[:, k], color="black", linestyle="--", linewidth=1.0, label=fr"$\theta$ {label}")
+    _switch_lines(ax, traj)
+    _no_offset(ax)
+    unit = parameter_unit(traj.param_names[k] if traj.param_names is not None else None)
+    # the name is the title; with many panels the y label is only the unit (long names
+    # would run into the neighbouring panel), with few (payload_mass) name and unit
+    if unit:
+        ax.set_ylabel(unit if note else f"{label} ({unit})", fontsize=8)
+    heading = textwrap.fill(heading_note, width=wrap) + "\n" + label if heading_note else label
+    ax.set_title(heading, fontsize=9, loc="left" if heading_note else "center")
+
+
+def _candidate_panel(ax, traj) -> None:
+    """:func:`plot_run`'s candidate panel: the index in the loop, a marker at each reset."""
+    ax.step(traj.t, traj.candidate, where="post", color=ESTIMATE_COLOR, linewidth=0.9, label="candidate")
+    recs = traj.switches or []
+    ax.plot([r.t for r in recs], [r.target for r in recs], linestyle="none", marker="o", markersize=3.5,
+            markerfacecolor="white", markeredgecolor="tab:orange", markeredgewidth=1.0, label="resets")
+    _switch_lines(ax, traj)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=5))
+    ax.set_ylabel("candidate i (0 = none)", fontsize=8)
+    ax.set_title(f"candidate in the loop, {len(recs)} reset{'s' if len(recs) != 1 else ''}", fontsize=9)
+
+
+def _run_legend(traj, positions, parameters, hybrid) -> list:
+    """The handles of :func:`plot_run`'s one legend: line styles, never joints or parameters."""
+    handles = [Line2D([], [], color=ERROR_COLOR, linewidth=1.0, label="tracking error $e_j$")]
+    if positions:
+        handles = _position_handles() + handles
+    if parameters:
+        handles += [Line2D([], [], color=ESTIMATE_COLOR, linewidth=1.0, label=r"estimate $\hat\theta$"),
+                    Line2D([], [], color="black", linestyle="--", linewidth=1.0, label=r"true $\theta$")]
+    if hybrid:
+        handles.append(Line2D([], [], linestyle="none", marker="o", markersize=4, markerfacecolor="white",
+                              markeredgecolor="tab:orange", label="reset to candidate"))
+    if traj.switches:
+        handles.append(_switch_handle())
+    if traj.event_times:
+        handles.append(_event_handle())
+    return handles
 
 
 def save_figure(fig: Figure, path, dpi: int = DPI, format: str | None = None) -> str:
