@@ -1137,11 +1137,19 @@ def check_controller(controller, *, seed: int = 0, n_steps: int = 150, period: f
         led.fail("init_pure", f"two calls of init(q0, dq0) gave different states: {diff}")
     else:
         led.ok("init_pure")
-    # the run: C4-C9 at every sample
-    state = states[0]
+    # the run: C4-C9 at every sample, then C10
     k0 = int(n_steps) // 2
+    saved, observations, outputs = _controller_run(led, controller, smp, states[0], int(n_steps), k0, period,
+                                                   needs_truth, theta_true, n, p)
+    _controller_replay(led, controller, saved, observations, outputs, k0, int(n_steps), period)
+    return led.finish()
+
+
+def _controller_run(led, controller, smp, state, n_steps, k0, period, needs_truth, theta_true, n, p):
+    """C4-C9 at every sample of a run of ``n_steps`` random observations from ``state``;
+    returns (the state before sample k0, the observations, each sample's outputs)."""
     saved, observations, outputs = None, [], []
-    for k in range(int(n_steps)):
+    for k in range(n_steps):
         obs = Observation(k, k * period, smp.q(), smp.vec(), smp.q(), smp.vec(), smp.vec(),
                           theta_true.copy() if needs_truth else None)
         where = f"sample {k}"
@@ -1201,12 +1209,16 @@ def check_controller(controller, *, seed: int = 0, n_steps: int = 150, period: f
         led.skip("truth_unused", "the controller requires the plant's truth")
     else:
         led.skip("truth_unused", "not run: step was not pure at any sample (see step_pure)")
-    # C10
-    if saved is None or len(outputs) < int(n_steps):
+    return saved, observations, outputs
+
+
+def _controller_replay(led, controller, saved, observations, outputs, k0, n_steps, period):
+    """C10: replaying the run from the state saved at sample k0 gives the same outputs."""
+    if saved is None or len(outputs) < n_steps:
         led.skip("replay", "not run: the run did not reach its end")
-        return led.finish()
+        return
     state = saved
-    for k in range(k0, int(n_steps)):
+    for k in range(k0, n_steps):
         try:
             out, state = controller.step(state, _clone(observations[k]), period)
         except Exception as e:  # noqa: BLE001
@@ -1218,4 +1230,4 @@ def check_controller(controller, *, seed: int = 0, n_steps: int = 150, period: f
             break
     else:
         led.ok("replay")
-    return led.finish()
+
