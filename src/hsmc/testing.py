@@ -1230,4 +1230,3 @@ def _controller_replay(led, controller, saved, observations, outputs, k0, n_step
             break
     else:
         led.ok("replay")
-
