@@ -64,8 +64,6 @@ class Format_(str, Enum):
     parquet = "parquet"
 
 
-#: runs longer than this many samples are plotted from their min/max envelope (Trajectory.decimated)
-PLOT_MAX_ROWS = 100_000
 _UNITS = {"": 1, "b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12, "kib": 2**10, "mib": 2**20,
           "gib": 2**30, "tib": 2**40}
 
@@ -176,7 +174,7 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
     traj_file = out / f"trajectory.{fmt}"
     restore = _interrupt_on_sigterm()
     try:  # the run streamed to the file in pieces: flat memory whatever its length
-        done = sc.stream(traj_file, fmt, path=path.value if path else None, plot_rows=PLOT_MAX_ROWS)
+        done = sc.stream(traj_file, fmt, path=path.value if path else None)
     except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
         if created:
             shutil.rmtree(out, ignore_errors=True)  # nothing was written: leave no folder

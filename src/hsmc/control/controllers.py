@@ -22,6 +22,7 @@ objects validate them (the config layer adds the field path to their messages).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -117,12 +118,13 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-class _Compiled:
+class _Compiled(ABC):
     """The shared machinery of the built-in controllers: the parameter bundle per control
     period (cached) and the step through the compiled control sample."""
 
-    def _bundle(self, period: float) -> S.Params:  # pragma: no cover - each subclass builds its own
-        raise NotImplementedError
+    @abstractmethod
+    def _bundle(self, period: float) -> S.Params:
+        """The controller's compiled parameter bundle for control period ``period``."""
 
     def params(self, period: float) -> S.Params:
         """The compiled parameter bundle for control period ``period`` (``control._step``)."""

@@ -35,9 +35,9 @@ Contract:
    the memory of one segment: ``sim.compiled.simulate_fast_segments``).  A call computes
    the run's samples k0 .. k0 + N - 1 (N the rows of ``sig``; ``run_.k0``): events and
    switches are numbered on the run's grid, the signals and the log by the call's rows.
-   With ``run_.resume`` it starts from the state the previous call left in B, X and W (the
-   plant's q, q̇ and theta, the controller's state) instead of the initial state, and
-   skips the events before step k0 m, which that call applied.  The same operations in
+   With k0 > 0 it starts from the state the previous call left in B, X and W (the plant's
+   q, q̇ and theta, the controller's state) instead of the initial state, and skips the
+   events before step k0 m, which that call applied.  The same operations in
    the same order: the segments' rows are the whole run's, bit for bit.
 """
 
@@ -69,8 +69,7 @@ class Run(NamedTuple):
     state_bound: float
     full_log: bool
     noisy: bool
-    k0: int = 0  # the run's sample index of this call's first sample (contract 3)
-    resume: bool = False  # continue from the state left in the buffers (contract 3)
+    k0: int = 0  # the run's sample index of this call's first sample; > 0: continue (contract 3)
 
 
 class Signals(NamedTuple):
@@ -210,7 +209,7 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
     q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
     m = run_.substeps
     k0 = run_.k0
-    if not run_.resume:
+    if k0 == 0:  # the run's start; else continue from the buffers (contract 3)
         copy_into(plant.q0, q)
         copy_into(plant.dq0, dq)
         copy_into(plant.theta0, theta_now)

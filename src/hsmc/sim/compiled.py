@@ -30,7 +30,8 @@ from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, Switch
 from ..registry import FORM_TWOLINK
 from . import _loop
 from .results import Trajectory
-from .simulator import DivergenceError, divergence_message, event_schedule, whole_count
+from .._errors import whole_count
+from .simulator import DivergenceError, divergence_message, event_schedule, signal_segments
 
 __all__ = ["unsupported_reason", "simulate_fast", "simulate_fast_segments", "check_shapes"]
 
@@ -150,11 +151,7 @@ def _segments(comp, segment, reference_samples, metrics_only):
     comp.robot.validate_theta(f(comp.theta))
     if reference_samples is not None:
         check_shapes(comp, params, *reference_samples, rows=N)
-        refs = ((k0, tuple(x[k0:k0 + segment] for x in reference_samples)) for k0 in range(0, N, segment))
-    else:
-        refs = comp.reference.sample_segments(T, N, segment)
-    noise = (comp.noise.draw_segments(N, n, segment) if comp.noise is not None else
-             ((k0, (np.zeros((0, n)), np.zeros((0, n)))) for k0 in range(0, N, segment)))
+    no_noise = np.zeros((0, n))
     form = comp.robot.compiled()
     plant = _loop.Plant(f(comp.theta), f(comp.q0), f(comp.dq0), np.ascontiguousarray(ev_steps, np.int64),
                         f(ev_thetas).reshape(len(comp.events), p))
@@ -162,13 +159,13 @@ def _segments(comp, segment, reference_samples, metrics_only):
     X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
     rec, rws = form.record, form.workspace()
     two_link = form.record[0] == FORM_TWOLINK and n == 2 and p == 2  # contract 3: the loop compiled for these sizes
-    for (k0, ref), (_, (nq, ndq)) in zip(refs, noise):
+    for k0, ref, (nq, ndq) in signal_segments(comp.reference, comp.noise, T, N, n, segment, reference_samples):
         qd, dqd, ddqd = (f(x) for x in ref)
-        nq, ndq = f(nq), f(ndq)
+        nq, ndq = (no_noise, no_noise) if nq is None else (f(nq), f(ndq))
         rows = qd.shape[0]
         check_shapes(comp, params, qd, dqd, ddqd, nq, ndq, rows=rows)
         run = _loop.Run(float(timing.dt), int(timing.substeps), float(comp.state_bound), not metrics_only,
-                        comp.noise is not None, k0, k0 > 0)
+                        comp.noise is not None, k0)
         M = 0 if metrics_only else rows
         log = _loop.Log(np.empty((M, n)), np.empty((M, n)), np.empty((rows, n)), np.empty((M, n)),
                         np.empty((rows, n)), np.empty((rows, p)), np.empty((M, p)), np.zeros(rows, np.int64),

@@ -28,6 +28,7 @@ from scipy.interpolate import CubicSpline
 
 from numba import njit
 
+from .._errors import whole_count
 from .._jit import JIT, LOOP
 
 __all__ = ["Reference", "PrefilteredSquareWave", "Sinusoid", "SampledTrajectory", "PointToPoint"]
@@ -90,10 +91,9 @@ class Reference(ABC):
         reference in pieces).  This default samples each segment's own times, which is
         right for a reference that is a function of t; a reference with a state (a
         filter) carries it from segment to segment."""
-        if int(segment) < 1:
-            raise ValueError(f"segment must be >= 1 samples (got {segment})")
-        for k0 in range(0, int(n_samples), int(segment)):
-            k1 = min(k0 + int(segment), int(n_samples))
+        segment = whole_count("segment", segment)
+        for k0 in range(0, int(n_samples), segment):
+            k1 = min(k0 + segment, int(n_samples))
             yield k0, self.sample(np.arange(k0, k1) * period)
 
 
@@ -200,11 +200,10 @@ class PrefilteredSquareWave(Reference):
         """:meth:`Reference.sample_segments` with the filter's state carried over: each
         segment is filtered with one sample more, whose (q_d, q̇_d) starts the next, so the
         pieces are bit for bit the rows of :meth:`sample` on the whole grid."""
-        if int(segment) < 1:
-            raise ValueError(f"segment must be >= 1 samples (got {segment})")
+        segment = whole_count("segment", segment)
         state = self._rest()
-        for k0 in range(0, int(n_samples), int(segment)):
-            k1 = min(k0 + int(segment), int(n_samples))
+        for k0 in range(0, int(n_samples), segment):
+            k1 = min(k0 + segment, int(n_samples))
             cols, first = self._columns(np.arange(k0, k1 + 1) * period, period, state)
             for key, j in first.items():
                 state[key] = np.array([cols[0][-1, j], cols[1][-1, j]])

@@ -25,6 +25,8 @@ __all__ = ["Trajectory", "csv_columns", "TrajectoryWriter", "output_size", "enve
            "CHUNK_ROWS"]
 
 _SIGNALS = ("q", "dq", "q_des", "dq_des", "ddq_des", "e", "s", "tau")
+#: every per-sample array of a Trajectory but t
+_SAMPLED = _SIGNALS + ("theta_hat", "theta", "candidate", "V")
 #: rows formatted or converted at a time when a trajectory is written
 CHUNK_ROWS = 16384
 #: the file formats of a trajectory, and their bytes per value for :func:`output_size`: a
@@ -62,6 +64,14 @@ def output_size(n: int, p: int, samples: int, fmt: str = "csv") -> int:
 def envelope_bucket(rows: int, max_rows: int) -> int:
     """Samples per bucket of :meth:`Trajectory.decimated`'s envelope of ``rows`` samples."""
     return -(-int(rows) // (int(max_rows) // 2))
+
+
+def sample_range(start: float, stop: float, period: float, rows: int) -> tuple[int, int]:
+    """Rows [i0, i1) of the samples t_k = k ``period``, k < ``rows``, with start <= t < stop."""
+    n = int(rows)
+    i0 = int(np.clip(np.ceil(start / period - 1e-9), 0, n)) if np.isfinite(start) else (0 if start < 0 else n)
+    i1 = int(np.clip(np.ceil(stop / period - 1e-9), 0, n)) if np.isfinite(stop) else (n if stop > 0 else 0)
+    return i0, max(i0, i1)
 
 
 class TrajectoryWriter:
@@ -240,7 +250,7 @@ class Trajectory:
         if len(pieces) == 1:
             return first
         d = {name: np.concatenate([getattr(x, name) for x in pieces])
-             for name in ("t",) + _SIGNALS + ("theta_hat", "theta", "candidate", "V")}
+             for name in ("t",) + _SAMPLED}
         return cls(**d, switches=[r for x in pieces for r in x.switches], status=last.status, message=last.message,
                    path=first.path, period=first.period, param_names=first.param_names,
                    joint_names=first.joint_names, event_times=list(first.event_times), title=first.title)
@@ -277,7 +287,7 @@ class Trajectory:
                 out[1::2] = np.maximum.reduceat(a, starts, axis=0)
             return out
 
-        d = {name: env(getattr(self, name)) for name in _SIGNALS + ("theta_hat", "theta", "candidate", "V")}
+        d = {name: env(getattr(self, name)) for name in _SAMPLED}
         return Trajectory(t=t, **d, switches=list(self.switches), status=self.status, message=self.message,
                           path=self.path, period=self.period, param_names=self.param_names,
                           joint_names=self.joint_names, event_times=list(self.event_times), title=self.title)
@@ -292,7 +302,4 @@ class Trajectory:
 
     def window_slice(self, start: float, stop: float) -> slice:
         """The samples with start <= t < stop as a slice (t_k = k T is uniform)."""
-        n = self.t.size
-        i0 = int(np.clip(np.ceil(start / self.period - 1e-9), 0, n)) if np.isfinite(start) else (0 if start < 0 else n)
-        i1 = int(np.clip(np.ceil(stop / self.period - 1e-9), 0, n)) if np.isfinite(stop) else (n if stop > 0 else 0)
-        return slice(i0, max(i0, i1))
+        return slice(*sample_range(start, stop, self.period, self.t.size))

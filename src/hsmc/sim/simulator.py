@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._errors import whole_count
 from ..control import _laws
 from ..control.controllers import Observation
 from ..models.robot import Robot, advance
@@ -60,9 +61,7 @@ class MeasurementNoise:
         follows all of the q noise in :meth:`draw`'s stream, so a second generator of the
         same seed first skips n_samples x n draws (a segment at a time)."""
         sq, sdq = self._sigmas(n)
-        segment, n_samples = int(segment), int(n_samples)
-        if segment < 1:
-            raise ValueError(f"segment must be >= 1 samples (got {segment})")
+        segment, n_samples = whole_count("segment", segment), int(n_samples)
         if segment >= n_samples:
             yield 0, self.draw(n_samples, n)
             return
@@ -179,20 +178,33 @@ def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timin
             raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
     plant.validate_theta(np.asarray(theta, float))
     ev = event_schedule(theta, events, timing)
-    refs = reference.sample_segments(T, N, segment)
-    noises = (noise.draw_segments(N, plant.n, segment) if noise is not None else
-              ((k0, (None, None)) for k0 in range(0, N, segment)))
-    return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, noises)
+    signals = signal_segments(reference, noise, T, N, plant.n, segment)
+    return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals)
 
 
-def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, noises):
+def signal_segments(reference, noise, period: float, n_samples: int, n: int, segment: int, samples=None):
+    """``(k0, (q_d, q̇_d, q̈_d), (n_q, n_q̇))`` per segment of at most ``segment`` samples:
+    what both loops read, the reference (``samples`` if given, the whole grid's, else
+    ``Reference.sample_segments``) and the noise (``MeasurementNoise.draw_segments``;
+    (None, None) without noise), drawn a segment at a time."""
+    if samples is not None:
+        refs = ((k0, tuple(x[k0:k0 + segment] for x in samples)) for k0 in range(0, n_samples, segment))
+    else:
+        refs = reference.sample_segments(period, n_samples, segment)
+    noises = (noise.draw_segments(n_samples, n, segment) if noise is not None else
+              ((k0, (None, None)) for k0 in range(0, n_samples, segment)))
+    for (k0, ref), (_, pair) in zip(refs, noises):
+        yield k0, ref, pair
+
+
+def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals):
     T, m = timing.control_period, timing.substeps
     ev_steps, ev_thetas = ev
     theta_now = np.array(theta, dtype=np.float64)
     q, dq = np.array(q0, dtype=np.float64), np.array(dq0, dtype=np.float64)
     truth = controller.requires_plant_truth
     state, next_ev = None, 0
-    for (k0, (qd, dqd, ddqd)), (_, (nq, ndq)) in zip(refs, noises):
+    for k0, (qd, dqd, ddqd), (nq, ndq) in signals:
         rows = qd.shape[0]
         if state is None:
             state = controller.init(q, dq, T) if nq is None else controller.init(q + nq[0], dq + ndq[0], T)
@@ -225,15 +237,6 @@ def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, refs, no
                          status=status, message=message, path="general", period=T)
         if status != "ok":
             return
-
-
-def whole_count(name: str, value, minimum: int = 1) -> int:
-    """``value`` as an int if it is a whole number >= ``minimum`` (not a bool), else a
-    ValueError naming ``name``."""
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    if not ok or not np.isfinite(value) or value != int(value) or value < minimum:
-        raise ValueError(f"{name} must be a whole number >= {minimum} (got {value!r})")
-    return int(value)
 
 
 def divergence_message(t, q, dq, bound) -> str:

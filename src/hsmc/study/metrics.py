@@ -22,10 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.results import Trajectory
+from ..sim.results import Trajectory, sample_range
 from . import _metrics as K
 
 __all__ = ["compute_metrics", "MetricsAccumulator", "rms", "iae"]
+
+_NO_END = np.iinfo(np.int64).max // 2  # rows: more than any run has
 
 
 def rms(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
@@ -78,12 +80,9 @@ class MetricsAccumulator:
         self._resets, self._last = 0, None
 
     def _rows(self, start: float, stop: float) -> tuple[int, int]:
-        """Run rows [i0, i1) with start <= t < stop (``Trajectory.window_slice`` without an end)."""
-        T = self.period
-        big = np.iinfo(np.int64).max // 2
-        i0 = int(min(max(np.ceil(start / T - 1e-9), 0), big)) if np.isfinite(start) else (0 if start < 0 else big)
-        i1 = int(min(max(np.ceil(stop / T - 1e-9), 0), big)) if np.isfinite(stop) else (big if stop > 0 else 0)
-        return i0, max(i0, i1)
+        """Run rows [i0, i1) with start <= t < stop (``Trajectory.window_slice``'s rule, for
+        a run whose length is not known yet)."""
+        return sample_range(start, stop, self.period, _NO_END)
 
     def add(self, piece: Trajectory) -> None:
         """Add the next rows of the run (a piece starting where the last one ended)."""

@@ -22,24 +22,26 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._errors import ParameterError
+from .._errors import ParameterError, whole_count
 from ..control.candidates import CandidateFamily
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC
 from ..control.criteria import MeasuredCriterion, OracleCriterion
 from ..control.supervisors import Instantaneous, PreRouted
 from ..sim.references import PrefilteredSquareWave, Sinusoid
 from ..sim.results import Trajectory
-from ..sim.simulator import DivergenceError, MeasurementNoise, ParameterJump, Timing, simulate
+from ..sim.simulator import DivergenceError, MeasurementNoise, ParameterJump, Timing
 from ..registry import CONTROLLER, PATH, REFERENCE
 from .config import (ConfigError, ScenarioConfig, build_plant_robot, load_config, load_sampled_reference,
                      parse_config, plant_values, point_to_point)
 from .metrics import compute_metrics
 
-__all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "SEGMENT_ROWS"]
+__all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "SEGMENT_ROWS", "PLOT_MAX_ROWS"]
 
 #: control samples per piece when a run is streamed (``Scenario.stream``): about 14 MB of a
 #: 6-joint arm's trajectory at a time
 SEGMENT_ROWS = 65536
+#: a streamed run longer than this many samples is plotted from its min/max envelope
+PLOT_MAX_ROWS = 100_000
 
 
 class StreamedRun(NamedTuple):
@@ -343,22 +345,10 @@ class Scenario:
         """Simulate; ``path`` "auto" (config default) picks the compiled fast path when
         every component has one, "fast" requires it, "general" forces the Python path."""
         comp = self.components()
-        from ..sim import compiled as fastpath
-        if self._fast(comp, path):
-            try:
-                return self.describe(fastpath.simulate_fast(comp, raise_on_divergence=raise_on_divergence,
-                                                            reference_samples=self._reference_samples(comp)),
-                                     comp)
-            except DivergenceError as exc:
-                self.describe(exc.trajectory, comp)
-                raise
-        try:
-            return self.describe(simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
-                                          comp.timing, comp.events, comp.state_bound, raise_on_divergence,
-                                          comp.noise), comp)
-        except DivergenceError as exc:
-            self.describe(exc.trajectory, comp)
-            raise
+        (traj,) = self._pieces(comp, comp.timing.n_samples, path, cached=True)
+        if traj.diverged and raise_on_divergence:
+            raise DivergenceError(traj.message, traj)
+        return traj
 
     def _fast(self, comp, path) -> bool:
         """Whether ``path`` (None: the config's) runs these components compiled; ValueError
@@ -379,17 +369,22 @@ class Scenario:
         or ``simulate_segments``): a long run with the memory of one piece.  The pieces are
         the rows of :meth:`run`'s trajectory, bit for bit; a diverged piece is the last
         (nothing is raised).  Nothing is simulated before the first piece is asked for."""
-        comp = self.components()
+        return self._pieces(self.components(), segment, path, cached=False)
+
+    def _pieces(self, comp, segment, path, cached: bool):
+        """The labelled pieces of the run on the path ``path`` picks (``run`` is the one-piece
+        case, with the scenario's reference samples ``cached``)."""
         from ..sim import compiled as fastpath
         from ..sim.simulator import simulate_segments
         if self._fast(comp, path):
-            pieces = fastpath.simulate_fast_segments(comp, segment)
+            pieces = fastpath.simulate_fast_segments(comp, segment,
+                                                     self._reference_samples(comp) if cached else None)
         else:
             pieces = simulate_segments(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
                                        comp.timing, comp.events, comp.state_bound, comp.noise, segment)
         return (self.describe(piece, comp) for piece in pieces)
 
-    def stream(self, file, fmt: str = "csv", path: str | None = None, plot_rows: int = 100_000,
+    def stream(self, file, fmt: str = "csv", path: str | None = None, plot_rows: int = PLOT_MAX_ROWS,
                segment: int = SEGMENT_ROWS) -> "StreamedRun":
         """Run and write the trajectory to ``file`` (CSV or Parquet, ``TrajectoryWriter``)
         piece by piece, with flat memory whatever the run's length: the metrics are
@@ -401,7 +396,6 @@ class Scenario:
         from contextlib import ExitStack
 
         from ..sim.results import FORMATS, TrajectoryWriter, envelope_bucket
-        from ..sim.simulator import whole_count
         from .metrics import MetricsAccumulator
         plot_rows, segment = whole_count("plot_rows", plot_rows, 2), whole_count("segment", segment)
         if fmt not in FORMATS:
