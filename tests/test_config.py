@@ -61,7 +61,7 @@ def modified(name: str, changes: dict) -> dict:
 BAD = [
     # wrong types
     ("asmc_theta8", {"simulation.dt": "x"}, "simulation.dt", "valid number"),
-    ("asmc_theta8", {"plant.theta": "a"}, "plant.theta", "valid list"),
+    ("asmc_theta8", {"plant.theta": "a"}, "plant.theta", "valid number"),
     ("asmc_theta8", {"plant.theta": ["a", 1.0]}, "plant.theta[0]", "valid number"),
     ("asmc_theta8", {"name": 3}, "name", "string"),
     ("asmc_theta8", {"controller.boundary": "tanh"}, "controller.boundary", "'sat' or 'sign'"),

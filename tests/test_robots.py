@@ -33,7 +33,7 @@ def test_oracle_identifies_the_payload_and_beats_adaptive_smc_5x(robot):
     """With the oracle, Algorithm 2 ends on the candidate of the true payload after each jump
     (3 kg = candidate 13, 1 kg = candidate 5: m = 0.25 (i - 1)) and its RMS error after each
     jump's transient is at least 5x below adaptive SMC's with the same gains."""
-    sc = _short(f"{robot}_payload", **{"controller.criterion.kind": "oracle"})
+    sc = _short(f"{robot}_payload_paper", **{"controller.criterion.kind": "oracle"})
     tr = sc.run()
     assert tr.path == "fast"
     t = tr.t
@@ -66,7 +66,7 @@ def test_payload_columns_gains_and_candidate_gains():
     scale = inertia_scale(robot, comp.q0, [0.0])
     np.testing.assert_allclose(ctrl.base.kd, 20.0 * scale, rtol=1e-15)
     np.testing.assert_allclose(ctrl.base.k, 5.0 * scale, rtol=1e-15)
-    assert scale[1] / scale[5] > 100  # shoulder against last wrist joint
+    assert scale[1] / scale[5] > 50  # shoulder against last wrist joint (apparent inertias)
     # candidates: 0 .. 5 kg in 0.25 kg, gains the base controller's (per joint), not fixed numbers
     np.testing.assert_allclose(ctrl.candidates.thetas[:, 0], np.arange(21) * 0.25)
     np.testing.assert_array_equal(ctrl.candidates.k, np.tile(ctrl.base.k, (21, 1)))
@@ -168,7 +168,8 @@ def test_mujoco_plant_and_the_compiled_plant_agree_on_the_shipped_scenario():
     limits zeroed, RK4 at dt); with the oracle both plants give the same closed loop to
     rounding (measured: 2.2e-16 rad over 20 s), as they share the controller's kernels."""
     pytest.importorskip("mujoco")
-    over = {"controller.criterion.kind": "oracle", "simulation.duration": 1.5,
+    over = {"controller.criterion.kind": "oracle", "controller.supervisor.reevaluate": False,
+            "simulation.duration": 1.5,
             "events": [{"time": 0.5, "theta": [3.0]}, {"time": 1.0, "theta": [1.0]}], "metrics.windows": {}}
     mj = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload_mujoco.toml").with_overrides(over)
     an = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(over)

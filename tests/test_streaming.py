@@ -205,7 +205,7 @@ def assert_same_run(a, b):
 
 #: events and switches (fig3), noise (robust), Algorithm 1 (fig1), adaptive SMC, the serial chain (UR5)
 SEGMENT_CASES = {"fig3_alg2": ("fig3", "alg2"), "fig3_alg2_robust": ("fig3", "alg2_robust"),
-                 "fig1_alg1": ("fig1", "alg1"), "fig2_asmc": ("fig2", "asmc"), "ur5_payload_reeval": None}
+                 "fig1_alg1": ("fig1", "alg1"), "fig2_asmc": ("fig2", "asmc"), "ur5_payload": None}
 
 
 def _scenario(name):

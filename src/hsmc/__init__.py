@@ -12,17 +12,24 @@ Entry points: :class:`Scenario` (configs, CLI, notebooks) and :func:`simulate` (
 components).  See README.md and docs/.
 """
 
-from .control import (AdaptiveSMC, CandidateFamily, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC,
-                      Instantaneous, MeasuredCriterion, Observation, OracleCriterion, PreRouted, SwitchRecord)
-from .models import CompiledForm, Robot, TwoLinkPlanar
-from .sim import (DivergenceError, MeasurementNoise, ParameterJump, PointToPoint, PrefilteredSquareWave, Reference,
-                  SampledTrajectory, Sinusoid, Timing, Trajectory, csv_columns, simulate)
-from .study import (BatchResult, Components, ConfigError, Scenario, ScenarioConfig, compute_metrics, iae,
-                    load_config, rms, run_batch)
-
-from . import testing  # noqa: E402  (hsmc.testing.check_robot, check_controller)
+from ._lazy import attach
 
 __version__ = "0.2.0"
+
+#: the public names, each imported on first use (``hsmc._lazy``): ``import hsmc`` is cheap
+_NAMES = {
+    **dict.fromkeys(["AdaptiveSMC", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ControlOutput", "HybridSMC",
+                     "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion", "PreRouted",
+                     "SwitchRecord"], ".control"),
+    **dict.fromkeys(["CompiledForm", "Robot", "TwoLinkPlanar"], ".models"),
+    **dict.fromkeys(["DivergenceError", "MeasurementNoise", "ParameterJump", "PointToPoint", "PrefilteredSquareWave",
+                     "Reference", "SampledTrajectory", "Sinusoid", "Timing", "Trajectory", "csv_columns", "simulate"],
+                    ".sim"),
+    **dict.fromkeys(["BatchResult", "Components", "ConfigError", "Scenario", "ScenarioConfig", "compute_metrics", "iae",
+                     "load_config", "rms", "run_batch"], ".study"),
+    "testing": ".testing",  # hsmc.testing.check_robot, check_controller
+}
+__getattr__, __dir__ = attach(globals(), _NAMES)
 
 __all__ = [
     "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CompiledForm", "Components", "ComputedTorque",

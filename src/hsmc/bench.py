@@ -17,7 +17,7 @@ Targets:
   a 10,000-run sweep of Fig. 3 (theta and every event's theta in [0.5, 10]^2, as ``hsmc
   sweep`` runs it: records, table) < 60 s on all cores, its memory flat (resident memory
   after 1,000 and after 10,000 runs; :func:`sweep_bench`, 1,000 runs with ``--quick``);
-  ``hsmc run configs/fig3.toml`` < 3 s as a whole process with a warm cache;
+  ``hsmc run configs/fig3_alg2.toml`` < 3 s as a whole process with a warm cache;
 * UR5 with a payload (Algorithm 2, measured criterion, 21 candidates, 20 s at 1 kHz RK4):
   <= 200 ms per run (>= 100x real time); >= 10x a lean Python loop calling Pinocchio's
   C++ at every step (``benchmarks/peer_pinocchio.py``), whose tracking error must agree
@@ -521,7 +521,7 @@ def _fig3_sweep(rows, log, quick, rep):
 
 def _process(rows, log, quick, rep):
     from .paper.experiments import config_path
-    log("hsmc run configs/fig3.toml as a whole process ...")
+    log("hsmc run configs/fig3_alg2.toml as a whole process ...")
     cfg = str(config_path("fig3", "alg2"))
 
     def process():
@@ -529,7 +529,7 @@ def _process(rows, log, quick, rep):
             subprocess.run([sys.executable, "-m", "hsmc.cli", "run", cfg, "--out", tmp], check=True,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     t_proc = _median_time(process, 1 if quick else 3)
-    rows.append(_row("`hsmc run configs/fig3.toml` process, warm cache", t_proc, "s", 3.0, "<="))
+    rows.append(_row("`hsmc run configs/fig3_alg2.toml` process, warm cache", t_proc, "s", 3.0, "<="))
 
 
 def _needs_pinocchio(section):

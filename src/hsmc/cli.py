@@ -93,21 +93,32 @@ _MAX_OUTPUT_OPTION = typer.Option("100MB", "--max-output", metavar="SIZE",
                                        "(e.g. 100MB, 2GB; 0: never)")
 
 
+_SET_OPTION = typer.Option(None, "--set", metavar="KEY=VALUE",
+                           help="change the config before it is validated, e.g. --set plant.theta=[4.0] or "
+                                "--set controller.supervisor.reevaluate=false (repeatable)")
+
+
+def _load(config: Path, settings):
+    """The scenario of CONFIG with --set applied; a bad config is one line, exit 2."""
+    from .study.config import ConfigError
+    from .study.scenario import Scenario
+    try:
+        return Scenario.from_toml(config, settings or ())
+    except ConfigError as exc:
+        _fail(str(exc))
+
+
 @app.command()
 def run(config: Path = typer.Argument(..., help="scenario TOML file"),
         out: Path = typer.Option(..., "--out", help="output folder (created)"),
         path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')"),
-        fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION):
-    """Run one scenario: writes trajectory.csv (or .parquet), metrics.json and trajectory.png into OUT."""
-    from .study.config import ConfigError
-    from .study.scenario import Scenario
-
+        fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION, settings: list[str] = _SET_OPTION,
+        baseline: bool = typer.Option(False, "--baseline", help="also run adaptive SMC with the same gains "
+                                      "(OUT/baseline/) and print the ratio of their errors per metrics window")):
+    """Run one scenario: writes trajectory.csv (or .parquet), metrics.json, trajectory.png, config.toml and
+    provenance.json into OUT."""
     limit = _max_output(max_output)
-    try:
-        sc = Scenario.from_toml(config)
-    except ConfigError as exc:
-        _fail(str(exc))
-    _run_scenario(sc, out, path, fmt.value, limit)
+    _run_scenario(_load(config, settings), out, path, fmt.value, limit, baseline)
 
 
 def _max_output(text: str) -> int:
@@ -117,31 +128,48 @@ def _max_output(text: str) -> int:
         _fail(f"--max-output: {exc}")
 
 
+def _bundled() -> dict:
+    """{name: description} of the configs inside the package (read as TOML, not validated)."""
+    import tomllib
+    from importlib import resources
+    folder = Path(str(resources.files("hsmc") / "configs"))
+    out = {}
+    for f in sorted(folder.glob("*.toml")):
+        try:
+            out[f.stem] = str(tomllib.loads(f.read_text(encoding="utf-8")).get("description", ""))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            out[f.stem] = ""
+    return out
+
+
 @app.command()
 def example(name: str = typer.Argument(None, help="a bundled scenario, e.g. ur5_payload (see --list)"),
             out: Path = typer.Option(None, "--out", help="output folder (created)"),
-            list_: bool = typer.Option(False, "--list", help="list the bundled scenarios and exit"),
+            list_: bool = typer.Option(False, "--list", help="list the bundled scenarios, a line each, and exit"),
             path: Path_ = typer.Option(None, "--path", help="simulation path (default: the config's, 'auto')"),
-            fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION):
+            fmt: Format_ = _FORMAT_OPTION, max_output: str = _MAX_OUTPUT_OPTION, settings: list[str] = _SET_OPTION,
+            baseline: bool = typer.Option(False, "--baseline", help="also run the adaptive-SMC baseline (as run)")):
     """Run a scenario bundled with hsmc (the configs/ folder of the package), as `run` does."""
     from importlib import resources
 
-    from .study.scenario import Scenario
-
     limit = _max_output(max_output)
-
-    folder = Path(str(resources.files("hsmc") / "configs"))
-    names = sorted(p.stem for p in folder.glob("*.toml"))
+    bundled = _bundled()
     if list_:
-        for n in names:
-            out_console.print(n, markup=False, emoji=False)
+        width = max(map(len, bundled))
+        for n, text in bundled.items():
+            out_console.print(f"{n.ljust(width)}  {text}", markup=False, emoji=False, highlight=False, soft_wrap=True)
         return
-    if name is None or name not in names:
-        _fail(f"example: unknown scenario {name!r}; bundled: {', '.join(names)}" if name else
-              "example: give a scenario name (hsmc example --list shows them)")
+    if name is None or name not in bundled:
+        _fail(f"example: unknown scenario {name!r}; bundled: {', '.join(bundled)} (hsmc example --list says what "
+              "each shows)" if name else "example: give a scenario name (hsmc example --list shows them)")
     if out is None:
         _fail("example: --out DIR is required")
-    _run_scenario(Scenario.from_toml(folder / f"{name}.toml"), out, path, fmt.value, limit)
+    folder = Path(str(resources.files("hsmc") / "configs"))
+    _run_scenario(_load(folder / f"{name}.toml", settings), out, path, fmt.value, limit, baseline)
+
+
+def _warn(message: str) -> None:
+    err_console.print(f"warning: {message}", markup=False, emoji=False, highlight=False, soft_wrap=True)
 
 
 def _warn_size(sc, fmt: str, limit: int) -> None:
@@ -154,31 +182,65 @@ def _warn_size(sc, fmt: str, limit: int) -> None:
     size = output_size(robot.n, robot.p, round(samples), fmt)
     if size > limit:
         cols = len(csv_columns(robot.n, robot.p))
-        err_console.print(f"warning: trajectory.{fmt} will be about {_human(size)} ({round(samples):,} samples x "
-                          f"{cols} columns), more than --max-output {_human(limit)}"
-                          + ("; --format parquet is smaller" if fmt == "csv" else ""),
-                          markup=False, emoji=False, highlight=False, soft_wrap=True)
+        _warn(f"trajectory.{fmt} will be about {_human(size)} ({round(samples):,} samples x {cols} columns), more "
+              f"than --max-output {_human(limit)}" + ("; --format parquet is smaller" if fmt == "csv" else ""))
 
 
-def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
-    from .paper.experiments import write_json
-    _check_out(out)
+def _prepare(sc, fmt: str, limit: int, baseline: bool):
+    """Everything that can refuse a run before OUT is created: the components (a MuJoCo plant
+    is built here), --baseline's scenario, pyarrow for parquet; the warnings printed."""
     if fmt == "parquet":
         try:
             import pyarrow.parquet  # noqa: F401
         except ImportError:
             _fail("--format parquet: needs pyarrow (pip install 'hsmc[dataframe]')")
-    _warn_size(sc, fmt, limit)
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    traj_file = out / f"trajectory.{fmt}"
+    try:
+        base = sc.baseline() if baseline else None
+        for line in sc.warnings():
+            _warn(line)
+        _warn_size(sc, fmt, limit)
+    except (ValueError, OSError) as exc:  # ConfigError is a ValueError; a MuJoCo model error too
+        _fail(str(exc))
+    return base
+
+
+class _Progress:
+    """A spinner on stderr while a run computes (a terminal only), saying when the first piece
+    is slow because the compiled loop is being compiled or loaded for this robot."""
+
+    def __init__(self, label: str):
+        self.label, self.status, self.t0 = label, None, None
+
+    def __enter__(self):
+        import time
+        self.t0 = time.perf_counter()
+        if err_console.is_terminal:
+            self.status = err_console.status(f"{self.label}: compiling the simulation loop for this robot and "
+                                             "controller if this is their first run (about 1-2 min, once)...")
+            self.status.start()
+        return self
+
+    def __call__(self, done: int, total: int):
+        if self.status is not None:
+            self.status.update(f"{self.label}: {done:,} of {total:,} samples")
+
+    def __exit__(self, *exc):
+        if self.status is not None:
+            self.status.stop()
+        return False
+
+
+def _simulate(sc, out: Path, path, fmt: str, created: bool):
+    """``sc.stream`` into OUT/trajectory.FMT; Ctrl-C, SIGTERM, a bad path and a write error are one
+    line (no half-written file; the folder removed when this run created it)."""
     restore = _interrupt_on_sigterm()
-    try:  # the run streamed to the file in pieces: flat memory whatever its length
-        done = sc.stream(traj_file, fmt, path=path.value if path else None)
-    except ValueError as exc:  # e.g. --path fast on a scenario without a compiled form
+    try:
+        with _Progress(sc.name) as prog:
+            return sc.stream(out / f"trajectory.{fmt}", fmt, path=path.value if path else None, progress=prog)
+    except (ValueError, OSError) as exc:  # e.g. --path fast on a scenario without a compiled form; a full disk
         if created:
             shutil.rmtree(out, ignore_errors=True)  # nothing was written: leave no folder
-        _fail(str(exc))
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc})" if isinstance(exc, OSError) else str(exc))
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM, within one piece; the trajectory file is atomic
         _ignore_signals()  # a further signal must not interrupt the clean-up
         if created:
@@ -186,25 +248,110 @@ def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0):
         _interrupted("interrupted: nothing written")
     finally:
         restore()
+
+
+def _make_out(out: Path) -> bool:
+    """Create OUT (and its parents); True if this call created it.  Exit 2 with one line if not."""
+    _check_out(out)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(f"--out: cannot create {out} ({exc.strerror or exc})")
+    return created
+
+
+def _candidate_text(sc, index) -> str:
+    try:
+        return sc.candidate_label(int(index))
+    except (ValueError, TypeError, IndexError, AttributeError):
+        return str(index)
+
+
+def _write_outputs(sc, out: Path, done, fmt: str) -> dict:
+    """metrics.json, trajectory.png, config.toml and provenance.json of a finished run."""
+    from .paper.experiments import write_json
     from .study.plots import plot_run, save_figure
+    from .study.provenance import write_run_record
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
-    write_json(out / "metrics.json", m)
-    note = f", envelope of {done.rows:,} samples" if done.bucket else ""
-    save_figure(plot_run(traj, title=f"{traj.title or sc.name} ({traj.path} path{note})"), out / "trajectory.png")
+    m["final_candidate_label"] = _candidate_text(sc, m.get("final_candidate"))
+    try:
+        write_json(out / "metrics.json", m)
+        note = f", envelope of {done.rows:,} samples" if done.bucket else ""
+        save_figure(plot_run(traj, title=f"{traj.title or sc.name} ({traj.path} path{note})"), out / "trajectory.png")
+        write_run_record(out, sc, getattr(sc, "source", None), getattr(sc, "settings", ()))
+    except OSError as exc:
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc})")
+    return m
+
+
+def _print_run(sc, m, out: Path, fmt: str, traj) -> None:
     table = Table(title=f"{sc.name}: {traj.status}, {traj.path} path")
-    for col in ("RMS error [rad]", "peak error", "IAE", "peak |tau| [N m]", "switches", "final candidate"):
+    for col in ("RMS error [rad]", "peak error [rad]", "IAE [rad s]", "peak |tau| [N m]", "resets", "final candidate"):
         table.add_column(col, justify="right")
     table.add_row(f"{m['rms_error']:.4g}", f"{m['peak_error']:.4g}", f"{m['iae']:.4g}", f"{m['peak_torque']:.4g}",
-                  str(m["switches"]), str(m["final_candidate"]))
+                  str(m["resets"]), m.get("final_candidate_label", str(m["final_candidate"])))
     out_console.print(table)
     for name, w in m["windows"].items():
-        out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {w['rms_error']:.4g} rad",
+        rms = "null (past the end)" if w["rms_error"] is None else f"{w['rms_error']:.4g} rad"
+        out_console.print(f"  window {name} [{w['start']:g}, {w['stop']:g}) s: RMS error {rms}",
                           markup=False, emoji=False)
-    out_console.print(f"outputs: {traj_file}, {out / 'metrics.json'}, {out / 'trajectory.png'}",
-                      markup=False, emoji=False)
-    if traj.diverged:
-        _fail(traj.message, 1)
+    out_console.print(f"outputs: {out / f'trajectory.{fmt}'}, {out / 'metrics.json'}, {out / 'trajectory.png'}, "
+                      f"{out / 'config.toml'}, {out / 'provenance.json'}", markup=False, emoji=False)
+
+
+def _run_scenario(sc, out: Path, path, fmt: str = "csv", limit: int = 0, baseline: bool = False):
+    base = _prepare(sc, fmt, limit, baseline)
+    created = _make_out(out)
+    done = _simulate(sc, out, path, fmt, created)
+    m = _write_outputs(sc, out, done, fmt)
+    _print_run(sc, m, out, fmt, done.plot)
+    if base is not None and not done.plot.diverged:
+        _run_baseline(sc, base, m, out / "baseline", path, fmt)
+    if done.plot.diverged:
+        _fail(done.plot.message, 1)
+
+
+def _run_baseline(sc, base, m, out: Path, path, fmt: str) -> None:
+    """``--baseline``: the adaptive-SMC run into OUT/baseline/, the ratio per window, a line if
+    the hybrid run ends worse (also in metrics.json, "baseline")."""
+    from .paper.experiments import write_json
+    _make_out(out)
+    done = _simulate(base, out, path, fmt, created=True)
+    mb = _write_outputs(base, out, done, fmt)
+    rows, worse = compare_windows(m, mb)
+    table = Table(title=f"{sc.name} against its baseline (adaptive SMC, the same gains)")
+    for col in ("window", "hybrid RMS [rad]", "baseline RMS [rad]", "baseline / hybrid"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r["window"], _g(r["hybrid"]), _g(r["baseline"]), "" if r["ratio"] is None else f"{r['ratio']:.3g}x")
+    out_console.print(table)
+    m["baseline"] = {"folder": str(out), "windows": rows, "worse_in": worse}
+    write_json(out.parent / "metrics.json", m)
+    for r in rows:
+        if r["window"] in worse:
+            _warn(f"the hybrid controller ends worse than its baseline in {r['window']}: RMS error "
+                  f"{r['hybrid']:.4g} rad against {r['baseline']:.4g} rad ({r['ratio']:.3g}x)")
+
+
+def _g(x) -> str:
+    return "null" if x is None else f"{x:.4g}"
+
+
+def compare_windows(m: dict, mb: dict) -> tuple[list, list]:
+    """Rows (window, hybrid RMS, baseline RMS, baseline / hybrid) for the whole run and each
+    metrics window, and the windows where the hybrid run is worse (ratio < 1)."""
+    rows = [("whole run", m.get("rms_error"), mb.get("rms_error"))]
+    rows += [(name, w.get("rms_error"), (mb.get("windows", {}).get(name) or {}).get("rms_error"))
+             for name, w in (m.get("windows") or {}).items()]
+    out, worse = [], []
+    for name, h, b in rows:
+        ratio = b / h if h and b is not None and h > 0 else None
+        out.append({"window": name, "hybrid": h, "baseline": b, "ratio": ratio})
+        if ratio is not None and ratio < 1.0 and (name != "whole run" or len(rows) == 1):
+            worse.append(name)
+    return out, worse
 
 
 class Figure_(str, Enum):
@@ -310,15 +457,26 @@ def _reproduce_figures(figures, out: Path, _reproduce) -> None:
 
 
 @app.command()
-def validate(config: Path = typer.Argument(..., help="scenario TOML file")):
-    """Check a scenario file without running it."""
+def validate(config: Path = typer.Argument(..., help="scenario TOML file"), settings: list[str] = _SET_OPTION):
+    """Check a scenario file without running it: what `run` would refuse, and its warnings."""
     from .study.config import ConfigError, load_config
     try:
-        cfg = load_config(config)
+        cfg = load_config(config, settings or ())
     except ConfigError as exc:
         _fail(str(exc))
+    for line in _validate_warnings(config, cfg):
+        _warn(line)
     out_console.print(f"{config}: valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)",
-                      soft_wrap=True)
+                      soft_wrap=True, markup=False, highlight=False)
+
+
+def _validate_warnings(config: Path, cfg) -> list:
+    """The scenario's warnings (gain design, limits), computed without the compiled engine."""
+    from .study.scenario import Scenario
+    try:
+        return Scenario(cfg, config.parent).warnings()
+    except (ValueError, OSError) as exc:
+        _fail(str(exc))
 
 
 @app.command()
@@ -333,7 +491,8 @@ def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml)
           workers: int = typer.Option(0, "--workers", help="threads (0: all cores)"),
           force_new: bool = typer.Option(False, "--force-new", help="discard a different sweep found in OUT"),
           scheduler: str = typer.Option(None, "--scheduler", help="a Dask scheduler ADDRESS (tcp://host:port): "
-                                                                 "run on that cluster")):
+                                                                 "run on that cluster"),
+          settings: list[str] = _SET_OPTION):
     """Sweep on all cores (grids and seeded draws); resumable: rerun the same command to finish
     an interrupted sweep.  Exit 130 when interrupted, 1 when every run diverged."""
     from .study.config import ConfigError
@@ -351,14 +510,14 @@ def sweep(spec: Path = typer.Argument(..., help="a sweep definition (SWEEP.toml)
         if is_sweep_file(spec):
             if vary:
                 _fail(f"--vary: {spec} is a sweep definition; put the axes in the file")
-            sw = load_sweep(spec)
+            sw = load_sweep(spec, settings or ())
             if runs is not None or seed is not None:
                 sw = Sweep(sw.base, sw.axes, sw.runs if runs is None else runs, sw.seed if seed is None else seed,
                            sw.keep, sw.source)
         else:
             if not vary:
                 _fail(f"--vary: {spec} is a scenario; give --vary KEY=DIST:A:B, or a sweep definition file")
-            base = Scenario.from_toml(spec)
+            base = Scenario.from_toml(spec, settings or ())
             sw = Sweep(base, [Axis.from_variation(parse_variation(v)) for v in vary], 100 if runs is None else runs,
                        0 if seed is None else seed)
     except ConfigError as exc:
@@ -470,7 +629,7 @@ def _sweep_in(folder, sw, workers, client, stop):
                   TextColumn("left"), TimeRemainingColumn(), console=err_console, transient=True,
                   disable=not err_console.is_terminal) as bar:
         task = bar.add_task("sweep", total=sw.total)
-        return run_batch(sw.points(), total=sw.total, workers=workers or None, client=client,
+        return run_batch(sw.points(), total=sw.total, workers=workers or None, client=client, tag=folder.tag,
                          checkpoint=folder.records, progress=lambda done, total: bar.update(task, completed=done),
                          stop=stop, keep=sw.keep, on_trajectory=on_trajectory, warn=warn, hold=False)
 

@@ -1,11 +1,24 @@
 """Control: the laws of Sections II and III, their settings, and the compiled control sample."""
 
-from .candidates import CandidateFamily
-from .controllers import (AdaptiveSMC, ClassicalSMC, ComputedTorque, ControlOutput, HybridSMC, Observation,
-                          SwitchRecord, sliding_variables)
-from .criteria import MeasuredCriterion, OracleCriterion
-from .supervisors import Instantaneous, PreRouted
 
-__all__ = ["AdaptiveSMC", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ControlOutput", "HybridSMC",
-           "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion", "PreRouted", "SwitchRecord",
-           "sliding_variables"]
+from .._lazy import attach
+
+_NAMES = {
+    "CandidateFamily": ".candidates",
+    "AdaptiveSMC": ".controllers",
+    "ClassicalSMC": ".controllers",
+    "ComputedTorque": ".controllers",
+    "ControlOutput": ".controllers",
+    "HybridSMC": ".controllers",
+    "Observation": ".controllers",
+    "SwitchRecord": ".controllers",
+    "sliding_variables": ".controllers",
+    "MeasuredCriterion": ".criteria",
+    "OracleCriterion": ".criteria",
+    "Instantaneous": ".supervisors",
+    "PreRouted": ".supervisors",
+}
+
+
+__all__ = sorted(n for n in _NAMES if not n.startswith("_"))
+__getattr__, __dir__ = attach(globals(), _NAMES)

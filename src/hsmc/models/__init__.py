@@ -8,6 +8,16 @@
   for cross-checks (general path).
 """
 
-from .robot import CompiledForm, Robot, TwoLinkPlanar, advance
 
-__all__ = ["CompiledForm", "Robot", "TwoLinkPlanar", "advance"]
+from .._lazy import attach
+
+_NAMES = {
+    "CompiledForm": ".robot",
+    "Robot": ".robot",
+    "TwoLinkPlanar": ".robot",
+    "advance": ".robot",
+}
+
+
+__all__ = sorted(n for n in _NAMES if not n.startswith("_"))
+__getattr__, __dir__ = attach(globals(), _NAMES)

@@ -1,8 +1,23 @@
 """Simulation: references, the sampled-data loop (general and compiled), trajectories."""
 
-from .references import PointToPoint, PrefilteredSquareWave, Reference, SampledTrajectory, Sinusoid
-from .results import Trajectory, csv_columns
-from .simulator import DivergenceError, MeasurementNoise, ParameterJump, Timing, simulate
 
-__all__ = ["DivergenceError", "MeasurementNoise", "ParameterJump", "PointToPoint", "PrefilteredSquareWave", "Reference",
-           "SampledTrajectory", "Sinusoid", "Timing", "Trajectory", "csv_columns", "simulate"]
+from .._lazy import attach
+
+_NAMES = {
+    "PointToPoint": ".references",
+    "PrefilteredSquareWave": ".references",
+    "Reference": ".references",
+    "SampledTrajectory": ".references",
+    "Sinusoid": ".references",
+    "Trajectory": ".results",
+    "csv_columns": ".results",
+    "DivergenceError": ".simulator",
+    "MeasurementNoise": ".simulator",
+    "ParameterJump": ".simulator",
+    "Timing": ".simulator",
+    "simulate": ".simulator",
+}
+
+
+__all__ = sorted(n for n in _NAMES if not n.startswith("_"))
+__getattr__, __dir__ = attach(globals(), _NAMES)

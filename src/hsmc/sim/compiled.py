@@ -31,7 +31,8 @@ from ..registry import FORM_TWOLINK
 from . import _loop
 from .results import Trajectory
 from .._errors import whole_count
-from .simulator import DivergenceError, divergence_message, event_schedule, signal_segments
+from .simulator import (DivergenceError, check_initial_state, divergence_message, event_schedule,
+                        signal_segments)
 
 __all__ = ["unsupported_reason", "simulate_fast", "simulate_fast_segments", "check_shapes"]
 
@@ -89,6 +90,7 @@ def check_shapes(comp, params, qd=None, dqd=None, ddqd=None, noise_q=None, noise
         checks.append(("event thetas", ev_thetas, (len(comp.events), p)))
     for name, arr, shape in checks:
         _shape(name, arr, shape)
+    check_initial_state(comp.theta, comp.q0, comp.dq0, n, p)
     for name, arr in (("noise on q", noise_q), ("noise on dq", noise_dq)):
         if arr is not None and np.shape(arr)[0]:
             _shape(name, arr, (N, n))

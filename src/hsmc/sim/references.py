@@ -24,7 +24,6 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from numba import njit
 
@@ -293,6 +292,7 @@ class SampledTrajectory(Reference):
     def _spline(self):
         spline = self.__dict__.get("_cubic")
         if spline is None:  # built once: a sweep's runs, or a long run's segments, share it
+            from scipy.interpolate import CubicSpline  # imported when a sampled reference is first sampled
             spline = CubicSpline(self.t, self.q, axis=0)
             object.__setattr__(self, "_cubic", spline)
         return spline

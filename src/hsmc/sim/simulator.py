@@ -173,13 +173,23 @@ def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timin
     if model is not None and controller.requires_plant_truth and model.p != plant.p:
         raise ValueError(f"the controller uses the plant's theta, but its model has p = {model.p} parameters and "
                          f"the plant p = {plant.p}")
-    for name, val, size in (("theta", theta, plant.p), ("q0", q0, plant.n), ("dq0", dq0, plant.n)):
-        if np.shape(val) != (size,):
-            raise ValueError(f"{name} must have {size} values for {plant!r} (got shape {np.shape(val)})")
+    check_initial_state(theta, q0, dq0, plant.n, plant.p, repr(plant))
     plant.validate_theta(np.asarray(theta, float))
     ev = event_schedule(theta, events, timing)
     signals = signal_segments(reference, noise, T, N, plant.n, segment)
     return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals)
+
+
+def check_initial_state(theta, q0, dq0, n: int, p: int, what: str = "the plant") -> None:
+    """theta (p values), q0 and q̇0 (n values each) of the right size and finite: a ValueError
+    naming the first that is not (a NaN in q0 is bad input, not a divergence)."""
+    for name, val, size in (("theta", theta, p), ("q0", q0, n), ("dq0", dq0, n)):
+        if np.shape(val) != (size,):
+            raise ValueError(f"{name} must have {size} values for {what} (got shape {np.shape(val)})")
+        arr = np.asarray(val, dtype=np.float64)
+        if not np.all(np.isfinite(arr)):
+            j = int(np.argmax(~np.isfinite(arr)))
+            raise ValueError(f"{name} must be finite (entry {j} is {arr[j]!r})")
 
 
 def signal_segments(reference, noise, period: float, n_samples: int, n: int, segment: int, samples=None):

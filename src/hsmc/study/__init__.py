@@ -1,9 +1,21 @@
 """Studies: configs, scenarios, batches and sweeps, metrics and plots."""
 
-from .batch import BatchResult, run_batch
-from .config import ConfigError, ScenarioConfig, load_config
-from .metrics import compute_metrics, iae, rms
-from .scenario import Components, Scenario
 
-__all__ = ["BatchResult", "Components", "ConfigError", "Scenario", "ScenarioConfig", "compute_metrics", "iae",
-           "load_config", "rms", "run_batch"]
+from .._lazy import attach
+
+_NAMES = {
+    "BatchResult": ".batch",
+    "run_batch": ".batch",
+    "ConfigError": ".config",
+    "ScenarioConfig": ".config",
+    "load_config": ".config",
+    "compute_metrics": ".metrics",
+    "iae": ".metrics",
+    "rms": ".metrics",
+    "Components": ".scenario",
+    "Scenario": ".scenario",
+}
+
+
+__all__ = sorted(n for n in _NAMES if not n.startswith("_"))
+__getattr__, __dir__ = attach(globals(), _NAMES)

@@ -162,22 +162,40 @@ def _table_columns(rows, keys=None) -> dict:
     return cols
 
 
-def checkpoint_records(path, ids) -> "Iterator[dict]":
-    """The records of a checkpoint that belong to this batch, in run order: for run i the
-    first valid record with index i and id ``ids[i]`` (what a resumed :func:`run_batch`
-    takes).  Two passes over the file, holding one line at a time and the offsets of the
-    lines kept: the memory does not grow with the records' size."""
-    offsets = {}
+def select_records(path, ids=None, tag=None) -> "Iterator[dict]":
+    """The records of one batch in a checkpoint, in run order, as every reader takes them
+    (the sweep's tables, ``hsmc plot``, ``hsmc report``, a resumed :func:`run_batch`):
+
+    * a line that is not a valid record (:func:`_valid_record`) is skipped;
+    * a record of another sweep is foreign and skipped: with ``tag`` (the sweep's identity
+      hash), one whose ``"sweep"`` field is a different tag (records without the field,
+      from before it existed, are kept);
+    * the record of run i is the first one with index i and id ``ids[i]``; without
+      ``ids``, the id of the *last* record with index i (the run's latest computation,
+      e.g. after the URDF it reads was edited) stands for ``ids[i]``.
+
+    Two passes over the file, holding one line at a time and the offsets of the lines
+    kept: the memory does not grow with the records' size."""
+    first, last = {}, {}
     with open(path, "rb") as fh:
         pos = 0
         for line in fh:
             rec = _record_of(line)
-            if rec is not None and rec["index"] < len(ids) and rec["id"] == ids[rec["index"]]:
-                offsets.setdefault(rec["index"], pos)
+            if rec is not None and (tag is None or rec.get("sweep", tag) == tag):
+                i = rec["index"]
+                if ids is None or (i < len(ids) and rec["id"] == ids[i]):
+                    first.setdefault((i, rec["id"]), pos)
+                    last[i] = rec["id"]
             pos += len(line)
-        for i in sorted(offsets):
-            fh.seek(offsets[i])
+        for i in sorted(last):
+            fh.seek(first[(i, last[i] if ids is None else ids[i])])
             yield _record_of(fh.readline())
+
+
+def checkpoint_records(path, ids, tag=None) -> "Iterator[dict]":
+    """The records of a checkpoint that belong to this batch, in run order: for run i the
+    first valid record with index i and id ``ids[i]`` (:func:`select_records`)."""
+    return select_records(path, ids, tag)
 
 
 def _record_of(line: bytes):
@@ -367,28 +385,13 @@ def _run_remote(scenario, keep):
     return _run_safe(scenario, _ReferenceCache(), keep)
 
 
-class _FileDigests:
-    """sha256 of sampled reference files, read once per (path, size, mtime)."""
-
-    def __init__(self):
-        self._data = {}
-
-    def get(self, path: Path) -> bytes:
-        st = path.stat()
-        key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-        if key not in self._data:
-            self._data[key] = hashlib.sha256(path.read_bytes()).digest()
-        return self._data[key]
-
-
-def run_id(scenario, _digests: _FileDigests | None = None) -> str:
+def run_id(scenario) -> str:
     """A stable id of a run: a hash of its resolved config (defaults filled in) and of the
-    bytes of a sampled reference file; 16 hex digits."""
+    content of every file the config names (the URDF, a sampled reference:
+    ``study.provenance.content_digest``), so an edited file gives new ids; 16 hex digits."""
+    from .provenance import content_digest
     h = hashlib.sha256(json.dumps(strict_json(scenario.to_dict()), sort_keys=True, allow_nan=False).encode())
-    ref = scenario.config.reference
-    if ref.kind == "sampled":
-        path = Path(ref.file) if Path(ref.file).is_absolute() else scenario.base_dir / ref.file
-        h.update((_digests or _FileDigests()).get(path))
+    h.update(content_digest(scenario))
     return h.hexdigest()[:16]
 
 
@@ -411,8 +414,9 @@ def _reject_constant(name):
     raise ValueError(f"{name} is not strict JSON")
 
 
-def read_checkpoint(path, repair: bool = True, warn=None) -> dict:
-    """``{index: {id: record}}`` of the valid records of a JSON-lines checkpoint.
+def read_checkpoint(path, repair: bool = True, warn=None, tag=None) -> dict:
+    """``{index: {id: record}}`` of the valid records of a JSON-lines checkpoint (with
+    ``tag``, the records of another sweep are left out: :func:`select_records`).
 
     A line that is not UTF-8, not strict JSON, misses a field, or is the last one and has
     no newline (a write cut short) is dropped and reported in one line through ``warn``
@@ -425,7 +429,7 @@ def read_checkpoint(path, repair: bool = True, warn=None) -> dict:
         raw = fh.read()
     lines = raw.split(b"\n")
     tail = lines.pop()  # b"" when the file ends with a newline
-    kept, bad = [], []
+    kept, bad, foreign = [], [], 0
     for number, line in enumerate(lines, 1):
         try:
             rec = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
@@ -435,6 +439,9 @@ def read_checkpoint(path, repair: bool = True, warn=None) -> dict:
             bad.append(number)
             continue
         kept.append(line)
+        if tag is not None and rec.get("sweep", tag) != tag:
+            foreign += 1
+            continue
         done.setdefault(rec["index"], {}).setdefault(rec["id"], rec)
     problems = []
     if tail:
@@ -442,6 +449,9 @@ def read_checkpoint(path, repair: bool = True, warn=None) -> dict:
     if bad:
         shown = ", ".join(map(str, bad[:5])) + (", ..." if len(bad) > 5 else "")
         problems.append(f"{len(bad)} unreadable or incomplete record(s) (line {shown})")
+    if foreign:
+        (warn or (lambda text: warnings.warn(text, RuntimeWarning, stacklevel=3)))(
+            f"{path}: {foreign} record(s) of another sweep ignored")
     if problems:
         message = f"{path}: dropped {' and '.join(problems)}; those runs will be recomputed"
         (warn or (lambda text: warnings.warn(text, RuntimeWarning, stacklevel=3)))(message)
@@ -525,7 +535,7 @@ class _Dask:
 
 def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool = False,
               progress=None, checkpoint=None, client=None, drawn=None, stop=None, total: int | None = None,
-              keep=None, on_trajectory=None, warn=None, hold: bool = True) -> BatchResult:
+              keep=None, on_trajectory=None, warn=None, hold: bool = True, tag: str | None = None) -> BatchResult:
     """Run ``scenarios`` (an iterable of :class:`hsmc.Scenario`) and return their metrics.
 
     * ``workers`` threads on this machine (default: all cores), or ``client``: a
@@ -549,7 +559,10 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
       (status, diverged, error) and its id, not its metrics or drawn values, so the
       memory of a long sweep does not grow with its runs; the table and the summary are
       then read back from the checkpoint (:func:`write_checkpoint_parquet`,
-      :func:`checkpoint_records`), as ``hsmc sweep`` does.
+      :func:`checkpoint_records`), as ``hsmc sweep`` does;
+    * ``tag`` (with a checkpoint): the sweep's identity hash, written into each record
+      (``"sweep"``); records of the checkpoint with another tag are ignored
+      (:func:`select_records`).
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise ValueError(f"workers must be a positive integer or None (got {workers!r})")
@@ -563,123 +576,142 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
         except TypeError:
             scenarios = list(scenarios)
             total = len(scenarios)
-    keep = frozenset(keep or ())
-    digests = _FileDigests()
-    records = read_checkpoint(checkpoint, warn=warn) if checkpoint is not None else {}
+    records = read_checkpoint(checkpoint, warn=warn, tag=tag) if checkpoint is not None else {}
     if not hold:  # the outcome of each recorded run, not its metrics
         records = {i: {rid: {"metrics": _slim(rec["metrics"]), "path": rec["path"]} for rid, rec in by_id.items()}
                    for i, by_id in records.items()}
-    metrics, trajs, paths, ids, xs = [], [], [], [], []
-    resumed = done = 0
-    stop = stop or threading.Event()
-    interrupted = KeyboardInterrupt_ = None
     executor = _Dask(client) if client is not None else _Local(workers or os.cpu_count() or 1)
-    appender = _Appender(checkpoint) if checkpoint is not None else None
-    inflight = {}
-    drawn_it = iter(drawn) if drawn is not None else None
+    batch = _Batch(executor, records, total, keep_trajectories, frozenset(keep or ()), hold, progress, on_trajectory,
+                   _Appender(checkpoint) if checkpoint is not None else None, tag)
+    return batch.run(scenarios, iter(drawn) if drawn is not None else None, stop or threading.Event())
 
-    def finish(i, result):
-        nonlocal done
+
+class _Batch:
+    """The bookkeeping of one :func:`run_batch` call: per run its metrics, trajectory, path,
+    id and drawn values, filled from the checkpoint (resumed) or by the executor."""
+
+    def __init__(self, executor, records, total, keep_trajectories, keep, hold, progress, on_trajectory, appender,
+                 tag):
+        self.executor, self.records, self.total = executor, records, total
+        self.keep_trajectories, self.keep, self.hold = keep_trajectories, keep, hold
+        self.progress, self.on_trajectory, self.appender, self.tag = progress, on_trajectory, appender, tag
+        self.metrics, self.trajs, self.paths, self.ids, self.xs = [], [], [], [], []
+        self.resumed = self.done = 0
+        self.inflight = {}
+
+    def _tick(self):
+        if self.progress is not None:
+            self.progress(self.done, self.total)
+
+    def finish(self, i, result):
+        """Run i ended: record it (checkpoint), keep what the caller asked for."""
         m, traj, path = result
-        if appender is not None:
+        if self.appender is not None:
             m = strict_json(m)
-            if traj is not None and on_trajectory is not None:
-                on_trajectory(i, traj)
-            appender.write({"index": i, "id": ids[i], "status": m.get("status", "ok"), "error": m.get("error"),
-                            "path": path, "x": strict_json(xs[i]), "metrics": m})
-            if not hold:
-                m, xs[i] = _slim(m), _NO_VALUES
-        elif traj is not None and on_trajectory is not None:
-            on_trajectory(i, traj)
-        metrics[i], paths[i] = m, path
-        trajs[i] = traj if keep_trajectories else None
-        done += 1
-        if progress is not None:
-            progress(done, total)
+            if traj is not None and self.on_trajectory is not None:
+                self.on_trajectory(i, traj)
+            rec = {"index": i, "id": self.ids[i], "status": m.get("status", "ok"), "error": m.get("error"),
+                   "path": path, "x": strict_json(self.xs[i]), "metrics": m}
+            self.appender.write(rec if self.tag is None else {"sweep": self.tag, **rec})
+            if not self.hold:
+                m, self.xs[i] = _slim(m), _NO_VALUES
+        elif traj is not None and self.on_trajectory is not None:
+            self.on_trajectory(i, traj)
+        self.metrics[i], self.paths[i] = m, path
+        self.trajs[i] = traj if self.keep_trajectories else None
+        self.done += 1
+        self._tick()
 
-    def drain(futs, timeout):
-        for fut in executor.wait(futs, timeout):
-            i = futs.pop(fut)
-            finish(i, fut.result())
+    def _resume(self, i) -> bool:
+        """Run i from the checkpoint, if a record of it (same id) is there."""
+        rec = self.records.get(i, {}).get(self.ids[i])
+        if rec is None:
+            return False
+        self.metrics[i], self.paths[i] = rec["metrics"], rec["path"]
+        if not self.xs[i] and rec.get("x"):
+            self.xs[i] = rec["x"]
+        if not self.hold:
+            self.xs[i] = _NO_VALUES
+        self.resumed += 1
+        self.done += 1
+        self._tick()
+        return True
 
-    items = iter(scenarios)
-    index = 0
-    try:
+    def take(self, i, sc, x):
+        """Run i: resumed, recorded as an error (a draw the config rejected) or submitted."""
+        self.metrics.append(None), self.trajs.append(None), self.paths.append(None), self.xs.append(dict(x))
+        if isinstance(sc, BaseException):
+            self.ids.append(getattr(sc, "run_id", None)
+                            or hashlib.sha256(f"{type(sc).__name__}: {sc}".encode()).hexdigest()[:16])
+            if not self._resume(i):
+                self.finish(i, (_error_metrics(f"{type(sc).__name__}: {sc}"), None, None))
+            return
+        if self.appender is not None and sc.replaced_components:
+            raise ValueError("checkpoint needs scenarios described by their config alone: "
+                             "components replaced with with_components() cannot be fingerprinted")
+        self.ids.append(run_id(sc))
+        if not self._resume(i):
+            self.inflight[self.executor.submit(sc, self.keep_trajectories or i in self.keep)] = i
+
+    def drain(self, timeout):
+        for fut in self.executor.wait(self.inflight, timeout):
+            i = self.inflight.pop(fut)
+            self.finish(i, fut.result())
+
+    def cancel_pending(self):
+        """Cancel the runs not started; the ones under way stay in flight."""
+        for fut in list(self.inflight):
+            if fut not in self.executor.cancel({fut}):
+                self.inflight.pop(fut)
+
+    def loop(self, items, drawn_it, stop) -> int:
+        """Feed the executor a window of runs at a time until the scenarios end or ``stop``;
+        returns the number of runs taken."""
+        index = 0
         while True:
-            while len(inflight) < executor.window and not stop.is_set():
+            while len(self.inflight) < self.executor.window and not stop.is_set():
                 try:
                     sc = next(items)
                 except StopIteration:
                     break
-                i = index
-                index += 1
                 x = next(drawn_it, {}) if drawn_it is not None else {}
                 if isinstance(sc, tuple):  # (scenario, drawn) pairs from Sweep.points()
                     sc, x = sc
-                metrics.append(None), trajs.append(None), paths.append(None), xs.append(dict(x))
-                if isinstance(sc, BaseException):
-                    ids.append(getattr(sc, "run_id", None)
-                               or hashlib.sha256(f"{type(sc).__name__}: {sc}".encode()).hexdigest()[:16])
-                    rec = records.get(i, {}).get(ids[i])
-                    if rec is not None:
-                        metrics[i], paths[i] = rec["metrics"], rec["path"]
-                        if not hold:
-                            xs[i] = _NO_VALUES
-                        resumed += 1
-                        done += 1
-                    else:
-                        finish(i, (_error_metrics(f"{type(sc).__name__}: {sc}"), None, None))
-                        continue
-                    if progress is not None:
-                        progress(done, total)
-                    continue
-                if checkpoint is not None and sc.replaced_components:
-                    raise ValueError("checkpoint needs scenarios described by their config alone: "
-                                     "components replaced with with_components() cannot be fingerprinted")
-                ids.append(run_id(sc, digests))
-                rec = records.get(i, {}).get(ids[i])
-                if rec is not None:
-                    metrics[i], paths[i] = rec["metrics"], rec["path"]
-                    if not xs[i] and rec.get("x"):
-                        xs[i] = rec["x"]
-                    if not hold:
-                        xs[i] = _NO_VALUES
-                    resumed += 1
-                    done += 1
-                    if progress is not None:
-                        progress(done, total)
-                    continue
-                inflight[executor.submit(sc, keep_trajectories or i in keep)] = i
-            if not inflight:
-                break
+                self.take(index, sc, x)
+                index += 1
+            if not self.inflight:
+                return index
             if stop.is_set():
-                for fut in list(inflight):
-                    if fut not in executor.cancel({fut}):
-                        inflight.pop(fut)
-            if inflight:
-                drain(inflight, 0.25)
-        interrupted = stop.is_set() and done < total
-    except KeyboardInterrupt as exc:  # Python API without a signal handler: finish what runs, then raise
-        KeyboardInterrupt_ = exc
-        for fut in list(inflight):
-            if fut not in executor.cancel({fut}):
-                inflight.pop(fut)
+                self.cancel_pending()
+            if self.inflight:
+                self.drain(0.25)
+
+    def run(self, scenarios, drawn_it, stop) -> "BatchResult":
+        interrupted = interrupt = None
         try:
-            while inflight:
-                drain(inflight, 0.25)
-        except KeyboardInterrupt:
-            pass
-    finally:
-        executor.close()
-        if appender is not None:
-            appender.close()
-    if KeyboardInterrupt_ is not None:
-        raise KeyboardInterrupt_
-    n = max(index, total) if interrupted else index
-    pad = n - len(metrics)
-    metrics += [None] * pad
-    trajs += [None] * pad
-    paths += [None] * pad
-    ids += [None] * pad
-    xs += [{}] * pad
-    return BatchResult(metrics, trajs if keep_trajectories else None, paths, resumed, ids, xs, bool(interrupted))
+            self.loop(iter(scenarios), drawn_it, stop)
+            interrupted = stop.is_set() and self.done < self.total
+        except KeyboardInterrupt as exc:  # Python API without a signal handler: finish what runs, then raise
+            interrupt = exc
+            self.cancel_pending()
+            try:
+                while self.inflight:
+                    self.drain(0.25)
+            except KeyboardInterrupt:
+                pass
+        finally:
+            self.executor.close()
+            if self.appender is not None:
+                self.appender.close()
+        if interrupt is not None:
+            raise interrupt
+        n = len(self.metrics)
+        n = max(n, self.total) if interrupted else n
+        pad = n - len(self.metrics)
+        self.metrics += [None] * pad
+        self.trajs += [None] * pad
+        self.paths += [None] * pad
+        self.ids += [None] * pad
+        self.xs += [{}] * pad
+        return BatchResult(self.metrics, self.trajs if self.keep_trajectories else None, self.paths, self.resumed,
+                           self.ids, self.xs, bool(interrupted))

@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
                         PLANT_ENGINE, REFERENCE, ROBOT, SUPERVISOR)
 
-__all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
+__all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config", "apply_settings", "read_toml"]
 
 #: limits checked up front, so that whatever ``validate`` accepts ``run`` can run
 MAX_SAMPLES = 2.0e8  # control samples per run
@@ -75,7 +75,12 @@ class _Strict(BaseModel):
 
 class URDFRobotConfig(_Strict):
     urdf: str  # relative to the config file
-    joints: list[str] | None = None  # keep these joints, lock the others at neutral
+    joints: list[str] | None = None  # keep these joints, in chain order; the others are locked at neutral
+
+
+class ExampleRobotConfig(_Strict):
+    example: str  # a robot of example-robot-data by name ("xarm7", "kinova", ...)
+    joints: list[str] | None = None  # keep these joints, in chain order; the others are locked at neutral
 
 
 class PayloadConfig(_Strict):
@@ -85,13 +90,15 @@ class PayloadConfig(_Strict):
 
 
 class PlantConfig(_Strict):
-    robot: Union[_Robot, URDFRobotConfig] = "two_link_planar"
+    robot: Union[_Robot, URDFRobotConfig, ExampleRobotConfig] = "two_link_planar"
     engine: _PlantEngine = "analytic"  # who integrates the plant: hsmc's compiled dynamics or MuJoCo
     payload: PayloadConfig | None = None  # URDF arms: the unknown load (default: its mass, on the flange)
     links: list[str] | None = None  # URDF arms: or these links' inertial parameters
-    theta: list[float] | None = None  # the uncertain parameters' true values at t = 0 (None: the robot's own)
-    q0: list[float] | None = None  # None: the paper's (2, 2) for its arm, zeros for URDF arms
-    dq0: list[float] | None = None
+    theta: Vector | None = None  # the uncertain parameters' true values at t = 0 (None: the robot's own)
+    q0: Vector | None = None  # None: the paper's (2, 2) for its arm, zeros for URDF arms
+    dq0: Vector | None = None
+    # "error": q0 or the reference beyond the URDF's position or velocity limits is refused; "warn": a warning
+    limits: Literal["error", "warn"] = "error"
 
 
 class SquareReference(_Strict):
@@ -224,7 +231,7 @@ class SimulationConfig(_Strict):
 
 class EventConfig(_Strict):
     time: NonNegFloat
-    theta: list[float]
+    theta: Vector
 
 
 class MetricsConfig(_Strict):
@@ -272,9 +279,25 @@ def plant_defaults(robot) -> dict:
 
 
 def plant_values(cfg, robot) -> dict:
-    """The plant's theta, q0, dq0 with the robot's defaults filled in."""
+    """The plant's theta, q0, dq0 with the robot's defaults filled in and scalars broadcast
+    (theta to p values, q0 and dq0 to n)."""
     d = plant_defaults(robot)
-    return {k: (getattr(cfg.plant, k) if getattr(cfg.plant, k) is not None else d[k]) for k in d}
+    out = {}
+    for k in d:
+        v = getattr(cfg.plant, k)
+        v = d[k] if v is None else v
+        out[k] = [float(v)] * len(d[k]) if not isinstance(v, list) else list(v)
+    return out
+
+
+def _normalised(cfg, robot, pv):
+    """The config with the plant's theta, q0, dq0 and the events' theta as full vectors
+    (a scalar broadcast, a default filled in): what ``Scenario.to_dict`` shows and sweeps vary."""
+    p = robot.p
+    events = [ev if isinstance(ev.theta, list) else ev.model_copy(update={"theta": [float(ev.theta)] * p})
+              for ev in cfg.events]
+    plant = cfg.plant.model_copy(update={k: pv[k] for k in ("theta", "q0", "dq0")})
+    return cfg.model_copy(update={"plant": plant, "events": events})
 
 
 _UNION_MEMBERS = {"float", "int", "str", "bool", "list[float]", "list[list[float]]", "function-after[check(), float]"}
@@ -284,7 +307,7 @@ def _loc(loc) -> str:
     parts = []
     for item in loc:
         if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-", "literal["))
-                                      or item == "URDFRobotConfig"):
+                                      or item in ("URDFRobotConfig", "ExampleRobotConfig")):
             continue  # pydantic names the union member it tried; not a user-visible key
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
@@ -297,6 +320,7 @@ def _loc(loc) -> str:
 
 def parse_config(data: dict, source: str | None = None, base_dir: Path | None = None) -> ScenarioConfig:
     """Validate a config dict (as read from TOML); raise :class:`ConfigError`."""
+    _check_kind_tables(data, source)
     try:
         cfg = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
@@ -321,21 +345,104 @@ def parse_config(data: dict, source: str | None = None, base_dir: Path | None = 
         elif "input" in err:
             msg = f"{msg} (got {err['input']!r})"
         raise ConfigError(loc, msg, source) from None
-    check_consistency(cfg, source, base_dir)
-    return cfg
+    return check_consistency(cfg, source, base_dir)
 
 
-def load_config(path) -> ScenarioConfig:
-    """Read and validate a TOML scenario file; raise :class:`ConfigError`."""
+def _kind_fields(union, kind):
+    """The fields of the member of a tagged union whose ``kind`` is ``kind`` (None: unknown kind)."""
+    import typing
+    for model in typing.get_args(typing.get_args(union)[0]):
+        if kind in typing.get_args(model.model_fields["kind"].annotation):
+            return set(model.model_fields)
+    return None
+
+
+def _check_kind_tables(data, source) -> None:
+    """A ``kind`` changed without the keys of the old kind removed: one line naming all of them
+    and the kinds they belong to (pydantic would report them one at a time)."""
+    for section, union in (("controller", ControllerConfig), ("reference", ReferenceConfig)):
+        table = data.get(section) if isinstance(data, dict) else None
+        if not isinstance(table, dict) or not isinstance(table.get("kind"), str):
+            continue
+        fields = _kind_fields(union, table["kind"])
+        if fields is None:
+            continue
+        import typing
+        others = {}
+        for model in typing.get_args(typing.get_args(union)[0]):
+            for name in model.model_fields:
+                others.setdefault(name, []).extend(typing.get_args(model.model_fields["kind"].annotation))
+        stray = [k for k in table if k not in fields and k in others]
+        if stray:
+            owners = sorted({o for k in stray for o in others[k]})
+            raise ConfigError(f"{section}.kind", f"kind = {table['kind']!r} does not take {', '.join(stray)} "
+                              f"(keys of kind {' / '.join(map(repr, owners))}); remove them", source)
+
+
+def read_toml(path) -> dict:
+    """The data of a TOML config file (ConfigError for a missing, non-UTF-8 or invalid file)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError("(file)", f"no such config file: {path}")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise ConfigError("(file)", "not a UTF-8 text file", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("(syntax)", f"not valid TOML: {exc}", str(path)) from None
+
+
+def parse_setting(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` of ``--set``: a dotted key (numbers index lists, ``events.0.time``) and a
+    TOML value (``[1.0, 2.0]``, ``true``, ``"sign"``; a bare word is a string:
+    ``controller.kind=adaptive_smc``).  ConfigError naming ``--set`` if not one."""
+    key, sep, value = str(text).partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ConfigError("--set", f"expected KEY=VALUE with a dotted config key, e.g. plant.theta=[4.0, 4.0] "
+                                   f"(got {text!r})")
+    if not value:
+        raise ConfigError(f"--set {key}", "needs a value after '='")
+    try:
+        return key, tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        if value.replace("_", "").replace("-", "").isalnum():
+            return key, value  # a bare word: a kind or a name
+        raise ConfigError(f"--set {key}", f"{value!r} is not a TOML value (a number, [a, b], true, \"text\")") from None
+
+
+def apply_settings(data: dict, settings) -> dict:
+    """``data`` (a config's raw TOML data, changed in place and returned) with each ``--set
+    KEY=VALUE`` of ``settings`` applied in order: missing tables are created, a numeric
+    part indexes a list (in range), the schema then validates the result as a whole."""
+    for text in settings or ():
+        key, value = parse_setting(text)
+        parts = key.split(".")
+        node = data
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            where = ".".join(parts[:i]) or "the top level"
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ConfigError(f"--set {key}", f"{where} is a list of {len(node)}: index it with 0 .. "
+                                                      f"{len(node) - 1} (got {part!r})")
+                part = int(part)
+            elif not isinstance(node, dict):
+                raise ConfigError(f"--set {key}", f"{where} is {node!r}, not a table; set {where} as a whole")
+            if last:
+                node[part] = value
+            else:
+                if isinstance(node, dict) and part not in node:
+                    node[part] = {}
+                node = node[part]
+    return data
+
+
+def load_config(path, settings=()) -> ScenarioConfig:
+    """Read and validate a TOML scenario file, with ``--set`` ``settings`` applied
+    (:func:`apply_settings`); raise :class:`ConfigError`."""
+    path = Path(path)
+    data = apply_settings(read_toml(path), settings)
     return parse_config(data, str(path), path.parent)
 
 
@@ -402,17 +509,19 @@ def _length(field, value, size, source, what):
         raise ConfigError(field, f"must be a scalar or {size} values, one per {what} (got {len(value)})", source)
 
 
-def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
-    """Cross-field checks of the module docstring (stage 2)."""
+def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> ScenarioConfig:
+    """Cross-field checks of the module docstring (stage 2); returns the config with the
+    plant's and the events' vectors in full (``_normalised``)."""
     robot = build_plant_robot(cfg.plant, source, base_dir)
     n, p = robot.n, robot.p
     pl = plant_values(cfg, robot)
     for name, size, what in (("theta", p, "parameter"), ("q0", n, "joint"), ("dq0", n, "joint")):
         if len(pl[name]) != size:
-            raise ConfigError(f"plant.{name}", f"must have {size} values for {robot.name} "
+            raise ConfigError(f"plant.{name}", f"must be a scalar or {size} values for {robot.name} "
                               f"(one per {what}; got {len(pl[name])})", source)
     if cfg.plant.engine == "mujoco" and robot.name != "two_link_planar" and cfg.plant.links is not None:
         raise ConfigError("plant.engine", "the MuJoCo plant supports a payload, not uncertain links", source)
+    _check_state_limits(cfg, robot, pl, source)
     try:
         robot.validate_theta(np.asarray(pl["theta"]))
     except ValueError as exc:
@@ -433,15 +542,16 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             raise ConfigError(f"simulation.noise.{name}", f"a standard deviation of {np.max(val):g} is beyond "
                               f"simulation.state_bound = {sim.state_bound:g}", source)
     for i, ev in enumerate(cfg.events):
-        if len(ev.theta) != p:
-            raise ConfigError(f"events[{i}].theta", f"must have {p} values (got {len(ev.theta)})", source)
+        if isinstance(ev.theta, list) and len(ev.theta) != p:
+            raise ConfigError(f"events[{i}].theta", f"must be a scalar or {p} values (got {len(ev.theta)})", source)
         if ev.time > sim.duration:
             raise ConfigError(f"events[{i}].time", f"{ev.time:g} s is after the end of the run ({sim.duration:g} s)", source)
         try:
-            robot.validate_theta(np.asarray(ev.theta))
+            robot.validate_theta(np.broadcast_to(np.asarray(ev.theta, float), (p,)))
         except ValueError as exc:
             raise ConfigError(f"events[{i}].theta", f"not a physical plant: {exc}", source) from None
     _check_reference(cfg.reference, n, sim, source, base_dir)
+    _check_reference_limits(cfg, robot, source, base_dir)
     _check_family_and_supervision(cfg.controller, p, sim, source)
     # build the controller: its objects own their defaults and invariants (control/*), and
     # their errors name the parameter, to which the builder adds the field path
@@ -456,6 +566,122 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
         if a < 0:
             raise ConfigError(f"metrics.windows.{name}", f"starts before t = 0 (got {a:g})", source)
         # a window beyond the end of a (shortened) run is allowed: its metrics are null
+    if cfg.plant.engine == "mujoco":  # what run builds, validate builds: MuJoCo's own model errors
+        _check_mujoco(robot, pl, cfg, source)
+    return _normalised(cfg, robot, pl)
+
+
+def _check_mujoco(robot, pl, cfg, source) -> None:
+    from ..models import mujoco_plant
+    try:
+        plant = (mujoco_plant.MujocoTwoLink() if robot.name == "two_link_planar" else
+                 mujoco_plant.MujocoArm(robot, urdf_path=getattr(robot, "urdf_path", None)))
+        for i, theta in enumerate([pl["theta"]] + [ev.theta for ev in cfg.events]):
+            try:
+                plant.validate_theta(np.broadcast_to(np.asarray(theta, float), (robot.p,)))
+            except ValueError as exc:
+                raise ConfigError("plant.theta" if i == 0 else f"events[{i - 1}].theta",
+                                  f"the MuJoCo plant cannot hold it: {exc}", source) from None
+    except ImportError as exc:
+        raise ConfigError("plant.engine", f"the MuJoCo plant needs hsmc[robotics] (mujoco): {exc}", source) from None
+    except ConfigError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - MuJoCo's own compiler errors are bad input, one line
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError("plant.engine", f"MuJoCo cannot build this plant: {text}", source) from None
+
+
+def _limits(robot):
+    """The robot's joint limits (``robot.limits``: lower, upper, velocity, effort), or None."""
+    lim = getattr(robot, "limits", None)
+    return lim if lim is not None and hasattr(lim, "lower") else None
+
+
+def _limit_problem(cfg, field, problem, source, warnings_out=None):
+    if cfg.plant.limits == "error":
+        raise ConfigError(field, problem + ' (plant.limits = "warn" makes this a warning)', source)
+    if warnings_out is not None:
+        warnings_out.append(f"{field}: {problem}")
+
+
+def _joint(robot, j) -> str:
+    names = getattr(robot, "joint_names", None)
+    return f"joint {j + 1} ({names[j]!r})" if names else f"joint {j + 1}"
+
+
+def _check_state_limits(cfg, robot, pl, source, warnings_out=None) -> None:
+    """q0 within the position limits, q̇0 within the velocity limits (the URDF's)."""
+    lim = _limits(robot)
+    if lim is None:
+        return
+    q0, dq0 = np.asarray(pl["q0"], float), np.asarray(pl["dq0"], float)
+    for name, x in (("q0", q0), ("dq0", dq0)):
+        if not np.all(np.isfinite(x)):
+            j = int(np.argmax(~np.isfinite(x)))
+            raise ConfigError(f"plant.{name}", f"{_joint(robot, j)} is not finite (got {x[j]!r})", source)
+    for j in range(robot.n):
+        lo, hi = float(lim.lower[j]), float(lim.upper[j])
+        if not lo <= q0[j] <= hi:
+            _limit_problem(cfg, "plant.q0", f"{_joint(robot, j)}: q0 = {q0[j]:g} is outside its position limits "
+                           f"[{lo:g}, {hi:g}]", source, warnings_out)
+        if abs(dq0[j]) > float(lim.velocity[j]):
+            _limit_problem(cfg, "plant.dq0", f"{_joint(robot, j)}: |dq0| = {abs(dq0[j]):g} is beyond its velocity "
+                           f"limit {float(lim.velocity[j]):g}", source, warnings_out)
+
+
+def reference_range(cfg, n, base_dir=None):
+    """(lowest q_d, highest q_d, largest |q̇_d|) per joint over the whole run: exact for the
+    analytic references, from the samples of a sampled file."""
+    ref, sim = cfg.reference, cfg.simulation
+    b = lambda x: np.broadcast_to(np.asarray(x, float), (n,)).astype(float)  # noqa: E731
+    if ref.kind == "sinusoid":
+        amp, w, off = np.abs(b(ref.amplitude)), np.abs(b(ref.omega)), b(ref.offset)
+        return off - amp, off + amp, amp * w
+    if ref.kind == "square_prefilter":
+        # a critically damped second-order filter of a square wave +-A from q_d(0): no overshoot,
+        # the largest speed 2 A wn / e on a full swing (|q_d(0)| + A wn / e on the first)
+        amp, x0, wn = np.abs(b(ref.amplitude)), b(ref.initial), np.abs(b(ref.wn))
+        swing = np.maximum(2.0 * amp, amp + np.abs(x0))
+        return np.minimum(-amp, x0), np.maximum(amp, x0), swing * wn / np.e
+    if ref.kind == "point_to_point":
+        pts = np.asarray(ref.points, float)
+        built = point_to_point(ref, sim.control_period)
+        t = np.linspace(0.0, float(built.times[-1]), 4001)
+        _, dqd, _ = built.sample(t)
+        return pts.min(axis=0), pts.max(axis=0), np.abs(dqd).max(axis=0)
+    f = Path(ref.file) if base_dir is None or Path(ref.file).is_absolute() else Path(base_dir) / ref.file
+    sampled = load_sampled_reference(f, n)
+    N = int(round(sim.duration / sim.control_period))
+    t = np.arange(min(N, 200_000)) * (sim.duration / min(N, 200_000))
+    qd, dqd, _ = sampled.sample(t)
+    return qd.min(axis=0), qd.max(axis=0), np.abs(dqd).max(axis=0)
+
+
+def _check_reference_limits(cfg, robot, source, base_dir, warnings_out=None) -> None:
+    """The reference within the position limits and its speed within the velocity limits."""
+    lim = _limits(robot)
+    if lim is None or not (np.isfinite(lim.lower).any() or np.isfinite(lim.upper).any()
+                           or np.isfinite(lim.velocity).any()):
+        return
+    lo, hi, vmax = reference_range(cfg, robot.n, base_dir)
+    for j in range(robot.n):
+        if lo[j] < float(lim.lower[j]) or hi[j] > float(lim.upper[j]):
+            _limit_problem(cfg, "reference", f"{_joint(robot, j)}: q_d spans [{lo[j]:.4g}, {hi[j]:.4g}], outside its "
+                           f"position limits [{float(lim.lower[j]):.4g}, {float(lim.upper[j]):.4g}]", source,
+                           warnings_out)
+        if vmax[j] > float(lim.velocity[j]):
+            _limit_problem(cfg, "reference", f"{_joint(robot, j)}: |dq_d/dt| reaches {vmax[j]:.4g}, beyond its "
+                           f"velocity limit {float(lim.velocity[j]):.4g}", source, warnings_out)
+
+
+def limit_warnings(cfg, robot, base_dir=None) -> list:
+    """With ``plant.limits = "warn"``: the limit problems :func:`check_consistency` let through."""
+    if cfg.plant.limits != "warn":
+        return []
+    out = []
+    _check_state_limits(cfg, robot, plant_values(cfg, robot), None, out)
+    _check_reference_limits(cfg, robot, None, base_dir, out)
+    return out
 
 
 

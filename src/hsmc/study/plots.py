@@ -27,6 +27,7 @@ import re
 import string
 import textwrap
 from collections.abc import Mapping
+from typing import NamedTuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -35,6 +36,7 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from .._io import atomic_open
 from ..sim.results import Trajectory
+from .units import parameter_unit
 
 __all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure", "parameter_unit", "shown_parameters"]
 
@@ -223,25 +225,6 @@ def _grid_columns(n: int) -> int:
     return 4
 
 
-_UNIT_SUFFIX = {"m": "kg", "mass": "kg", "mcx": "kg·m", "mcy": "kg·m", "mcz": "kg·m",
-                "ixx": "kg·m²", "ixy": "kg·m²", "ixz": "kg·m²", "iyy": "kg·m²", "iyz": "kg·m²", "izz": "kg·m²"}
-
-
-def parameter_unit(name: str | None) -> str:
-    """The unit a parameter's name implies ("" if none): mass / ..._m -> kg, ..._mcx -> kg·m
-    (first moments), ..._Ixx .. _Izz -> kg·m² (inertias), e.g. payload_mass -> "kg",
-    upper_arm_link_Izz -> "kg·m²"."""
-    if not name:
-        return ""
-    low = str(name).lower()
-    last = re.split(r"[_\s.]+", low)[-1]
-    if last in _UNIT_SUFFIX:
-        return _UNIT_SUFFIX[last]
-    if "mass" in low:
-        return "kg"
-    return ""
-
-
 def _param_label(traj: Trajectory, k: int) -> str:
     """Parameter k's display name: its ``param_names`` entry, or θ_{k+1} (mathtext) for unnamed
     or generic ("theta3") parameters."""
@@ -396,6 +379,47 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     """
     if not isinstance(traj, Trajectory):
         raise TypeError("plot_run takes one Trajectory; use plot_paper_figure for a dict of runs")
+    lay = _run_layout(traj, positions)
+    fig = Figure(figsize=(lay.width, GRID_ROW_HEIGHT * sum(r for _, r in lay.sections) + 0.9), layout="constrained")
+    outer = fig.add_gridspec(len(lay.sections), 1, height_ratios=[r for _, r in lay.sections])
+    panels = _Panels(fig, traj)
+    bottom_axes = _joint_grids(panels, outer, lay, *_error_zoom(traj, zoom_after), zoom_after)
+    if lay.brows:
+        bottom_axes = _bottom_grid(panels, outer, lay)
+    for ax in bottom_axes:
+        ax.set_xlabel("t (s)", fontsize=8)
+    if panels.first is not None:
+        _finish_time_axis(panels.first, traj)
+    handles = _run_legend(traj, positions, bool(lay.shown), lay.hybrid)
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(lay.width // 1.7))),
+               fontsize=8, frameon=False)
+    heading = title if title is not None else (traj.title or _default_title(traj, lay.hybrid))
+    if traj.diverged and len(traj.t):
+        heading = f"{heading} (diverged at t = {traj.t[-1]:.3g} s)".strip()
+    if not lay.brows and lay.note:
+        heading = f"{heading}\n({lay.note})"
+    if heading:
+        fig.suptitle(heading, fontsize=11)
+    return fig
+
+
+class _Layout(NamedTuple):
+    """:func:`plot_run`'s grid: joint panels in ``ncols`` columns, the parameter and
+    candidate panels below in ``bcols``; ``sections`` are (role, rows) top to bottom."""
+
+    n: int
+    hybrid: bool
+    shown: list
+    note: str
+    ncols: int
+    nbottom: int
+    bcols: int
+    brows: int
+    sections: list
+    width: float
+
+
+def _run_layout(traj, positions: bool) -> _Layout:
     n = traj.n
     hybrid = bool(np.any(np.asarray(traj.candidate) != 0))
     shown, note = shown_parameters(traj)
@@ -407,78 +431,74 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     sections = ([("position", jrows)] if positions else []) + [("error", jrows), ("torque", jrows)]
     if brows:
         sections.append(("bottom", brows))
-    total_rows = sum(r for _, r in sections)
     width = (GRID_COL_WIDTH_4 if max(ncols, bcols) >= 4 else GRID_COL_WIDTH) * max(ncols, bcols)
-    fig = Figure(figsize=(width, GRID_ROW_HEIGHT * total_rows + 0.9), layout="constrained")
-    outer = fig.add_gridspec(len(sections), 1, height_ratios=[r for _, r in sections])
+    return _Layout(n, hybrid, shown, note, ncols, nbottom, bcols, brows, sections, width)
 
-    first = None
 
-    def panel(spec, role, index):
-        nonlocal first
-        ax = fig.add_subplot(spec, sharex=first)
-        first = first or ax
+class _Panels:
+    """The figure of :func:`plot_run` and its panels, all on the first panel's time axis."""
+
+    def __init__(self, fig, traj):
+        self.fig, self.traj, self.first = fig, traj, None
+
+    def add(self, spec, role, index):
+        ax = self.fig.add_subplot(spec, sharex=self.first)
+        self.first = self.first or ax
         ax.hsmc_role, ax.hsmc_index = role, index
         _style(ax)
-        _event_lines(ax, traj)
+        _event_lines(ax, self.traj)
         return ax
 
+
+def _error_zoom(traj, zoom_after):
+    """(per-joint y-limits of the error panels or None, the error unit's factor and prefix)."""
     zoom = None
     shown_e = np.asarray(traj.e)
     if zoom_after is not None and len(traj.t):
         shown_e = shown_e[traj.window_slice(zoom_after, np.inf)]
         zoom = 1.1 * np.maximum(np.abs(shown_e).max(axis=0, initial=0.0), 1e-12)
     e_factor, e_prefix = _error_scale(shown_e)
+    return zoom, e_factor, e_prefix
 
+
+def _joint_grids(panels, outer, lay, zoom, e_factor, e_prefix, zoom_after) -> list:
+    """The position, error and torque grids; returns the last grid's bottom-row axes."""
+    n, ncols = lay.n, lay.ncols
     bottom_axes = []
-    for s_idx, (role, rows) in enumerate(sections):
+    for s_idx, (role, rows) in enumerate(lay.sections):
         if role == "bottom":
             continue
         sub = outer[s_idx].subgridspec(rows, ncols)
         grid = []
         for j in range(n):
-            ax = panel(sub[j // ncols, j % ncols], role, j)
-            unit = _joint_panel(ax, traj, role, j, zoom, zoom_after, e_factor, e_prefix)
+            ax = panels.add(sub[j // ncols, j % ncols], role, j)
+            unit = _joint_panel(ax, panels.traj, role, j, zoom, zoom_after, e_factor, e_prefix)
             if j % ncols == 0:
                 ax.set_ylabel(unit, fontsize=8)
             grid.append(ax)
         _hide_inner_ticks(grid, n, ncols)
-        if role == sections[-1][0]:
+        if role == lay.sections[-1][0]:
             bottom_axes += [grid[j] for j in range(n) if j + ncols >= n]
+    return bottom_axes
 
-    if brows:
-        sub = outer[len(sections) - 1].subgridspec(brows, bcols)
-        cells = [sub[i // bcols, i % bcols] for i in range(nbottom)]
-        bottom_panels = []
-        for i, k in enumerate(shown):
-            ax = panel(cells[i], "parameter", k)
-            # the first panel carries the note, wrapped to its width (it must not run over its neighbour)
-            _parameter_panel(ax, traj, k, note, note if i == 0 else "", max(20, int(12 * width / bcols)))
-            bottom_panels.append(ax)
-        if hybrid:
-            ax = panel(cells[len(shown)], "candidate", 0)
-            _candidate_panel(ax, traj)
-            bottom_panels.append(ax)
-        _hide_inner_ticks(bottom_panels, nbottom, bcols)
-        bottom_axes = [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
 
-    for ax in bottom_axes:
-        ax.set_xlabel("t (s)", fontsize=8)
-    if first is not None:
-        _finish_time_axis(first, traj)
-
-    handles = _run_legend(traj, positions, bool(shown), hybrid)
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), max(3, int(width // 1.7))),
-               fontsize=8, frameon=False)
-
-    heading = title if title is not None else (traj.title or _default_title(traj, hybrid))
-    if traj.diverged and len(traj.t):
-        heading = f"{heading} (diverged at t = {traj.t[-1]:.3g} s)".strip()
-    if not brows and note:
-        heading = f"{heading}\n({note})"
-    if heading:
-        fig.suptitle(heading, fontsize=11)
-    return fig
+def _bottom_grid(panels, outer, lay) -> list:
+    """The parameter panels and the candidate panel; returns their bottom-row axes."""
+    traj, bcols, nbottom = panels.traj, lay.bcols, lay.nbottom
+    sub = outer[len(lay.sections) - 1].subgridspec(lay.brows, bcols)
+    cells = [sub[i // bcols, i % bcols] for i in range(nbottom)]
+    bottom_panels = []
+    for i, k in enumerate(lay.shown):
+        ax = panels.add(cells[i], "parameter", k)
+        # the first panel carries the note, wrapped to its width (it must not run over its neighbour)
+        _parameter_panel(ax, traj, k, lay.note, lay.note if i == 0 else "", max(20, int(12 * lay.width / bcols)))
+        bottom_panels.append(ax)
+    if lay.hybrid:
+        ax = panels.add(cells[len(lay.shown)], "candidate", 0)
+        _candidate_panel(ax, traj)
+        bottom_panels.append(ax)
+    _hide_inner_ticks(bottom_panels, nbottom, bcols)
+    return [bottom_panels[i] for i in range(nbottom) if i + bcols >= nbottom]
 
 
 def _joint_panel(ax, traj, role, j, zoom, zoom_after, e_factor, e_prefix) -> str:
@@ -557,11 +577,14 @@ def _run_legend(traj, positions, parameters, hybrid) -> list:
 def save_figure(fig: Figure, path, dpi: int = DPI, format: str | None = None) -> str:
     """Write ``fig`` to ``path`` atomically (temporary file in the same directory, then
     ``os.replace``); PNG unless ``format`` or the file's suffix says otherwise (pdf,
-    svg, ...).  Touches no global matplotlib state; returns the path written."""
+    svg, ...); ValueError for a suffix matplotlib cannot write (``o.txt``).  Touches no
+    global matplotlib state; returns the path written."""
     path = os.fspath(path)
     if format is None:
         suffix = os.path.splitext(path)[1].lstrip(".").lower()
-        format = suffix if suffix in fig.canvas.get_supported_filetypes() else "png"
+        if suffix and suffix not in fig.canvas.get_supported_filetypes():
+            raise ValueError(f"{path}: matplotlib cannot write a .{suffix} image; give a .png, .svg or .pdf name")
+        format = suffix or "png"
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format=format, dpi=dpi)
     return path

@@ -366,7 +366,9 @@ def _run_report(folder: Path) -> tuple[str, list, list]:
             notes.append(f"The run diverged (status {m.get('status')}); the outputs are partial.")
         cards = _cards([("status", m.get("status"), "bad" if m.get("diverged") else "good"),
                         ("RMS error [rad]", m.get("rms_error"), ""), ("IAE [rad·s]", m.get("iae"), ""),
-                        ("switches", m.get("switches"), ""), ("path", m.get("path"), "")])
+                        ("resets", m.get("resets"), ""), ("final candidate", m.get("final_candidate_label",
+                                                                                       m.get("final_candidate")), ""),
+                        ("path", m.get("path"), "")])
         rows = [[k, m.get(k), METRICS[k]] for k in METRICS if k in m]
         rows += [[k, m.get(k), ""] for k in ("duration", "transient", "path", "status") if k in m]
         content = cards + _table(["metric", "value", "meaning"], rows, kind="metrics")
@@ -388,20 +390,73 @@ def _run_report(folder: Path) -> tuple[str, list, list]:
         log = m.get("switch_log")
         if isinstance(log, list) and log:
             keys = list(dict.fromkeys(k for r in log if isinstance(r, dict) for k in r))
-            sections.append(("switches", "Switch log", _table(keys, [[r.get(k) for k in keys] for r in log
+            sections.append(("switches", "Resets (the switch log)", _table(keys, [[r.get(k) for k in keys] for r in log
                                                                      if isinstance(r, dict)], kind="switch_log")))
     else:
         notes.append("No metrics.json in this folder.")
     figs = _embed_pngs(folder, _folder_pngs(folder), notes)
     sections.insert(1 if sections else 0,
                     ("figures", "Figures", figs or '<p class="note">No figures in this folder.</p>'))
-    config = _config_section(folder, skip={"metrics.json"})
-    sections.insert(0, ("config", "Config", config or '<p class="note">This folder records no config '
-                                                      "(hsmc run writes trajectory.csv, metrics.json and "
-                                                      "trajectory.png).</p>"))
+    if m is not None and isinstance(m.get("baseline"), dict):
+        sections.append(("baseline", "Against the baseline", _baseline_table(m["baseline"])))
+    prov = _provenance_section(folder)
+    config = _config_section(folder, skip={"metrics.json", "provenance.json"})
+    sections.insert(0, ("config", "Config", (config + prov) or '<p class="note">This folder records no config '
+                                                               "(hsmc run writes config.toml and provenance.json "
+                                                               "beside trajectory.csv and metrics.json).</p>"))
     files = _files_table(folder)
     sections.append(("files", "Files", files))
     return f"Run: {name}", sections, notes
+
+
+def _baseline_table(b: dict) -> str:
+    rows = [[r.get("window"), r.get("hybrid"), r.get("baseline"), r.get("ratio")] for r in b.get("windows", [])
+            if isinstance(r, dict)]
+    worse = b.get("worse_in") or []
+    note = (f'<p class="note">The hybrid controller ends worse than its baseline in {_e(", ".join(worse))}.</p>'
+            if worse else "")
+    return _table(["window", "hybrid RMS [rad]", "baseline RMS [rad]", "baseline / hybrid"], rows,
+                  caption=f"adaptive SMC with the same gains ({_e(b.get('folder', 'baseline/'))})",
+                  kind="baseline") + note
+
+
+def _provenance_section(folder: Path) -> str:
+    """provenance.json of ``hsmc run``: the versions, the command, the files the config names
+    with their sha256, and whether each file still has that content."""
+    p = folder / "provenance.json"
+    if not p.is_file():
+        return ""
+    try:
+        prov = _read_json(p)
+    except ValueError:
+        return _json_record(p)
+    if not isinstance(prov, dict):
+        return _json_record(p)
+    out = ["<h3>provenance.json</h3>"]
+    versions = prov.get("versions") if isinstance(prov.get("versions"), dict) else {}
+    out.append(_table(["package", "version"], [[k, str(v)] for k, v in versions.items()], kind="versions"))
+    files = [f for f in prov.get("files") or [] if isinstance(f, dict)]
+    src = prov.get("source_config")
+    if isinstance(src, dict):
+        files = [{"role": "source config", **src}] + files
+    rows = []
+    for f in files:
+        path = Path(str(f.get("path", "")))
+        now = None
+        if path.is_file():
+            from .provenance import file_sha256
+            try:
+                now = "unchanged" if file_sha256(path) == f.get("sha256") else "CHANGED since the run"
+            except OSError:
+                now = "unreadable"
+        rows.append([f.get("role"), str(path), str(f.get("sha256", ""))[:16], now or "missing"])
+    if rows:
+        out.append(_table(["file", "path", "sha256 (first 16)", "now"], rows, kind="files_hashed"))
+    if prov.get("command"):
+        out.append(f'<p class="note">command: <code>{_e(" ".join(map(str, prov["command"])))}</code></p>')
+    if prov.get("set"):
+        out.append(f'<p class="note">--set: <code>{_e(", ".join(map(str, prov["set"])))}</code></p>')
+    return "".join(out)
 
 
 def _cards(items) -> str:
@@ -635,7 +690,7 @@ def _sweep_report(folder: Path) -> tuple[str, list, list]:
     # default plots
     plots = []
     x, y = default_plot_keys(data)
-    metric = "rms_error" if "m.rms_error" in data.columns else (data.metric_keys[0][2:] if data.metric_keys else None)
+    metric = _default_metric(data)
     wanted = []
     if x and y and metric:
         wanted.append((x, y))
@@ -679,6 +734,22 @@ def _sweep_report(folder: Path) -> tuple[str, list, list]:
         sections.append(("config", "Config and records", config))
     sections.append(("files", "Files", _files_table(folder)))
     return f"Sweep: {data.name} ({len(data)} runs)", sections, notes
+
+
+def _default_metric(data):
+    """The metric the report plots: the RMS error of the base config's first metrics window
+    (the whole run's RMS is dominated by the t = 0 transient), else the whole run's."""
+    windows = (data.summary or {}).get("windows")
+    names = list(windows) if isinstance(windows, dict) else []
+    if not names:
+        names = [k[len("m.windows."):-len(".rms_error")] for k in data.columns
+                 if k.startswith("m.windows.") and k.endswith(".rms_error")]
+    for name in names:
+        if f"m.windows.{name}.rms_error" in data.columns:
+            return f"windows.{name}.rms_error"
+    if "m.rms_error" in data.columns:
+        return "rms_error"
+    return data.metric_keys[0][2:] if data.metric_keys else None
 
 
 def _histogram(data, metric: str):
@@ -737,6 +808,9 @@ def cli_report(folder, out=None) -> int:
         if out is not None:
             out = Path(out)
             target = out / REPORT_NAME if out.is_dir() else out
+            if target.suffix.lower() not in (".html", ".htm"):
+                _error(f"--out: {target}: the report is HTML; give a file name ending in .html")
+                return 2
             if not target.parent.is_dir():
                 _error(f"--out: cannot write {target} ({target.parent} is not a folder)")
                 return 2

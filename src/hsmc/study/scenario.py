@@ -35,7 +35,8 @@ from .config import (ConfigError, ScenarioConfig, build_plant_robot, load_config
                      parse_config, plant_values, point_to_point)
 from .metrics import compute_metrics
 
-__all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "SEGMENT_ROWS", "PLOT_MAX_ROWS"]
+__all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "apparent_inertia", "design_model",
+           "gain_warnings", "SEGMENT_ROWS", "PLOT_MAX_ROWS"]
 
 #: control samples per piece when a run is streamed (``Scenario.stream``): about 14 MB of a
 #: 6-joint arm's trajectory at a time
@@ -60,12 +61,99 @@ class StreamedRun(NamedTuple):
 
 
 
-def inertia_scale(robot, q0, theta) -> np.ndarray:
-    """M_jj(q0; theta), the joints' own inertias at the initial configuration: with
-    ``gains = "scaled"`` the config's kd and k are multiplied by it, so that each joint's
-    sliding variable decays at about kd (1/s) whatever its inertia (docs/robots.md)."""
-    m = robot.mass_matrix(np.asarray(q0, float), np.asarray(np.broadcast_to(theta, (robot.p,)), float))
-    return np.diag(m).copy()
+def _positive_definite(m) -> bool:
+    if not np.all(np.isfinite(m)):
+        return False
+    try:
+        return bool(np.linalg.eigvalsh(0.5 * (m + m.T)).min() > 1e-12 * max(1.0, float(np.abs(m).max())))
+    except np.linalg.LinAlgError:
+        return False
+
+
+def apparent_inertia(m) -> np.ndarray:
+    """1 / (M^-1)_jj: the inertia joint j feels when the other joints are free to move."""
+    return 1.0 / np.diag(np.linalg.inv(m))
+
+
+def design_model(robot, q0, theta, lower=None, upper=None):
+    """(M(q0), theta used, why) for the gain design: M at ``theta`` (the controller's initial
+    estimate) when it is positive definite; else at the robot's nominal parameters (a URDF
+    arm's own inertias), else at Omega's upper corner (``upper``), with ``why`` saying so.
+    ValueError when none of them gives every joint an inertia."""
+    q0 = np.asarray(q0, float)
+    tried = []
+    candidates = [("the initial estimate", theta)]
+    nominal = getattr(robot, "nominal_theta", None)
+    if callable(nominal):
+        try:
+            candidates.append(("the nominal model", nominal()))
+        except ValueError:
+            pass
+    if upper is not None and np.all(np.isfinite(upper)):
+        candidates.append(("the largest model of Omega (upper)", upper))
+    for label, th in candidates:
+        th = np.asarray(np.broadcast_to(np.asarray(th, float), (robot.p,)), float)
+        try:
+            m = np.asarray(robot.mass_matrix(q0, th), float)
+        except ValueError:
+            continue
+        if _positive_definite(m):
+            why = None if not tried else (f"{tried[0]} gives M(q0) without inertia on some joint; the gains are "
+                                          f"scaled with {label} (theta = {np.round(th, 6).tolist()})")
+            return m, th, why
+        tried.append(label)
+    raise ValueError("M(q0) is not positive definite for the initial estimate, the nominal model or Omega's upper "
+                     "corner: no model gives every joint an inertia to scale the gains by")
+
+
+def inertia_scale(robot, q0, theta, upper=None) -> np.ndarray:
+    """The joints' apparent inertias 1 / (M^-1)_jj at the initial configuration (the model of
+    :func:`design_model`): with ``gains = "scaled"`` the config's kd and k are multiplied by
+    them, so that the diagonal of M^-1 K_d is exactly kd (1/s) for every joint, whatever
+    the coupling between joints.  (Scaling by M_jj instead makes it kd M_jj (M^-1)_jj,
+    12 to 64 times kd on coupled, coaxial joints: docs/robots.md.)  Always finite and > 0."""
+    m, _, _ = design_model(robot, q0, theta, upper=upper)
+    return apparent_inertia(m)
+
+
+#: the gain design is flagged when max |eig(M^-1 K_d)| T is above this (the sampled loop's
+#: S decays by about 1 - eig T per period; near 1 the held torque over-corrects) ...
+FAST_GAIN = 0.5
+#: ... or when a joint's M_jj (M^-1)_jj is above this (a strongly coupled joint pair)
+COUPLED = 4.0
+
+
+def gain_warnings(robot, q0, theta, kd, period, upper=None, scaled=True) -> list:
+    """Lines about the gain design at q0: too fast for the control period, or too coupled,
+    naming the joints (docs/robots.md "When it goes wrong").  ``kd`` is the linear gain the
+    loop sees near S = 0: K_d + K / phi inside the boundary layer."""
+    out = []
+    try:
+        m, _, why = design_model(robot, q0, theta, upper=upper)
+    except ValueError as exc:
+        return [f"controller.kd: {exc}"]
+    if why and scaled:
+        out.append(f"controller.gains: {why}")
+    names = getattr(robot, "joint_names", None) or [f"q{j + 1}" for j in range(robot.n)]
+    kd = np.broadcast_to(np.asarray(kd, float), (robot.n,))
+    minv = np.linalg.inv(m)
+    eig = np.linalg.eigvals(minv @ np.diag(kd))
+    fast = float(np.max(np.abs(eig))) * period
+    if fast > FAST_GAIN:
+        _, vec = np.linalg.eig(minv @ np.diag(kd))
+        j = int(np.argmax(np.abs(vec[:, int(np.argmax(np.abs(eig)))])))
+        out.append(f"controller.kd: the gain design is too fast for the control period: max |eig(M^-1 (K_d + K/phi))|"
+                   f" T = {fast:.3g} at q0 (> {FAST_GAIN:g}), mostly joint {names[j]!r}; lower kd or k, raise phi, or "
+                   f"shorten the control period")
+    coupling = np.diag(m) * np.diag(minv)
+    for j in np.flatnonzero(coupling > COUPLED):
+        c = np.abs(m[j]) / np.sqrt(np.abs(np.diag(m)) * abs(m[j, j]))
+        c[j] = 0.0
+        k = int(np.argmax(c))
+        out.append(f"controller.gains: joint {names[j]!r} is strongly coupled at q0 with joint {names[k]!r} "
+                   f"(M_jj (M^-1)_jj = {coupling[j]:.3g} > {COUPLED:g}): per-joint gains act on the pair together; "
+                   f"move q0 away from the coupled pose or check the chattering metric")
+    return out
 
 
 def _mujoco_plant(robot):
@@ -143,6 +231,17 @@ def _smc(c, robot, gains):
 _CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid}
 
 
+def _design_theta(c, pv):
+    """The estimate the gains are designed for: the plant's theta for computed torque, the
+    fixed estimate of classical SMC, theta_hat0 otherwise."""
+    return {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(c.kind, lambda: c.theta_hat0)()
+
+
+def _upper(c, p):
+    up = getattr(c, "upper", None)
+    return None if up is None else np.broadcast_to(np.asarray(up, float), (p,))
+
+
 def build_controller(cfg, robot, pv: dict):
     """The controller of a validated config for ``robot`` (plant values ``pv``: theta, q0),
     with ``gains = "scaled"`` applied; a component's bad parameter is a ConfigError naming
@@ -150,10 +249,8 @@ def build_controller(cfg, robot, pv: dict):
     c = cfg.controller
     gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
     if c.gains == "scaled":
-        theta_ref = {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(c.kind,
-                                                                                           lambda: c.theta_hat0)()
-        with _field("controller"):
-            scale = inertia_scale(robot, pv["q0"], theta_ref)
+        with _field("controller.gains"):
+            scale = inertia_scale(robot, pv["q0"], _design_theta(c, pv), upper=_upper(c, robot.p))
         gains["kd"] = np.broadcast_to(np.asarray(c.kd, float), scale.shape) * scale
         gains["k"] = np.broadcast_to(np.asarray(c.k, float), scale.shape) * scale
     return _CONTROLLERS[c.kind](c, robot, gains)
@@ -195,11 +292,17 @@ class Scenario:
         self.config = config
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
         self._replaced = dict(replaced or {})
+        self.source = None  # the TOML file it was read from (from_toml)
+        self.settings = ()  # the --set settings applied to it
 
     @classmethod
-    def from_toml(cls, path) -> "Scenario":
+    def from_toml(cls, path, settings=()) -> "Scenario":
+        """The scenario of a TOML config file, with ``settings`` (``"KEY=VALUE"`` strings, as
+        ``hsmc run --set``) applied to the file's data before it is validated."""
         path = Path(path)
-        return cls(load_config(path), path.parent)
+        sc = cls(load_config(path, settings), path.parent)
+        sc.source, sc.settings = path, tuple(settings or ())
+        return sc
 
     @classmethod
     def from_dict(cls, data: dict, base_dir=None) -> "Scenario":
@@ -260,6 +363,23 @@ class Scenario:
                     node[part] = _plain(value)
                 else:
                     node = node[part]
+        return Scenario(parse_config(data, None, self.base_dir), self.base_dir, self._replaced)
+
+    def baseline(self) -> "Scenario":
+        """The adaptive-SMC baseline of a hybrid scenario: the same plant, reference, events,
+        timing and metrics, and the base controller's gains (lam, kd, k, phi, boundary, gains,
+        tau_max, Gamma, Omega, delta, theta_hat0), without the candidates, the supervisor and
+        the criterion (``hsmc run --baseline``).  ValueError for a controller that is not hybrid."""
+        if self.config.controller.kind != "hybrid":
+            raise ValueError(f"--baseline: the baseline is adaptive SMC with a hybrid controller's gains; this "
+                             f"config's controller is {self.config.controller.kind!r}")
+        data = self.to_dict()
+        c = data["controller"]
+        for key in ("adapt", "candidates", "supervisor", "criterion"):
+            c.pop(key, None)
+        c["kind"] = "adaptive_smc"
+        data["name"] = f"{self.name}_baseline"
+        data["description"] = f"adaptive SMC with the gains of {self.name} (its baseline)"
         return Scenario(parse_config(data, None, self.base_dir), self.base_dir, self._replaced)
 
     # ----- building ---------------------------------------------------------------------
@@ -385,13 +505,14 @@ class Scenario:
         return (self.describe(piece, comp) for piece in pieces)
 
     def stream(self, file, fmt: str = "csv", path: str | None = None, plot_rows: int = PLOT_MAX_ROWS,
-               segment: int = SEGMENT_ROWS) -> "StreamedRun":
+               segment: int = SEGMENT_ROWS, progress=None) -> "StreamedRun":
         """Run and write the trajectory to ``file`` (CSV or Parquet, ``TrajectoryWriter``)
         piece by piece, with flat memory whatever the run's length: the metrics are
         accumulated (``MetricsAccumulator``, the same numbers as :meth:`metrics` of the
         whole run) and a plot's trajectory is kept (the run itself up to ``plot_rows``
         rows, else its min/max envelope, ``Trajectory.decimated``'s).  The file appears only
-        when the run is done (atomic; a diverged run's samples are written too).  Returns a
+        when the run is done (atomic; a diverged run's samples are written too).
+        ``progress(rows_done, rows_total)`` is called after each piece.  Returns a
         :class:`StreamedRun`."""
         from contextlib import ExitStack
 
@@ -418,6 +539,8 @@ class Scenario:
                 acc.add(piece)
                 switches += piece.switches
                 shown.append(piece.envelope(bucket) if bucket else piece)
+                if progress is not None:
+                    progress(writer.rows, N)
         plot = Trajectory.concatenate(shown)
         plot.switches = switches
         metrics = acc.result()
@@ -446,6 +569,50 @@ class Scenario:
         traj.event_times = [float(ev.time) for ev in comp.events]
         traj.title = self.config.description or self.config.name
         return traj
+
+    def warnings(self) -> list:
+        """One line per problem the config lets through (not errors): a gain design too fast
+        for the control period or on strongly coupled joints at q0 (:func:`gain_warnings`), a
+        fallback model for scaled gains, limits exceeded with ``plant.limits = "warn"``."""
+        cached = self.__dict__.get("_warnings")
+        if cached is not None:
+            return list(cached)
+        from .config import limit_warnings
+        comp = self.components()
+        out = limit_warnings(self.config, build_plant_robot(self.config.plant, None, self.base_dir), self.base_dir)
+        ctrl = comp.controller
+        base = getattr(ctrl, "base", ctrl)
+        model = getattr(base, "model", None)
+        if model is not None and all(hasattr(base, a) for a in ("kd", "k", "phi")):
+            c = self.config.controller
+            upper = _upper(c, model.p)
+            eff = np.asarray(base.kd, float) + np.asarray(base.k, float) / np.asarray(base.phi, float)
+            pv = {"theta": np.asarray(comp.theta), "q0": comp.q0}
+            out += gain_warnings(model, comp.q0, _design_theta(c, pv), eff, comp.timing.control_period, upper,
+                                 scaled=c.gains == "scaled")
+        self._warnings = tuple(out)
+        return out
+
+    def candidate_label(self, index: int) -> str:
+        """Candidate ``index`` (0: the initial controller) with its parameter values and units,
+        e.g. ``5 (payload_mass = 1 kg)`` or ``37 (theta = 8, 8 kg·m²)``."""
+        from .units import parameter_units
+        ctrl = self.components().controller
+        thetas = getattr(ctrl, "thetas", None)
+        if thetas is None or not 0 <= int(index) < len(thetas):
+            return str(index)
+        model = ctrl.model
+        th = [float(v) for v in thetas[int(index)]]
+        units = parameter_units(model)
+        names = getattr(model, "param_names", None)
+        what = "initial estimate" if int(index) == 0 else ""
+        if names and len(names) == len(th) and len(th) <= 4:
+            vals = ", ".join(f"{n} = {v:g}{' ' + u if u else ''}" for n, v, u in zip(names, th, units))
+        else:
+            u = units[0] if units and len(set(units)) == 1 else ""
+            vals = "theta = " + ", ".join(f"{v:g}" for v in th[:6]) + (", ..." if len(th) > 6 else "") + \
+                (f" {u}" if u else "")
+        return f"{int(index)} ({what + ': ' if what else ''}{vals})"
 
     def metrics(self, traj: Trajectory) -> dict:
         """:func:`hsmc.compute_metrics` of ``traj`` with this config's transient and windows."""

@@ -21,7 +21,7 @@ becomes the drawn value).
 
 A sweep definition file (``SWEEP.toml``)::
 
-    base = "fig3.toml"                  # the scenario, relative to this file
+    base = "fig3_alg2.toml"               # the scenario, relative to this file
     runs = 100
     seed = 0
     keep = [0, 1]                       # run indices whose trajectories are written (or "all")
@@ -55,7 +55,7 @@ from .config import ConfigError
 __all__ = ["Variation", "parse_variation", "monte_carlo", "summarize", "SUMMARY_METRICS", "WINDOW_METRICS", "Axis",
            "Sweep", "load_sweep", "is_sweep_file", "flatten", "SweepFolder", "SweepFolderError", "MAX_RUNS"]
 
-SUMMARY_METRICS = ("rms_error", "peak_error", "iae", "control_effort", "chattering", "peak_torque", "switches")
+SUMMARY_METRICS = ("rms_error", "peak_error", "iae", "control_effort", "chattering", "peak_torque", "resets", "switches")
 WINDOW_METRICS = ("rms_error", "iae", "peak_error")
 #: the most runs one sweep may have (``hsmc sweep`` holds a run's id and outcome, ~0.1 kB, and
 #: streams its metrics from sweep.jsonl into the tables)
@@ -430,8 +430,9 @@ def is_sweep_file(path) -> bool:
         return False
 
 
-def load_sweep(path) -> Sweep:
-    """A :class:`Sweep` from a sweep definition file (ConfigError naming the field)."""
+def load_sweep(path, settings=()) -> Sweep:
+    """A :class:`Sweep` from a sweep definition file (ConfigError naming the field); ``settings``
+    (``--set KEY=VALUE``) change its base scenario before it is validated."""
     from .scenario import Scenario
     path = Path(path)
     src = str(path)
@@ -452,7 +453,7 @@ def load_sweep(path) -> Sweep:
     base_path = base_path if base_path.is_absolute() else path.parent / base_path
     if not base_path.is_file():
         raise ConfigError("base", f"no such scenario file {base_path}", src)
-    base = Scenario.from_toml(base_path)
+    base = Scenario.from_toml(base_path, settings)
     axes = spec.get("axes", [])
     if not isinstance(axes, list):
         raise ConfigError("axes", "must be a list of tables", src)
@@ -607,12 +608,17 @@ class SweepFolder:
                     (self.out / name).unlink(missing_ok=True)
                 shutil.rmtree(self.out / "trajectories", ignore_errors=True)
             with atomic_open(ident_file, "w") as fh:
-                text = json.dumps(self.identity, sort_keys=True, allow_nan=False).encode()
-                json.dump({"identity": self.identity, "hash": hashlib.sha256(text).hexdigest()[:16]}, fh, indent=1,
-                          allow_nan=False)
+                json.dump({"identity": self.identity, "hash": self.tag}, fh, indent=1, allow_nan=False)
                 fh.write("\n")
         except OSError as exc:
             raise SweepFolderError(f"--out: cannot write to {self.out} ({exc.strerror or exc})") from None
+
+    @property
+    def tag(self) -> str:
+        """The sweep's identity hash (sweep.json's "hash"): every record of this sweep carries it
+        (``run_batch(tag=...)``), so a reader tells the sweep's records from foreign ones."""
+        text = json.dumps(self.identity, sort_keys=True, allow_nan=False).encode()
+        return hashlib.sha256(text).hexdigest()[:16]
 
     def close(self):
         if self._fd is not None:

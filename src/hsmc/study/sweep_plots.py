@@ -212,7 +212,17 @@ def _load_parquet(folder: Path, summary: dict) -> SweepData:
     return SweepData(folder, PARQUET, _ordered(cols), summary)
 
 
+def _sweep_tag(folder: Path):
+    """The identity hash of the sweep in ``folder`` (sweep.json), or None."""
+    try:
+        ident = json.loads((folder / "sweep.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return ident.get("hash") if isinstance(ident, dict) else None
+
+
 def _load_jsonl(folder: Path, summary: dict) -> SweepData:
+    from .batch import select_records
     path = folder / JSONL
     notes = []
     records: dict = {}
@@ -220,9 +230,14 @@ def _load_jsonl(folder: Path, summary: dict) -> SweepData:
     try:
         with open(path, "rb") as fh:
             lines = fh.read().split(b"\n")
+        # the sweep's records as every reader takes them (foreign and repeated lines ignored)
+        records = {rec["index"]: rec for rec in select_records(path, None, _sweep_tag(folder))}
     except OSError as exc:
         raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
-    for line in lines:
+    if records:
+        torn = sum(1 for line in lines if line.strip()) - len(records)
+        lines = []
+    for line in lines:  # an older sweep's records (no id): the last record of a run wins
         if not line.strip():
             continue
         try:
@@ -236,7 +251,7 @@ def _load_jsonl(folder: Path, summary: dict) -> SweepData:
             continue
         records[index] = rec  # the last record of a run wins (a resumed sweep may repeat one)
     if torn:
-        notes.append(f"{torn} unreadable line{'s' if torn > 1 else ''} of {JSONL} skipped")
+        notes.append(f"{torn} unreadable, foreign or repeated line{'s' if torn > 1 else ''} of {JSONL} skipped")
     order = sorted(records)
     drawn, why = _drawn_values(folder, summary, order, records)
     if why:
@@ -312,8 +327,30 @@ def default_plot_keys(data: SweepData) -> tuple[str | None, str | None]:
     return varying[0], (varying[1] if len(varying) > 1 else None)
 
 
-def _label(key: str) -> str:
-    return _short(key)
+_BASE: dict = {}  # folder -> the base config's [plant] and gains mode (sweep.json), for units
+
+
+def _base_of(folder) -> tuple:
+    key = str(folder)
+    if key not in _BASE:
+        plant, gains = {}, "given"
+        try:
+            ident = json.loads((Path(folder) / "sweep.json").read_text(encoding="utf-8"))["identity"]["base"]
+            plant, gains = ident.get("plant") or {}, (ident.get("controller") or {}).get("gains", "given")
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+            pass
+        _BASE[key] = (plant, gains)
+    return _BASE[key]
+
+
+def _label(key: str, folder=None) -> str:
+    """The axis label of a column key: the short key and its unit (``plant.theta.0 [kg·m²]``)."""
+    from .units import config_parameter_units, key_unit, metric_unit, with_unit
+    if key.startswith("m."):
+        return with_unit(_short(key), metric_unit(key))
+    plant, gains = _base_of(folder) if folder is not None else ({}, "given")
+    units = config_parameter_units(plant) if plant else []
+    return with_unit(_short(key), key_unit(key, units, gains))
 
 
 def _positions(col: np.ndarray) -> tuple[np.ndarray, list | None]:
@@ -433,7 +470,7 @@ def plot_sweep(folder, x: str, y: str | None = None, metric: str = "rms_error", 
         raise ValueError(f"y: {y!r} is the same key as x")
     mk = data.resolve(metric, "m", "metric")
     values = data.columns[mk].astype(float)
-    label = _label(mk)
+    label = _label(mk, data.folder)
     ratio = False
     if ratio_to is not None:
         rpath = Path(ratio_to)
@@ -441,14 +478,14 @@ def plot_sweep(folder, x: str, y: str | None = None, metric: str = "rms_error", 
             baseline = load_sweep(rpath)
             denom = _baseline_values(data, mk, baseline, "ratio_to")
             other = baseline.name if baseline.name != data.name else rpath.name
-            label = f"{_label(mk)} ratio to {other}"
+            label = f"{_short(mk)} ratio to {other}"
         else:
             try:
                 rk = data.resolve(ratio_to, "m", "ratio_to")
             except ValueError as exc:
                 raise ValueError(f"{exc} (or give a baseline sweep folder; {ratio_to!r} is not one)") from None
             denom = data.columns[rk].astype(float)
-            label = f"{_label(mk)} / {_label(rk)}"
+            label = f"{_short(mk)} / {_short(rk)}"
         with np.errstate(divide="ignore", invalid="ignore"):
             values = values / denom
         ratio = True
@@ -462,12 +499,13 @@ def plot_sweep(folder, x: str, y: str | None = None, metric: str = "rms_error", 
         raise ValueError(f"metric: no run of {data.folder} has a finite {label} "
                          f"({int(failed.sum())} of {len(data)} runs diverged or failed)")
     heading = title if title is not None else (
-        f"{data.name}: {label} over {_label(xk)}" + (f" × {_label(yk)}" if yk else ""))
+        f"{data.name}: {label} over {_label(xk, data.folder)}" + (f" × {_label(yk, data.folder)}" if yk else ""))
     counts = f"{int(good.sum())} runs" + (f", {int(failed.sum())} diverged or failed" if failed.any() else "")
     if yk is None:
-        fig = _curve(xs, values, good, failed, xnames, _label(xk), label, ratio)
+        fig = _curve(xs, values, good, failed, xnames, _label(xk, data.folder), label, ratio)
     else:
-        fig = _heatmap(xs, ys, values, good, failed, xnames, ynames, _label(xk), _label(yk), label, ratio)
+        fig = _heatmap(xs, ys, values, good, failed, xnames, ynames, _label(xk, data.folder),
+                      _label(yk, data.folder), label, ratio)
     fig.suptitle(textwrap.fill(heading, 72) + f"\n({counts})", fontsize=11)
     fig.hsmc_data = {"x": xs[good], "y": None if ys is None else ys[good], "value": values[good],
                      "x_key": xk, "y_key": yk, "metric": mk, "label": label}
@@ -623,6 +661,10 @@ def _error(message: str) -> None:
     print(f"error: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
 
 
+#: the image formats ``hsmc plot --out`` writes, by suffix
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
 def cli_plot(folder, x, y=None, metric: str = "rms_error", out=None, ratio_to=None) -> int:
     """``hsmc plot FOLDER --x KEY [--y KEY] [--metric M] [--ratio-to M_OR_DIR] [--out FILE]``.
 
@@ -632,6 +674,9 @@ def cli_plot(folder, x, y=None, metric: str = "rms_error", out=None, ratio_to=No
     writable), with a one-line ``error: ...`` on stderr and never a traceback."""
     try:
         folder = Path(folder)
+        if out is not None and not Path(out).is_dir() and Path(out).suffix.lower() not in PLOT_SUFFIXES:
+            _error(f"--out: {out}: the file name must end in {', '.join(PLOT_SUFFIXES)} (the image format)")
+            return 2
         fig = plot_sweep(folder, x, y, metric, ratio_to=None if ratio_to in (None, "") else str(ratio_to))
         if out is None:
             parts = [_safe(_short(fig.hsmc_data["metric"])), _safe(_short(fig.hsmc_data["x_key"]))]
