@@ -1,10 +1,11 @@
-# The two set-up commands of the README: `make demo` and `make test`.
+# The set-up commands of the README: `make demo`, `make test` (the whole suite, what CI runs) and
+# `make test-quick` (the edit loop: the suite without the tests marked slow).
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-quick bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -14,11 +15,20 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[all]"
 	touch $(STAMP)
 
+# two test processes, one per core; the engine's loop specialisations are compiled first, two at a time
+JOBS ?= 2
+
 demo: $(STAMP)
 	$(BIN)/hsmc reproduce all --out out/reproduction --sensitivity --noise
+	$(BIN)/hsmc example ur5_payload --out out/ur5_payload --baseline
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python tests/warm_cache.py
+	$(BIN)/python -m pytest -n $(JOBS)
+
+test-quick: $(STAMP)
+	$(BIN)/python tests/warm_cache.py
+	$(BIN)/python -m pytest -n $(JOBS) -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/hsmc bench

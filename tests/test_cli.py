@@ -173,11 +173,12 @@ def good_run(tmp_path_factory):
     return proc, out
 
 
-def test_run_writes_the_three_outputs(good_run):
+def test_run_writes_its_outputs(good_run):
     proc, out = good_run
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and proc.stderr.strip() == ""
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.csv", "trajectory.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.toml", "metrics.json", "provenance.json", "trajectory.csv",
+                                                     "trajectory.png"]
     png = (out / "trajectory.png").read_bytes()
     assert png.startswith(PNG_SIGNATURE) and len(png) > 10_000
     assert "trajectory.csv" in proc.stdout and "asmc_theta8" in proc.stdout

@@ -205,18 +205,18 @@ def _prepare(sc, fmt: str, limit: int, baseline: bool):
 
 
 class _Progress:
-    """A spinner on stderr while a run computes (a terminal only), saying when the first piece
-    is slow because the compiled loop is being compiled or loaded for this robot."""
+    """While a run computes, on a terminal: a spinner saying that the first run of a robot and
+    controller compiles the simulation loop (once: it is cached on disk), then the samples
+    done.  A pipe or a log gets nothing (the README says the first run compiles)."""
+
+    TEXT = "compiling the simulation loop for this robot and controller (their first run only; about 1-2 min)"
 
     def __init__(self, label: str):
-        self.label, self.status, self.t0 = label, None, None
+        self.label, self.status = label, None
 
     def __enter__(self):
-        import time
-        self.t0 = time.perf_counter()
         if err_console.is_terminal:
-            self.status = err_console.status(f"{self.label}: compiling the simulation loop for this robot and "
-                                             "controller if this is their first run (about 1-2 min, once)...")
+            self.status = err_console.status(f"{self.label}: {self.TEXT}...")
             self.status.start()
         return self
 
