@@ -9,7 +9,12 @@ Definitions (T the control period, e_kj the error of joint j at sample k):
 * ``chattering`` = sum_{k,j} |tau_{k+1,j} - tau_kj| / duration (total variation per second);
 * ``peak_torque`` = max_{k,j} |tau_kj|;
 * ``switches`` = number of changes of the candidate index, ``resets`` = estimator resets
-  (a reset to the candidate already in the loop counts as a reset, not a switch).
+  (a reset to the candidate already in the loop counts as a reset, not a switch);
+* with the robot's joint limits (``limits``: lower, upper, velocity, effort, inf where a
+  joint has none; a URDF arm's ``robot.limits``), ``limit_violations``: the samples at
+  which some joint is beyond its position limits (q = e + q_d), its velocity limit (when
+  q̇ is logged; else null) or its effort limit (the applied torque), each in all and per
+  joint.
 
 Windows (``windows``, :func:`rms`, :func:`iae`) cover the samples with start <= t < stop.
 A window with no samples (start = stop, or wholly after the end of the run, e.g. of a
@@ -46,10 +51,10 @@ def iae(traj: Trajectory, start: float = 0.0, stop: float = np.inf) -> float:
     return compute_metrics(traj, windows={"w": (start, stop)})["windows"]["w"]["iae"]
 
 
-def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | None = None) -> dict:
+def compute_metrics(traj: Trajectory, transient: float = 2.0, windows: dict | None = None, limits=None) -> dict:
     """All metrics of the module docstring as a JSON-ready dict; ``windows`` maps a name
-    to (start, stop) in seconds."""
-    acc = MetricsAccumulator(traj.period, traj.e.shape[1], transient, windows)
+    to (start, stop) in seconds; ``limits`` the robot's joint limits (or None)."""
+    acc = MetricsAccumulator(traj.period, traj.e.shape[1], transient, windows, limits)
     acc.add(traj)
     return acc.result()
 
@@ -67,7 +72,7 @@ class MetricsAccumulator:
     :func:`compute_metrics` of the joined run to the bit.  It holds n x (5 + 2 windows)
     numbers, whatever the run's length."""
 
-    def __init__(self, period: float, n: int, transient: float = 2.0, windows: dict | None = None):
+    def __init__(self, period: float, n: int, transient: float = 2.0, windows: dict | None = None, limits=None):
         self.period, self.n, self.transient = float(period), int(n), float(transient)
         self.windows = dict(windows or {})
         for name, (a, b) in self.windows.items():
@@ -78,6 +83,13 @@ class MetricsAccumulator:
         self._i_after = self._rows(transient, np.inf)[0]
         self._joint, self._scalar, self._win_sums = K.new_sums(self.n, len(self.windows))
         self._resets, self._last = 0, None
+        self._limits = None
+        if limits is not None:
+            self._limits = tuple(np.broadcast_to(np.asarray(getattr(limits, f), float), (self.n,))
+                                 for f in ("lower", "upper", "velocity", "effort"))
+            self._viol = {k: np.zeros(self.n, np.int64) for k in ("position", "velocity", "torque")}
+            self._viol_any = {k: 0 for k in self._viol}
+            self._dq_seen = True
 
     def _rows(self, start: float, stop: float) -> tuple[int, int]:
         """Run rows [i0, i1) with start <= t < stop (``Trajectory.window_slice``'s rule, for
@@ -92,8 +104,25 @@ class MetricsAccumulator:
                           np.ascontiguousarray(piece.candidate), int(self._scalar[K.ROWS]), self._i_after,
                           self._win, self._joint, self._scalar, self._win_sums)
         self._resets += len(piece.switches)
+        if self._limits is not None:
+            self._add_violations(piece)
         if piece.t.size or self._last is None:
             self._last = piece
+
+    def _add_violations(self, piece: Trajectory) -> None:
+        lo, hi, vmax, effort = self._limits
+        rows = piece.e.shape[0]
+        q = piece.q if piece.q.shape[0] == rows else (piece.e + piece.q_des if piece.q_des.shape[0] == rows else None)
+        checks = {"torque": np.abs(piece.tau) > effort}
+        if q is not None:
+            checks["position"] = (q < lo) | (q > hi)
+        if piece.dq.shape[0] == rows:
+            checks["velocity"] = np.abs(piece.dq) > vmax
+        elif rows:
+            self._dq_seen = False
+        for k, bad in checks.items():
+            self._viol[k] += bad.sum(axis=0)
+            self._viol_any[k] += int(bad.any(axis=1).sum())
 
     def result(self) -> dict:
         """The metrics (:func:`compute_metrics`'s dict) of the rows added so far."""
@@ -136,6 +165,11 @@ class MetricsAccumulator:
                 "iae": float(ws[n:2 * n].sum() * T) if m else nan,
                 "peak_error": float(ws[2 * n]) if m else nan,
             }
+        if self._limits is not None:
+            out["limit_violations"] = {
+                k: (None if k == "velocity" and not self._dq_seen else
+                    {"samples": self._viol_any[k], "per_joint": self._viol[k].tolist()})
+                for k in self._viol}
         if last.diverged:
             out["message"] = last.message
         return out

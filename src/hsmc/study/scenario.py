@@ -534,7 +534,7 @@ class Scenario:
             for piece in self.run_segments(segment, path):
                 if writer is None:
                     writer = stack.enter_context(TrajectoryWriter(file, piece.columns(), fmt))
-                    acc = MetricsAccumulator(piece.period, piece.n, m.transient, dict(m.windows))
+                    acc = MetricsAccumulator(piece.period, piece.n, m.transient, dict(m.windows), self._limits())
                 writer.write(piece)
                 acc.add(piece)
                 switches += piece.switches
@@ -617,6 +617,12 @@ class Scenario:
     def metrics(self, traj: Trajectory) -> dict:
         """:func:`hsmc.compute_metrics` of ``traj`` with this config's transient and windows."""
         m = self.config.metrics
-        out = compute_metrics(traj, m.transient, dict(m.windows))
+        out = compute_metrics(traj, m.transient, dict(m.windows), self._limits())
         out["scenario"] = self.name
         return out
+
+    def _limits(self):
+        """The plant's joint limits for the metrics (a URDF arm's ``robot.limits``), or None."""
+        robot = self.components().robot
+        lim = getattr(getattr(robot, "chain", robot), "limits", None)
+        return lim if lim is not None and hasattr(lim, "effort") else None
