@@ -557,6 +557,63 @@ def report(folder: Path = typer.Argument(..., help="a run, reproduce or sweep ou
 
 
 @app.command()
+def design(config: Path = typer.Argument(..., help="a scenario TOML (an optional [design] table sets the search), "
+                                                  "or a design file: scenario = PATH and a [design] table"),
+           out: Path = typer.Option(..., "--out", help="output folder: design.json, design.csv, design.png, runs/"),
+           runs: bool = typer.Option(None, "--runs/--no-runs", help="run each design at its own K (default: the "
+                                                                     "file's design.run, true)")):
+    """The gain design of Section II.A: the smallest switching gain K >= |Δβ|max of classical SMC over
+    Omega and of the hybrid design per candidate subset, against the number of candidates N (a lower
+    bound, with the worst state found); then each design run at its own K (docs/design.md)."""
+    from rich.text import Text
+
+    from .study import design as D
+    from .study.config import ConfigError
+
+    try:
+        job = D.load_design(config)
+    except ConfigError as exc:
+        _fail(str(exc))
+    _check_out(out)
+    say = lambda text: err_console.print(text, markup=False, emoji=False, highlight=False)  # noqa: E731
+    try:
+        result = D.compute(job, say)
+        if job.settings.run if runs is None else runs:
+            result["runs"] = D.run_designs(job, result, out, say)
+        written = D.write_outputs(result, out)
+    except ValueError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        _interrupted("interrupted: design.json, design.csv and design.png not written")
+    header, rows = D.table_rows(result)
+    shown = {"design": "design", "counts": "N", "candidates": "cand.", "k_min": "K_min", "sampled_k_min": "sampled",
+             "gain_factor": "x K", "status": "status", "rms_after_transient": "RMS", "peak_error": "peak",
+             "layer_loop_gain": "loop gain", "bound_held": "held", "tracks": "tracks"}
+    table = Table(title=Text(f"{result['scenario']}: K_min >= max |Δβ_j| (a lower bound; {result['robot']}, "
+                             f"{result['assumptions']['region']} region; errors in rad after the transient)"))
+    for col in shown.values():
+        table.add_column(col, justify="right")
+    for row in rows:
+        cells = dict(zip(header, row))
+        table.add_row(*(Text("" if cells[c] is None else f"{cells[c]:.4g}" if isinstance(cells[c], float)
+                             else str(cells[c])) for c in shown))
+    out_console.print(table)
+    sc = result["scaling"]
+    if sc["reference_k_n1"]:
+        worst = max(abs(r["ratio_to_1_over_n_minus_1"] - 1) for r in sc["rows"])
+        out_console.print(f"K_min(N) (N - 1) / K_min(1): within {worst:.1e} of 1 for every N (Δβ linear in "
+                          "θ - θ_i, cells of half-width (upper - lower) / (2 (N - 1)))", markup=False, emoji=False)
+    if "paper" in result:
+        pc = result["paper"]
+        ours = ", ".join(f"{m} region {v['k']:.5g} ({v['ratio_to_paper']:.3g}x)" for m, v in pc["ours"].items())
+        out_console.print(f"paper (Section II.A): K >= {pc['k']:g}; ours, classical: {ours}; S(0)'M(0)S(0) <= "
+                          f"{pc['initial_level']:g} in the paper, {pc['initial_level_ours']['value']:.5g} here",
+                          markup=False, emoji=False)
+    out_console.print("outputs: " + ", ".join(map(str, written)) + (f", {out / 'runs'}" if result.get("runs") else ""),
+                      markup=False, emoji=False)
+
+
+@app.command()
 def bench(json_out: bool = typer.Option(False, "--json", help="print the results as JSON"),
           quick: bool = typer.Option(False, "--quick", help="fewer repetitions (a smoke test)")):
     """Run the benchmark suite (benchmarks/) and write benchmarks/results.json."""
