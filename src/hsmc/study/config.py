@@ -325,18 +325,23 @@ def parse_config(data: dict, source: str | None = None, base_dir: Path | None = 
     return cfg
 
 
-def load_config(path) -> ScenarioConfig:
-    """Read and validate a TOML scenario file; raise :class:`ConfigError`."""
+def read_toml(path) -> dict:
+    """The data of a TOML file; ConfigError when it is missing, not UTF-8 or not TOML."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError("(file)", f"no such config file: {path}")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise ConfigError("(file)", "not a UTF-8 text file", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("(syntax)", f"not valid TOML: {exc}", str(path)) from None
-    return parse_config(data, str(path), path.parent)
+
+
+def load_config(path) -> ScenarioConfig:
+    """Read and validate a TOML scenario file; raise :class:`ConfigError`."""
+    path = Path(path)
+    return parse_config(read_toml(path), str(path), path.parent)
 
 
 #: parsed sampled references, by file version: a sweep's scenarios share one parse

@@ -42,7 +42,6 @@ import csv
 import io
 import itertools
 import json
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal, NamedTuple, Union
@@ -54,7 +53,7 @@ from scipy.optimize import minimize
 
 from .._io import atomic_open
 from .batch import strict_json
-from .config import MAX_CANDIDATES, ConfigError, _loc, parse_config
+from .config import MAX_CANDIDATES, ConfigError, _loc, parse_config, read_toml
 from .metrics import rms
 from .scenario import Scenario, inertia_scale
 
@@ -129,14 +128,7 @@ def load_design(path) -> Design:
     """The design of a TOML file (contract 5); ConfigError naming the field."""
     path = Path(path)
     src = str(path)
-    if not path.is_file():
-        raise ConfigError("(file)", f"no such config file: {path}")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError("(file)", "not a UTF-8 text file", src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("(syntax)", f"not valid TOML: {exc}", src) from None
+    data = read_toml(path)
     table = data.pop("design", {})
     if not isinstance(table, dict):
         raise ConfigError("design", "must be a table ([design])", src)
@@ -667,6 +659,20 @@ def _kd(sc: Scenario) -> np.ndarray:
     return np.asarray(getattr(ctl, "base", ctl).kd, float)
 
 
+def _record(design: Design, region: Region, entry: dict, factor: float, sc: Scenario, traj, m: dict) -> dict:
+    """design.json's record of one run (``run_designs``)."""
+    ultimate = float(np.max(design.phi / design.lam))
+    k = (factor * np.asarray(entry["k_min"])).tolist()
+    peak = m["peak_error"]
+    return {"label": _label(entry, factor), "design": entry["design"], "counts": entry["counts"],
+            "gain_factor": factor, "k": k, "status": traj.status, "rms_error": m["rms_error"],
+            "rms_after_transient": rms(traj, sc.config.metrics.transient), "peak_error": peak,
+            "peak_torque": m["peak_torque"], "chattering": m["chattering"], "switches": m["switches"],
+            "windows": {w: v["rms_error"] for w, v in m["windows"].items()}, "ultimate_bound": ultimate,
+            "tracks": bool(traj.status == "ok" and peak is not None and peak <= ultimate),
+            **check_run(design, region, traj, k, _kd(sc))}
+
+
 def run_designs(design: Design, result: dict, out: Path | None = None, progress=None) -> list[dict]:
     """Run the classical design and the hybrid design of every count at each gain factor (contract
     5); writes ``out/runs/<label>/metrics.json`` and ``config.json`` when ``out`` is given.  ``tracks``:
@@ -674,23 +680,16 @@ def run_designs(design: Design, result: dict, out: Path | None = None, progress=
     ultimate bound max_j φ_j/λ_j (|S| <= φ gives |e| <= φ/λ)."""
     say = progress or (lambda text: None)
     region = Region.of(design, design.settings.region)
-    ultimate = float(np.max(design.phi / design.lam))
     records = []
     for entry in [result["classical"], *result["hybrid"]]:
         for factor in design.settings.gain_factors:
             sc = run_scenario(design, entry, factor)
             traj = sc.run(raise_on_divergence=False)
             m = sc.metrics(traj)
-            k = (factor * np.asarray(entry["k_min"])).tolist()
-            rec = {"label": _label(entry, factor), "design": entry["design"], "counts": entry["counts"],
-                   "gain_factor": factor, "k": k, "status": traj.status, "rms_error": m["rms_error"],
-                   "rms_after_transient": rms(traj, sc.config.metrics.transient), "peak_error": m["peak_error"], "peak_torque": m["peak_torque"], "chattering": m["chattering"],
-                   "switches": m["switches"], "windows": {w: v["rms_error"] for w, v in m["windows"].items()},
-                   "ultimate_bound": ultimate,
-                   "tracks": bool(traj.status == "ok" and m["peak_error"] <= ultimate),
-                   **check_run(design, region, traj, k, _kd(sc))}
+            rec = _record(design, region, entry, factor, sc, traj, m)
             records.append(rec)
-            say(f"{rec['label']}: {rec['status']}, RMS error {rec['rms_error']:.4g} rad, peak {rec['peak_error']:.4g}")
+            say(f"{rec['label']}: {rec['status']}, RMS error after the transient {rec['rms_after_transient']:.4g} rad, "
+                f"peak {rec['peak_error']:.4g} rad")
             if out is not None:
                 folder = Path(out) / "runs" / rec["label"]
                 folder.mkdir(parents=True, exist_ok=True)
@@ -759,8 +758,11 @@ def plot_design(result: dict):
     order = np.argsort(counts)
     counts = counts[order]
     k = np.array([result["hybrid"][i]["k_min"] for i in order])
+    floor = 1e-2 * float(k.max(axis=1).min())  # joints needing far less are off the axis, and said so
     for j in range(k.shape[1]):
-        ax.plot(counts, k[:, j], "-", lw=0.8, alpha=0.6, label=f"hybrid, joint {j + 1}" if k.shape[1] <= 6 else None)
+        small = bool(k[:, j].max() < floor)
+        label = f"hybrid, joint {j + 1}" + (" (below the axis)" if small else "") if k.shape[1] <= 6 else None
+        ax.plot(counts, np.maximum(k[:, j], floor / 2) if small else k[:, j], "-", lw=0.8, alpha=0.6, label=label)
     ax.plot(counts, k.max(axis=1), "o-", color="k", lw=1.8, label="hybrid K_min = max over joints")
     ref = result["scaling"]["reference_k_n1"]
     if ref:
@@ -773,6 +775,8 @@ def plot_design(result: dict):
             ax.plot([pc["hybrid_counts"]], [k], marker, color="tab:blue", label=f"paper's K, {name}")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    if floor > 0:
+        ax.set_ylim(bottom=floor)
     ax.set_xlabel("candidates per parameter axis N")
     ax.set_ylabel("K_min [N m] (lower bound)")
     ax.set_title(f"{result['scenario']}: K_min (lower bound, {result['assumptions']['region']} region)",
