@@ -198,6 +198,26 @@ def test_classical_k_min_after_the_jumps_needs_a_faster_loop(paper):
     assert fast_check["layer_loop_gain"] < 2 and fast_full < slow_full / 2 and fast_full < fast_quarter
 
 
+def test_the_run_scenarios_carry_the_design_gain_and_candidates():
+    """An smc config with design.lower/upper: classical SMC at K with θ̂ fixed, and a hybrid
+    controller built from its gains with the grid of N^2 candidates; the UR5's scaled gains are
+    per unit of M_jj(q0; θ̂0), so the N m of the design come out."""
+    sc = hsmc.Scenario.from_toml(CONFIGS / "fig2_smc.toml")
+    design = D.resolve(sc, D.DesignConfig(lower=-10.0, upper=10.0))
+    assert design.family == "grid"
+    classical = D.run_scenario(design, {"design": "classical", "counts": None, "k_min": [300.0, 200.0]}, 0.5)
+    c = classical.config.controller
+    assert (c.kind, c.k, c.theta_hat) == ("smc", [150.0, 100.0], [0.0, 0.0])
+    hybrid = D.run_scenario(design, {"design": "hybrid", "counts": 5, "k_min": [8.0, 4.0]}, 1.0)
+    ctl = hybrid.components().controller
+    assert hybrid.config.controller.kind == "hybrid" and len(ctl.candidates) == 25
+    np.testing.assert_array_equal(ctl.candidates.k, np.tile([8.0, 4.0], (25, 1)))
+    ur5 = D.load_design(CONFIGS / "design" / "ur5.toml")
+    run = D.run_scenario(ur5, {"design": "hybrid", "counts": 3, "k_min": [1.0] * 6}, 1.0).components().controller
+    np.testing.assert_allclose(run.candidates.k[0], np.ones(6), rtol=1e-12)
+    np.testing.assert_allclose(run.candidates.thetas[:, 0], [0.0, 2.5, 5.0])
+
+
 # ----------------------------------------------------------------------------- bad input, refusals, the CLI
 
 def _write(tmp_path, text, name="d.toml"):

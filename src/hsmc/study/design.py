@@ -627,7 +627,8 @@ def run_scenario(design: Design, entry: dict, factor: float) -> Scenario:
             "theta_hat0": design.theta_hat.tolist(), "lower": design.lower.tolist(), "upper": design.upper.tolist()}
         cand = dict(table.get("candidates") or {})
         cand.update(kind="list", thetas=thetas.tolist(), k=None)
-        data["controller"] = {**table, **gains, "candidates": cand}
+        data["controller"] = {**table, **gains, "lower": design.lower.tolist(), "upper": design.upper.tolist(),
+                              "candidates": cand}
     data["name"] = f"{design.scenario.name}_{_label(entry, factor)}"
     return Scenario.from_dict(data, design.scenario.base_dir)
 
