@@ -557,8 +557,8 @@ def report(folder: Path = typer.Argument(..., help="a run, reproduce or sweep ou
 
 
 @app.command()
-def design(config: Path = typer.Argument(..., help="a scenario TOML (an optional [design] table sets the search), "
-                                                  "or a design file: scenario = PATH and a [design] table"),
+def design(config: Path = typer.Argument(..., help="a scenario TOML (its optional 'design' table sets the search), "
+                                                  "or a design file: scenario = PATH and a 'design' table"),
            out: Path = typer.Option(..., "--out", help="output folder: design.json, design.csv, design.png, runs/"),
            runs: bool = typer.Option(None, "--runs/--no-runs", help="run each design at its own K (default: the "
                                                                      "file's design.run, true)")):
