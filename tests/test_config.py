@@ -76,7 +76,7 @@ BAD = [
     ("asmc_theta8", {"controller.foo": 1}, "controller.foo", "unknown key"),
     ("asmc_theta8", {"simulation.step": 0.001}, "simulation.step", "unknown key"),
     ("asmc_theta8", {"reference.foo": 1}, "reference.foo", "unknown key"),
-    ("asmc_theta8", {"controller.candidates": {}}, "controller.candidates", "unknown key"),  # not a hybrid
+    ("asmc_theta8", {"controller.candidates": {}}, "controller.kind", "does not take candidates"),  # not a hybrid
     ("fig1_alg2", {"controller.supervisor.foo": 1}, "controller.supervisor.foo", "unknown key"),
     ("fig3_alg2", {"events": [{"time": 12.0, "theta": [4.0, 4.0], "x": 1}]}, "events[0].x", "unknown key"),
     # missing required keys

@@ -450,10 +450,16 @@ def test_save_figure_writes_png(tmp_path, adaptive, hybrid):
     assert out.read_bytes().startswith(PNG_SIGNATURE)
 
 
-def test_save_figure_png_whatever_the_suffix(tmp_path, adaptive):
+def test_save_figure_format_from_the_suffix(tmp_path, adaptive):
+    """PNG without a suffix, else the suffix's format; a suffix matplotlib cannot write (o.txt)
+    is a ValueError and writes nothing (it used to write PNG bytes into figure.out)."""
     out = tmp_path / "figure.out"
-    save_figure(plot_tracking({"a": adaptive}), out)
-    assert out.read_bytes().startswith(PNG_SIGNATURE)
+    with pytest.raises(ValueError, match="cannot write a .out image"):
+        save_figure(plot_tracking({"a": adaptive}), out)
+    assert not out.exists()
+    bare = tmp_path / "figure"
+    save_figure(plot_tracking({"a": adaptive}), bare)
+    assert bare.read_bytes().startswith(PNG_SIGNATURE)
     pdf = tmp_path / "figure.pdf"
     save_figure(plot_tracking({"a": adaptive}), pdf)
     assert pdf.read_bytes().startswith(b"%PDF")

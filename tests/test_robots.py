@@ -125,7 +125,7 @@ def test_urdf_file_with_chosen_joints_and_links(tmp_path):
     ({"robot": "ur5", "payload": {"parameters": "volume"}}, "plant.payload.parameters", "mass"),
     ({"robot": "ur5", "links": ["no_link"]}, "plant.links", "no link named"),
     ({"robot": "ur5", "theta": [-1.0]}, "plant.theta", "mass must be >= 0"),
-    ({"robot": "ur5", "theta": [1.0, 2.0]}, "plant.theta", "must have 1 values"),
+    ({"robot": "ur5", "theta": [1.0, 2.0]}, "plant.theta", "a scalar or 1 values"),
     ({"robot": "two_link_planar", "payload": {}}, "plant.payload", "URDF arms"),
 ])
 def test_robot_config_errors_name_the_field(tmp_path, plant, field, fragment):

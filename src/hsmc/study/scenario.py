@@ -123,17 +123,27 @@ FAST_GAIN = 0.5
 COUPLED = 4.0
 
 
-def gain_warnings(robot, q0, theta, kd, period, upper=None, scaled=True) -> list:
+def gain_warnings(robot, q0, theta, kd, period, upper=None, scaled=True, plant_theta=None) -> list:
     """Lines about the gain design at q0: too fast for the control period, or too coupled,
     naming the joints (docs/robots.md "When it goes wrong").  ``kd`` is the linear gain the
-    loop sees near S = 0: K_d + K / phi inside the boundary layer."""
+    loop sees near S = 0: K_d + K / phi inside the boundary layer; the modes are those of the
+    plant, M(q0; ``plant_theta``)^-1 kd (the design model's M when no plant theta is given).
+    With ``scaled``, a line also says when the gains were scaled with a fallback model."""
     out = []
     try:
         m, _, why = design_model(robot, q0, theta, upper=upper)
     except ValueError as exc:
-        return [f"controller.kd: {exc}"]
+        if scaled:
+            return [f"controller.gains: {exc}"]
+        m, why = None, None
     if why and scaled:
         out.append(f"controller.gains: {why}")
+    if plant_theta is not None:
+        mp = np.asarray(robot.mass_matrix(np.asarray(q0, float),
+                                          np.asarray(np.broadcast_to(plant_theta, (robot.p,)), float)), float)
+        m = mp if _positive_definite(mp) else m
+    if m is None:
+        return out
     names = getattr(robot, "joint_names", None) or [f"q{j + 1}" for j in range(robot.n)]
     kd = np.broadcast_to(np.asarray(kd, float), (robot.n,))
     minv = np.linalg.inv(m)
@@ -586,10 +596,13 @@ class Scenario:
         if model is not None and all(hasattr(base, a) for a in ("kd", "k", "phi")):
             c = self.config.controller
             upper = _upper(c, model.p)
-            eff = np.asarray(base.kd, float) + np.asarray(base.k, float) / np.asarray(base.phi, float)
+            eff = np.asarray(base.kd, float)
+            if getattr(base, "boundary", "sat") != "sign":  # inside the boundary layer K sat(S/phi) = (K/phi) S
+                eff = eff + np.asarray(base.k, float) / np.asarray(base.phi, float)
             pv = {"theta": np.asarray(comp.theta), "q0": comp.q0}
             out += gain_warnings(model, comp.q0, _design_theta(c, pv), eff, comp.timing.control_period, upper,
-                                 scaled=c.gains == "scaled")
+                                 scaled=c.gains == "scaled", plant_theta=comp.theta if model.p == len(comp.theta)
+                                 else None)
         self._warnings = tuple(out)
         return out
 

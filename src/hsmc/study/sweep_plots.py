@@ -234,9 +234,10 @@ def _load_jsonl(folder: Path, summary: dict) -> SweepData:
         records = {rec["index"]: rec for rec in select_records(path, None, _sweep_tag(folder))}
     except OSError as exc:
         raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    what = "unreadable"
     if records:
         torn = sum(1 for line in lines if line.strip()) - len(records)
-        lines = []
+        lines, what = [], "unreadable, foreign or repeated"
     for line in lines:  # an older sweep's records (no id): the last record of a run wins
         if not line.strip():
             continue
@@ -251,7 +252,7 @@ def _load_jsonl(folder: Path, summary: dict) -> SweepData:
             continue
         records[index] = rec  # the last record of a run wins (a resumed sweep may repeat one)
     if torn:
-        notes.append(f"{torn} unreadable, foreign or repeated line{'s' if torn > 1 else ''} of {JSONL} skipped")
+        notes.append(f"{torn} {what} line{'s' if torn > 1 else ''} of {JSONL} skipped")
     order = sorted(records)
     drawn, why = _drawn_values(folder, summary, order, records)
     if why:
