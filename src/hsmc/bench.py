@@ -18,6 +18,7 @@ Targets:
   sweep`` runs it: records, table) < 60 s on all cores, its memory flat (resident memory
   after 1,000 and after 10,000 runs; :func:`sweep_bench`, 1,000 runs with ``--quick``);
   ``hsmc run configs/fig3_alg2.toml`` < 3 s as a whole process with a warm cache;
+  ``hsmc --help`` <= 0.5 s and ``hsmc validate`` <= 1 s of process time (CPU) each;
 * UR5 with a payload (Algorithm 2, measured criterion, 21 candidates, 20 s at 1 kHz RK4):
   <= 200 ms per run (>= 100x real time); >= 10x a lean Python loop calling Pinocchio's
   C++ at every step (``benchmarks/peer_pinocchio.py``), whose tracking error must agree
@@ -532,6 +533,31 @@ def _process(rows, log, quick, rep):
     rows.append(_row("`hsmc run configs/fig3_alg2.toml` process, warm cache", t_proc, "s", 3.0, "<="))
 
 
+def _process_cpu(args) -> float:
+    """CPU seconds (user + system) of one process running ``args``."""
+    import resource
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def _startup(rows, log, quick, rep):
+    """The CLI's start-up as process time (CPU, so a busy machine weighs less): ``hsmc --help``
+    <= 0.5 s, ``hsmc validate`` <= 1 s (the paper's arm and the UR5), with a warm cache."""
+    from .paper.experiments import config_path
+    log("hsmc --help and hsmc validate as whole processes (CPU time) ...")
+    ur5 = str(Path(config_path("fig3", "alg2")).parent / "ur5_payload.toml")
+    cases = [("`hsmc --help`", [sys.executable, "-m", "hsmc.cli", "--help"], 0.5),
+             ("`hsmc validate configs/fig3_alg2.toml`",
+              [sys.executable, "-m", "hsmc.cli", "validate", str(config_path("fig3", "alg2"))], 1.0),
+             ("`hsmc validate configs/ur5_payload.toml`", [sys.executable, "-m", "hsmc.cli", "validate", ur5], 1.0)]
+    for name, args, target in cases:
+        _process_cpu(args)  # warm-up: the compile and page caches
+        cpu = statistics.median(_process_cpu(args) for _ in range(2 if quick else 5))
+        rows.append(_row(f"{name} process time, warm cache", cpu, "s", target, "<="))
+
+
 def _needs_pinocchio(section):
     def run(rows, log, quick, rep):
         try:
@@ -548,7 +574,7 @@ def _needs_pinocchio(section):
 #: the suite, in order; each section appends its rows
 SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
             _needs_pinocchio(_ur5), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
-            _needs_pinocchio(_ur5_batch), _process)
+            _needs_pinocchio(_ur5_batch), _process, _startup)
 
 
 def run_suite(quick: bool = False, log=print) -> dict:
