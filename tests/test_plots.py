@@ -1,4 +1,4 @@
-"""hsmc.study.plots: figures built from Trajectory data, returned (never shown), saved atomically."""
+"""hsmc.sim.plots: figures built from Trajectory data, returned (never shown), saved atomically."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 import hsmc
 from hsmc.control.controllers import SwitchRecord
-from hsmc.study.plots import plot_paper_figure, plot_run, plot_tracking, save_figure
+from hsmc.sim.plots import plot_paper_figure, plot_run, plot_tracking, save_figure
 from hsmc.sim.results import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -286,7 +286,7 @@ def test_run_title_fallbacks():
 
 
 def test_parameter_units_and_selection():
-    from hsmc.study.plots import parameter_unit, shown_parameters
+    from hsmc.sim.plots import parameter_unit, shown_parameters
 
     assert parameter_unit("payload_mass") == "kg"
     assert parameter_unit("wrist_3_link_m") == "kg"

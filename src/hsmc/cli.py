@@ -271,7 +271,7 @@ def _candidate_text(sc, index) -> str:
 def _write_outputs(sc, out: Path, done, fmt: str) -> dict:
     """metrics.json, trajectory.png, config.toml and provenance.json of a finished run."""
     from .paper.experiments import write_json
-    from .study.plots import plot_run, save_figure
+    from .sim.plots import plot_run, save_figure
     from .study.provenance import write_run_record
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()

@@ -197,7 +197,7 @@ def transient_table(runs_fig1: dict) -> list[dict]:
 def reproduce(figures, out_dir, progress=None) -> dict:
     """Run the figures' scenarios and write every output; returns
     {"metrics": {figure: {run: metrics}}, "claims": [claim dicts], "trajectories": {...}}."""
-    from ..study.plots import plot_paper_figure, plot_tracking, save_figure
+    from ..sim.plots import plot_paper_figure, plot_tracking, save_figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -269,7 +269,7 @@ def _csv_text(rows: list) -> str:
 
 def write_sensitivity(grid: dict, out_dir) -> list:
     """``sensitivity_<config>.json``, ``.csv`` and one ``sensitivity_<config>_<n>.png`` per claim."""
-    from ..study.plots import save_figure
+    from ..sim.plots import save_figure
     from .experiments import write_json
 
     out = Path(out_dir)
@@ -288,7 +288,7 @@ def write_sensitivity(grid: dict, out_dir) -> list:
 
 def write_noise(study: dict, out_dir) -> list:
     """``noise.json``, ``noise.csv`` and ``noise.png``."""
-    from ..study.plots import save_figure
+    from ..sim.plots import save_figure
     from .experiments import write_json
 
     out = Path(out_dir)

@@ -208,9 +208,9 @@ class Trajectory:
         return csv_columns(self.n, self.p, self.param_names)
 
     def plot(self, **kw):
-        """The run's figure (``hsmc.study.plots.plot_run``): errors per joint, torques, the
+        """The run's figure (``hsmc.sim.plots.plot_run``): errors per joint, torques, the
         uncertain parameters' estimate against the truth, the candidate and the resets."""
-        from ..study.plots import plot_run  # plotting is a study concern; results stay free of it
+        from .plots import plot_run  # plots.py does not import this module: no import circle
         return plot_run(self, **kw)
 
     def to_dataframe(self):

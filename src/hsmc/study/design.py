@@ -731,7 +731,7 @@ def table_rows(result: dict) -> tuple[list[str], list[list]]:
 
 def write_outputs(result: dict, out: Path) -> list[Path]:
     """design.json, design.csv and design.png in ``out``; the paths written."""
-    from .plots import save_figure
+    from ..sim.plots import save_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -609,7 +609,7 @@ class Scenario:
     def candidate_label(self, index: int) -> str:
         """Candidate ``index`` (0: the initial controller) with its parameter values and units,
         e.g. ``5 (payload_mass = 1 kg)`` or ``37 (theta = 8, 8 kg·m²)``."""
-        from .units import parameter_units
+        from ..units import parameter_units
         ctrl = self.components().controller
         thetas = getattr(ctrl, "thetas", None)
         if thetas is None or not 0 <= int(index) < len(thetas):

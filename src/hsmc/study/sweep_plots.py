@@ -346,7 +346,7 @@ def _base_of(folder) -> tuple:
 
 def _label(key: str, folder=None) -> str:
     """The axis label of a column key: the short key and its unit (``plant.theta.0 [kg·m²]``)."""
-    from .units import config_parameter_units, key_unit, metric_unit, with_unit
+    from ..units import config_parameter_units, key_unit, metric_unit, with_unit
     if key.startswith("m."):
         return with_unit(_short(key), metric_unit(key))
     plant, gains = _base_of(folder) if folder is not None else ({}, "given")
@@ -693,7 +693,7 @@ def cli_plot(folder, x, y=None, metric: str = "rms_error", out=None, ratio_to=No
         if not out.parent.is_dir():
             _error(f"--out: cannot write {out} ({out.parent} is not a folder)")
             return 2
-        from .plots import save_figure
+        from ..sim.plots import save_figure
         save_figure(fig, out)
     except ValueError as exc:
         _error(str(exc))

@@ -18,6 +18,9 @@ cell.
   estimate against the truth, the candidate in the loop and the resets, the plant's
   parameter jumps.
 * :func:`save_figure` - write a figure (PNG by default) atomically.
+
+Annotations name :class:`~hsmc.sim.results.Trajectory` without importing it (the results
+import this module for ``Trajectory.plot``: no import circle).
 """
 
 from __future__ import annotations
@@ -35,8 +38,7 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from .._io import atomic_open
-from ..sim.results import Trajectory
-from .units import parameter_unit
+from ..units import parameter_unit
 
 __all__ = ["plot_paper_figure", "plot_tracking", "plot_run", "save_figure", "parameter_unit", "shown_parameters"]
 
@@ -377,7 +379,7 @@ def plot_run(traj: Trajectory, title: str | None = None, positions: bool = False
     panel [q_j, q_dj].  Each axes' ``hsmc_role`` attribute is "position", "error", "torque",
     "parameter" or "candidate" (and ``hsmc_index`` the joint or parameter index, 0-based).
     """
-    if not isinstance(traj, Trajectory):
+    if isinstance(traj, Mapping) or not all(hasattr(traj, a) for a in ("t", "e", "tau", "candidate")):
         raise TypeError("plot_run takes one Trajectory; use plot_paper_figure for a dict of runs")
     lay = _run_layout(traj, positions)
     fig = Figure(figsize=(lay.width, GRID_ROW_HEIGHT * sum(r for _, r in lay.sections) + 0.9), layout="constrained")
