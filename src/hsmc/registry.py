@@ -18,7 +18,7 @@ from types import MappingProxyType
 from typing import Literal
 
 __all__ = ["Choices", "CONTROLLER", "BOUNDARY", "SUPERVISOR", "JUDGE", "CRITERION", "REFERENCE", "CANDIDATES",
-           "ROBOT_FORM", "PLANT_ENGINE", "ROBOT", "PAYLOAD_PARAMETERS", "PATH", "GAINS"]
+           "ROBOT_FORM", "PLANT_ENGINE", "ROBOT", "PAYLOAD_PARAMETERS", "PATH", "GAINS", "TRIP", "SAFE_ACTION"]
 
 
 class Choices:
@@ -81,6 +81,12 @@ PAYLOAD_PARAMETERS = Choices("payload parameters", "mass", "mass_com", "inertia"
 GAINS = Choices("gains", "given", "scaled")
 #: simulation paths
 PATH = Choices("simulation path", "auto", "fast", "general")
+#: why the safety layer of a real-time controller took over (hsmc.deploy; code 0: it did not)
+TRIP = Choices("trip reason", "none", "nonfinite_input", "measurement_range", "time_backwards", "time_early",
+               "time_late", "stale_measurement", "position_limit", "velocity_limit", "tracking_error",
+               "nonfinite_output", "torque_limit", "torque_rate", "reference_end", "watchdog", "stopped")
+#: what the safety layer does once it took over: hold with damping, or ramp the torque to zero
+SAFE_ACTION = Choices("safe action", "damp", "ramp")
 
 # codes for compiled code (numba reads module globals as compile-time constants)
 CTRL_COMPUTED_TORQUE = CONTROLLER.code("computed_torque")
@@ -98,3 +104,21 @@ CRIT_ORACLE = CRITERION.code("oracle")
 CRIT_MEASURED = CRITERION.code("measured")
 FORM_TWOLINK = ROBOT_FORM.code("two_link_planar")
 FORM_CHAIN = ROBOT_FORM.code("serial_chain")
+TRIP_NONE = TRIP.code("none")
+TRIP_NONFINITE_INPUT = TRIP.code("nonfinite_input")
+TRIP_MEASUREMENT_RANGE = TRIP.code("measurement_range")
+TRIP_TIME_BACKWARDS = TRIP.code("time_backwards")
+TRIP_TIME_EARLY = TRIP.code("time_early")
+TRIP_TIME_LATE = TRIP.code("time_late")
+TRIP_STALE = TRIP.code("stale_measurement")
+TRIP_POSITION = TRIP.code("position_limit")
+TRIP_VELOCITY = TRIP.code("velocity_limit")
+TRIP_TRACKING = TRIP.code("tracking_error")
+TRIP_NONFINITE_OUTPUT = TRIP.code("nonfinite_output")
+TRIP_TORQUE = TRIP.code("torque_limit")
+TRIP_TORQUE_RATE = TRIP.code("torque_rate")
+TRIP_REFERENCE_END = TRIP.code("reference_end")
+TRIP_WATCHDOG = TRIP.code("watchdog")
+TRIP_STOPPED = TRIP.code("stopped")
+ACTION_DAMP = SAFE_ACTION.code("damp")
+ACTION_RAMP = SAFE_ACTION.code("ramp")

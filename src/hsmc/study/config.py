@@ -21,10 +21,10 @@ from types import SimpleNamespace
 from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic resolves the aliases)
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
 
 from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
-                        PLANT_ENGINE, REFERENCE, ROBOT, SUPERVISOR)
+                        PLANT_ENGINE, REFERENCE, ROBOT, SAFE_ACTION, SUPERVISOR)
 
 __all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config"]
 
@@ -57,6 +57,7 @@ _Reference_Sinusoid = REFERENCE.literal("sinusoid")
 _Reference_SquarePrefilter = REFERENCE.literal("square_prefilter")
 _Reference_PointToPoint = REFERENCE.literal("point_to_point")
 _Supervisor = SUPERVISOR.literal()
+_SafeAction = SAFE_ACTION.literal()
 
 
 class ConfigError(ValueError):
@@ -232,6 +233,32 @@ class MetricsConfig(_Strict):
     windows: dict[str, Annotated[list[float], Field(min_length=2, max_length=2)]] = {}
 
 
+class DeployConfig(_Strict):
+    """[deploy]: the safety layer of a run on a robot or a rehearsal (hsmc.deploy.SafetyLimits, which
+    checks the values; docs/deploy.md).  None: the robot's own limits (its URDF's), where it has them."""
+
+    position_lower: Vector | None = None  # rad
+    position_upper: Vector | None = None
+    velocity: Vector | None = None  # rad/s
+    effort: Vector | None = None  # N m
+    position_margin: Vector = 0.05  # rad inside the position limits
+    velocity_margin: Vector = 0.1  # rad/s below the velocity limits
+    torque_rate: Vector | None = None  # N m/s on the command (None: no limit)
+    torque_trip_excess: NonNegFloat = 0.25  # beyond (1 + this) x effort: trip (below: clip)
+    rate_trip_excess: NonNegFloat = 1.0
+    tracking_error: Vector = 0.5  # rad
+    stale_samples: Annotated[int, Field(ge=0)] = 20  # the same q and dq this many samples (0: off)
+    min_period_ratio: Annotated[float, Field(gt=0, le=1)] = 0.5  # a step sooner than this x T: early
+    max_period_ratio: Annotated[float, Field(gt=1)] = 5.0  # later than this x T: late
+    range_q: Vector | None = None  # |q| beyond: a sensor glitch
+    range_dq: Vector | None = None
+    safe_action: _SafeAction = "damp"
+    damping: Vector | None = None  # N m s/rad (None: the controller's kd)
+    ramp_time: NonNegFloat = 0.5  # s
+    watchdog: PositiveFloat = 0.02  # s without a step
+    log_samples: Annotated[int, Field(ge=0)] | None = None  # rows of the controller's log (None: the run's)
+
+
 class ScenarioConfig(_Strict):
     name: str = "scenario"
     description: str = ""
@@ -241,6 +268,15 @@ class ScenarioConfig(_Strict):
     simulation: SimulationConfig = SimulationConfig()
     events: list[EventConfig] = []
     metrics: MetricsConfig = MetricsConfig()
+    deploy: DeployConfig | None = None  # None: hsmc.deploy's defaults
+
+    @model_serializer(mode="wrap")
+    def _without_absent_deploy(self, handler):
+        # a config without [deploy] dumps as it did before the table existed (run ids, sweep identities)
+        data = handler(self)
+        if self.deploy is None:
+            data.pop("deploy", None)
+        return data
 
 
 def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):
@@ -441,6 +477,9 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> None:
             robot.validate_theta(np.asarray(ev.theta))
         except ValueError as exc:
             raise ConfigError(f"events[{i}].theta", f"not a physical plant: {exc}", source) from None
+    for name in ("position_lower", "position_upper", "velocity", "effort", "position_margin", "velocity_margin",
+                 "torque_rate", "tracking_error", "range_q", "range_dq", "damping"):
+        _length(f"deploy.{name}", getattr(cfg.deploy or DeployConfig(), name), n, source, "joint")
     _check_reference(cfg.reference, n, sim, source, base_dir)
     _check_family_and_supervision(cfg.controller, p, sim, source)
     # build the controller: its objects own their defaults and invariants (control/*), and
