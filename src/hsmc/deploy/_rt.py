@@ -38,7 +38,9 @@ Contract:
 5. Safe actions once tripped (the control sample no longer runs): "damp", the command
    -D q̇ (plus the model's g(q; theta_hat) when the robot does not compensate gravity),
    clipped to tau_max; "ramp", the command at the trip scaled by max(0, 1 - (t - t_trip) /
-   ramp_time).  Non-finite measurements are replaced by the last finite ones.
+   ramp_time).  Either moves from the last command within the rate limit (rate_max), so
+   taking over is no discontinuity a robot would refuse.  Non-finite measurements are
+   replaced by the last finite ones.
 6. The log is a ring of the last R samples (``Ring``) and of the last switches; rows
    are written in compiled code, so a step allocates nothing.  :func:`rt_step` returns
    the latched reason (0: none), or -1 when an array has the wrong size (nothing done).
@@ -286,7 +288,7 @@ def _limit_output(lim, out, g, io, e, period):
 
 
 @njit(**JIT)
-def _safe_action(rob, rws, lim, out, g, io, X, q, dq, t):
+def _safe_action(rob, rws, lim, out, g, io, X, q, dq, t, period):
     """Contract 5 into io.cmd and io.tau."""
     n = q.shape[0]
     for j in range(n):  # the last finite measurement where this one is not
@@ -308,6 +310,11 @@ def _safe_action(rob, rws, lim, out, g, io, X, q, dq, t):
                 c = lim.tau_max[j] if c > 0 else -lim.tau_max[j]
         else:
             c = scale * g.cmd_trip[j]
+        step = lim.rate_max[j] * period  # the safe action within the command's rate limit too
+        if c > g.cmd_prev[j] + step:
+            c = g.cmd_prev[j] + step
+        elif c < g.cmd_prev[j] - step:
+            c = g.cmd_prev[j] - step
         io.cmd[j] = c
         io.tau[j] = c + _gravity(io, out.theta_robot, j) if out.gravity else c
 
@@ -429,7 +436,7 @@ def rt_step(box, t, q, dq, tau_m, use_m):
     if reason != TRIP_NONE:
         if gi[G_LATCH] == TRIP_NONE:
             _latch(g, reason, k, t)
-        _safe_action(rob, rws, lim, out, g, io, X, q, dq, t)
+        _safe_action(rob, rws, lim, out, g, io, X, q, dq, t, period)
     else:
         copy_into(q, g.q_last)
         copy_into(dq, g.dq_last)

@@ -27,7 +27,8 @@ Contract:
    the controller commanded.
 4. Without a :class:`~hsmc.deploy.safety.SafetyLayer` nothing is checked: t outside the
    reference uses its nearest sample, and a non-finite input gives a non-finite torque.
-5. :attr:`log` keeps the last ``log_samples`` samples and switches; ``save`` writes them
+5. :attr:`log` keeps the last ``log_samples`` samples (default: the run's and 1 s more, at
+   most :data:`DEFAULT_LOG_SAMPLES`) and switches; ``save`` writes them
    as a trajectory file with :func:`hsmc.sim.results.csv_columns`' columns (theta, the
    plant's parameters, NaN unless given) and a JSON beside it (trips, switches, timing
    counters), each atomically.
@@ -131,7 +132,9 @@ class RealtimeController:
             if a.ndim != 2 or a.shape[1] != n or a.shape[0] != qd.shape[0] or a.shape[0] < 1:
                 raise ValueError(f"the reference {nm} must be N x {n} samples on the control grid (got {a.shape})")
         self.samples = qd.shape[0]
-        rows = min(self.samples, DEFAULT_LOG_SAMPLES) if log_samples is None else int(log_samples)
+        # the run, and 1 s of the safe action after it
+        rows = min(self.samples + int(round(1.0 / self.period)), DEFAULT_LOG_SAMPLES) if log_samples is None \
+            else int(log_samples)
         if rows < 0:
             raise ValueError(f"log_samples must be >= 0 (got {log_samples})")
         self._P = controller.params(self.period)
