@@ -40,6 +40,7 @@ COMPILED_MODULES = (
     "sim/_loop.py",
     "sim/references.py",
     "study/_metrics.py",
+    "deploy/_rt.py",
 )
 
 

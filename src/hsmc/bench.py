@@ -22,7 +22,11 @@ Targets:
   <= 200 ms per run (>= 100x real time); >= 10x a lean Python loop calling Pinocchio's
   C++ at every step (``benchmarks/peer_pinocchio.py``), whose tracking error must agree
   within 20 %; 1000 runs on 2 cores < 120 s;
-* Panda (7 joints), the same controller structure: >= 60x real time.
+* Panda (7 joints), the same controller structure: >= 60x real time;
+* hsmc.deploy: the guarded real-time step of the UR5 (21 candidates, measured criterion)
+  paced at 1 kHz for 60 s: p99 <= 20 us, max <= 100 us (with ordinary scheduling, and
+  under SCHED_FIFO); the rehearsal of the UR5 at 500 Hz and the Panda at 1 kHz for 20 s:
+  <= 0.1 % deadline misses, tracking RMS within 1.5x of the offline run.
 """
 
 from __future__ import annotations
@@ -532,6 +536,52 @@ def _process(rows, log, quick, rep):
     rows.append(_row("`hsmc run configs/fig3.toml` process, warm cache", t_proc, "s", 3.0, "<="))
 
 
+def _deploy_step(rows, log, quick, rep):
+    """hsmc.deploy: the ways of calling the control sample, and the guarded step paced at 1 kHz."""
+    from .deploy import timing
+    from .study.scenario import Scenario
+    log("deploy: the real-time step (UR5, 21 candidates, measured criterion) ...")
+    sc = Scenario.from_toml(_benchmarks_config("ur5_payload_reeval"))
+    for name, us in timing.dispatch_costs(sc, 2000 if quick else 20000).items():
+        rows.append(_row(f"deploy step cost: {name}", us, "us", note="median, unpaced"))
+    dur = 2.0 if quick else 60.0
+    for prio in (0, 40):
+        r = timing.paced_latency(sc, 1000.0, dur, rt_priority=prio)
+        how = "ordinary scheduling" if prio == 0 else f"SCHED_FIFO {prio}, core 0"
+        note = (f"{r['samples']:,} steps paced at 1 kHz ({dur:g} s), {how}; pacing late {r['pacing_late']:,} times; "
+                f"load {r['load_average']:.2f}" + (f"; {r['refused']}" if r["refused"] else ""))
+        rows.append(_row(f"deploy step p50 ({how})", r["p50"], "us", note=note))
+        rows.append(_row(f"deploy step p99 ({how})", r["p99"], "us", 20.0, "<="))
+        rows.append(_row(f"deploy step p99.9 ({how})", r["p99.9"], "us"))
+        rows.append(_row(f"deploy step max ({how})", r["max"], "us", 100.0, "<="))
+
+
+def _rehearsal(rows, log, quick, rep):
+    """hsmc rehearse: UR5 at 500 Hz and the Panda at 1 kHz, 20 s each (2 s with --quick)."""
+    from .deploy import rehearsal as R
+    dur = 2.0 if quick else 20.0
+    for config, robot in (("ur5_payload_reeval", "ur"), ("panda_payload_reeval", "franka")):
+        log(f"deploy: rehearsal of {config} ({robot}), {dur:g} s in wall-clock time ...")
+        reh = R.prepare(_benchmarks_config(config), robot=robot, duration=dur)
+        rep_ = R.rehearse(reh, rt_priority=40)
+        share = 100.0 * (rep_["deadline_miss_share"] or 0.0)
+        lat = rep_["latency"]["percentiles_us"]
+        ratio = rep_["tracking"]["ratio"]["rms_error"]
+        note = (f"{reh.rate:g} Hz, SCHED_FIFO 40; {rep_['deadline_misses']} of {rep_['plant_cycles']} cycles; "
+                f"state-to-command latency p50 {lat.get('p50', float('nan')):.0f} us, p99 "
+                f"{lat.get('p99', float('nan')):.0f} us; ended {rep_['ended']}; load "
+                f"{rep_['load_average']['before']:.2f}" + (f"; {rep_['error']}" if rep_["error"] else ""))
+        rows.append(_row(f"rehearsal {config} at {reh.rate:g} Hz: deadline misses", share, "%", 0.1, "<=", note))
+        rows.append(_row(f"rehearsal {config}: tracking RMS, rehearsal / offline", ratio if ratio else float("nan"),
+                         "x", 1.5, "<=", f"rehearsal {rep_['tracking']['rehearsal']['rms_error']:.4g} rad, offline "
+                                         f"{rep_['tracking']['offline']['rms_error']:.4g} rad"))
+
+
+def _benchmarks_config(name: str):
+    from importlib import resources
+    return Path(str(resources.files("hsmc") / "configs" / f"{name}.toml"))
+
+
 def _needs_pinocchio(section):
     def run(rows, log, quick, rep):
         try:
@@ -548,7 +598,7 @@ def _needs_pinocchio(section):
 #: the suite, in order; each section appends its rows
 SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
             _needs_pinocchio(_ur5), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
-            _needs_pinocchio(_ur5_batch), _process)
+            _needs_pinocchio(_ur5_batch), _process, _needs_pinocchio(_deploy_step), _needs_pinocchio(_rehearsal))
 
 
 def run_suite(quick: bool = False, log=print) -> dict:

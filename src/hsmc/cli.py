@@ -1,4 +1,4 @@
-"""Command-line interface: ``hsmc run``, ``example``, ``reproduce``, ``validate``, ``sweep``, ``plot``, ``report``, ``bench``.
+"""Command-line interface: ``hsmc run``, ``example``, ``reproduce``, ``validate``, ``sweep``, ``plot``, ``report``, ``rehearse``, ``bench``.
 
 Exit codes: 0 success; 1 the simulation diverged (its partial outputs are written and
 marked); 2 bad input (a one-line message naming the field, no traceback, nothing written).
@@ -554,6 +554,21 @@ def report(folder: Path = typer.Argument(..., help="a run, reproduce or sweep ou
     """Write one self-contained HTML report (config, metrics, claims, every figure) that opens offline."""
     from .study.report import cli_report
     raise typer.Exit(cli_report(folder, out))
+
+
+@app.command()
+def rehearse(config: Path = typer.Argument(..., help="scenario TOML file"),
+             out: Path = typer.Option(..., "--out", help="output folder (created)"),
+             robot: str = typer.Option(None, "--robot", help="ur, franka or none (default: by the config's robot)"),
+             rate: float = typer.Option(None, "--rate", help="control rate, Hz (default: the robot's)"),
+             duration: float = typer.Option(None, "--duration", help="seconds (default: the config's)"),
+             viewer: bool = typer.Option(False, "--viewer", help="show the arm (MuJoCo's viewer; needs a display)"),
+             rt_priority: int = typer.Option(0, "--rt-priority", help="SCHED_FIFO priority of both processes "
+                                                                      "(0: ordinary scheduling)")):
+    """Rehearse a run on the robot: the controller and its safety layer against a MuJoCo arm in another
+    process, paced to wall-clock time (docs/deploy.md).  Ctrl-C stops it safely."""
+    from .deploy.rehearsal import cli_rehearse
+    raise typer.Exit(cli_rehearse(config, out, robot, rate, duration, viewer, rt_priority))
 
 
 @app.command()

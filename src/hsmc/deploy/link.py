@@ -12,7 +12,8 @@ A :class:`Link` is a robot's interface as the loop sees it::
 
 Contract of :func:`run`:
 
-1. It connects, sets the controller's output convention from the link (a robot that
+1. It warms the compiled step (a few throw-away steps), connects, sets the controller's
+   output convention from the link (a robot that
    compensates gravity gets tau - g(q; theta_robot)), resets the controller at the first
    state and steps it at every cycle with t measured from that state; the command goes out
    in the same cycle.  The step's time (the controller's, from the call to the return) is
@@ -133,6 +134,7 @@ def run(link: Link, layer: SafetyLayer, duration: float | None = None, stop=None
     rt.set_output(link.gravity_compensated, link.theta_robot)
     ended, error, k = "duration", None, 0
     frozen = gc.isenabled()
+    rt.warm()  # the compiled step's first calls, before the robot's cycles
     gc.collect()  # before the robot's cycles start: a full collection can take 100 ms
     gc.freeze()
     gc.disable()

@@ -150,6 +150,9 @@ class RealtimeController:
         self._lim = off_limits(n)
         self._dummy = np.zeros(n)
         self._build()
+        # load the compiled reset now (the first call of a cached function reads it from disk: 0.1-1 s),
+        # so reset() on the robot, between its first state and its first step, is quick
+        S.start_py(self._rec, self._rws, self._P, self._X, self._W, qd[0].copy(), np.zeros(n))
         self.log = RingLog(self)
         self.safety = None  # the SafetyLayer wrapping this controller, if any
         self._reset_done = False
@@ -219,6 +222,17 @@ class RealtimeController:
         self._io.cmd[:] = 0.0
         self.log.clear()
         self._reset_done = True
+
+    def warm(self, steps: int = 20) -> None:
+        """A few steps on the reference's first sample, then the state cleared (reset needed
+        again): the compiled call's first runs (page faults, caches) happen before the robot's
+        loop, not in it."""
+        q0 = self._ref.qd[0].copy()
+        self.reset(q0, np.zeros(self.n))
+        for k in range(steps):
+            self.step(k * self.period, q0, np.zeros(self.n))
+        self._reset_done = False
+        self._guard.ints[:] = 0
 
     def step(self, t, q, dq, out=None, tau_measured=None) -> np.ndarray:
         """The torque for the sample at time t (s since the start) measured at q, q̇
