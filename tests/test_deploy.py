@@ -91,24 +91,39 @@ def test_controllers_that_need_the_plant_are_refused_in_one_line():
 
 
 def test_a_step_allocates_nothing_after_reset():
+    """The compiled step creates no array: numba's runtime counts one allocation per call
+    for each of the three array arguments (the record that wraps a NumPy array while it is
+    borrowed, freed at return) and nothing else; the torque is the controller's own buffer
+    (or ``out``); and nothing stays allocated from step to step."""
+    from numba.core.runtime import _nrt_python, rtsys
     sc = Scenario.from_toml("configs/ur5_payload_reeval.toml")
     rt = RealtimeController(sc, log_samples=100)
     comp = sc.components()
     q, dq = comp.q0.copy(), comp.dq0.copy()
     out = np.empty(6)
+    times = [k * rt.period for k in range(2100)]
     rt.reset(q, dq)
-    for k in range(50):  # warm (the first calls may cache)
-        rt.step(k * rt.period, q, dq, out=out)
-    tracemalloc.start()
-    before = tracemalloc.take_snapshot()
-    for k in range(50, 2050):
-        rt.step(k * rt.period, q, dq, out=out)
-    after = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    grown = sum(s.size_diff for s in after.compare_to(before, "filename") if s.size_diff > 0)
-    assert grown < 2000, f"{grown} bytes allocated over 2000 steps"
+    for k in range(50):  # warm
+        rt.step(times[k], q, dq, out=out)
+    was = _nrt_python.memsys_stats_enabled()
+    _nrt_python.memsys_enable_stats()
+    try:
+        a0 = rtsys.get_allocation_stats()
+        tracemalloc.start()
+        c0, _ = tracemalloc.get_traced_memory()
+        for k in range(50, 2050):
+            assert rt.step(times[k], q, dq, out=out) is out
+        c1, _ = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        a1 = rtsys.get_allocation_stats()
+    finally:
+        if not was:
+            _nrt_python.memsys_disable_stats()
+    assert a1.alloc - a0.alloc == 3 * 2000 and a1.free - a0.free == 3 * 2000
+    assert rt.step(times[2050], q, dq) is rt.step(times[2051], q, dq)
+    assert c1 - c0 < 2000, f"{c1 - c0} bytes kept over 2000 steps"
     # a list instead of an array is converted: that does allocate (and still works)
-    assert np.allclose(rt.step(2050 * rt.period, list(q), list(dq)), out, atol=1e3)
+    assert np.all(np.isfinite(rt.step(times[2052], list(q), list(dq))))
 
 
 def test_log_saves_the_trajectory_columns_and_a_record(tmp_path):
