@@ -159,3 +159,16 @@ def test_bad_input_is_one_line():
     rt.reset(np.zeros(2), np.zeros(2))
     with pytest.raises(ValueError, match="dq must have 2 values"):
         rt.step(0.0, np.zeros(2), np.zeros(3))
+
+
+def test_the_benchmark_of_the_step_runs_in_quick_mode():
+    """``hsmc bench``'s rows for the real-time step (quick: 2 s paced); the numbers are the
+    benchmark's business, not a test's: only that they are measured and carry the targets."""
+    from hsmc import bench
+    rows = []
+    bench._deploy_step(rows, lambda msg: None, True, 1)
+    by = {r["name"]: r for r in rows}
+    assert all(np.isfinite(r["value"]) and r["value"] > 0 for r in rows)
+    p99 = [r for n, r in by.items() if n.startswith("deploy step p99 (")]
+    assert len(p99) == 2 and all(r["target"] == 20.0 and r["meets"] in (True, False) for r in p99)
+    assert any(n.startswith("deploy step cost: RealtimeController.step") for n in by)

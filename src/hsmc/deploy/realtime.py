@@ -47,6 +47,7 @@ from ..control import _step as S
 from ..control.controllers import AdaptiveSMC, HybridSMC, SwitchRecord
 from ..registry import TRIP
 from ..sim.results import FORMATS, Trajectory
+from ..study.batch import strict_json
 from . import _rt
 
 __all__ = ["RealtimeController", "RingLog", "unsupported_reason", "DEFAULT_LOG_SAMPLES", "describe_trip"]
@@ -382,15 +383,6 @@ class RingLog:
         self.trajectory(theta).write(path, fmt)
         side = path.with_name(path.name + ".json")
         with atomic_open(side, "w") as fh:
-            json.dump(_strict(self.summary()), fh, indent=2)
+            json.dump(strict_json(self.summary()), fh, indent=2)
         return path, side
 
-
-def _strict(x):
-    if isinstance(x, dict):
-        return {k: _strict(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_strict(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x

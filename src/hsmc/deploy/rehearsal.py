@@ -8,10 +8,12 @@ Contract:
    measurement noise, in a process of its own (``multiprocessing``, spawn).  It emulates
    the robot's interface: from the controller's first read (t_start) it publishes the state
    of cycle k at t_k = t_start + k T exactly (sleep, then a spin), until told to stop; waits for the command of cycle k until t_{k+1} minus the
-   time one integration takes (3 x its median at start-up, within [150 us, T / 2]), then
-   integrates the period with the
+   time one integration takes (1.5 x its median at start-up + 50 us, within [100 us, T / 2]),
+   then integrates the period with the
    command held; a command not there by then is a deadline miss and the latest one
-   received is held (as a UR holds it, as a Franka's missed packet does).  A robot that
+   received is held (as a UR holds it, as a Franka's missed packet does).  When the
+   simulation itself publishes more than a period late (a stall of the plant process), its
+   clock waits for it (counted as a stall, not as the controller's miss).  A robot that
    compensates gravity (``robot`` "ur" or "franka") gets the command plus g(q) of its own
    model at ``theta_robot`` (a second MuJoCo model of the arm).
 2. State and command go through shared memory (``multiprocessing.shared_memory``), each
@@ -55,7 +57,8 @@ import numpy as np
 from .._io import atomic_open
 from . import fakes
 from .link import Link, LinkError, run
-from .realtime import RealtimeController, _strict
+from ..study.batch import strict_json
+from .realtime import RealtimeController
 from .safety import SafetyLayer, SafetyLimits
 
 __all__ = ["rehearse", "RehearsalArm", "Rehearsal", "prepare", "ROBOTS"]
@@ -206,8 +209,9 @@ def _plant_main(spec: PlantSpec, conn) -> None:
 
 
 def _integration_budget(arm, model, theta_robot, comp, theta, m, h, period) -> float:
-    """Seconds to reserve for one period's integration: 3 x the median of 20 tries, at least
-    150 us, at most half the period."""
+    """Seconds to reserve for one period's integration: 1.5 x the median of 20 tries + 50 us,
+    at least 100 us, at most half the period (an integration that overruns it publishes late:
+    ``publish_late`` in the report)."""
     q, dq = comp.q0.copy(), comp.dq0.copy()
     times = []
     for _ in range(20):
@@ -216,7 +220,7 @@ def _integration_budget(arm, model, theta_robot, comp, theta, m, h, period) -> f
             u = np.zeros(len(q)) + (model.gravity(q, theta_robot) if model is not None else 0.0)
             arm.advance(q, dq, u, theta, h)
         times.append(time.perf_counter() - a)
-    return min(max(3.0 * float(np.median(times[5:])), 150e-6), 0.5 * period)
+    return min(max(1.5 * float(np.median(times[5:])) + 50e-6, 100e-6), 0.5 * period)
 
 
 def _wait_until(t_target: float) -> None:
@@ -241,6 +245,7 @@ def _plant_loop(spec, sh, comp, arm, model, events, noise, theta_robot) -> dict:
     rec = {name: np.full((K + 1, n), np.nan) for name in ("q", "dq", "tau")}
     rec["theta"] = np.full((K + 1, theta.size), np.nan)
     latency = np.full(K + 1, np.nan)  # s from a state's publication to its command's arrival
+    late = np.full(K + 1, np.nan)  # s the publication came after its time
     missed = np.zeros(K + 1, bool)
     cmd = np.zeros(n)
     got = np.zeros(2 + n)
@@ -251,6 +256,11 @@ def _plant_loop(spec, sh, comp, arm, model, events, noise, theta_robot) -> dict:
             return {"cycles": 0}
         time.sleep(0.001)
     sh.ints[3] = ST_RUNNING
+    import gc
+    gc.collect()  # no collection in the loop (a full one takes tens of ms in this process)
+    gc.freeze()
+    gc.disable()
+    stalls = 0
     t_start = time.perf_counter()
     u = np.zeros(n)
     for k in range(K + 1):  # K: a cap; the controller side says stop
@@ -262,6 +272,10 @@ def _plant_loop(spec, sh, comp, arm, model, events, noise, theta_robot) -> dict:
         block = np.concatenate(([k * T, 0.0], qm, dqm, tau_now))
         _wait_until(t_start + k * T)
         published = time.perf_counter()
+        late[k] = published - (t_start + k * T)
+        if late[k] > T:  # the simulation itself stalled: its clock waits for it (not the controller's miss)
+            t_start += late[k]
+            stalls += 1
         block[1] = published
         sh.write(_STATE_SEQ, sh.state, block)
         rec["q"][k], rec["dq"][k], rec["tau"][k], rec["theta"][k] = q, dq, tau_now, theta
@@ -294,6 +308,7 @@ def _plant_loop(spec, sh, comp, arm, model, events, noise, theta_robot) -> dict:
         viewer.close()
     cycles = k + 1
     return {"cycles": cycles, "budget": budget, "latency": latency[:cycles], "missed": missed[:cycles],
+            "publish_late": late[:cycles], "stalls": stalls,
             **{name: a[:cycles] for name, a in rec.items()}}
 
 
@@ -316,6 +331,9 @@ class RehearsalArm:
         self.stopped = False
         self._seq = 0
         self.cmd = np.zeros(self.n)
+        self.spin = min(0.3 * period, 400e-6)  # the wait spins this long before the state is due (a longer
+        # spin under SCHED_FIFO ran into the kernel's real-time throttling: 20 ms stalls)
+        self._q = self._dq = self._tau = np.zeros(self.n)
 
     def _start(self):
         """The plant's clock starts at the first read: its state 0 is the controller's first."""
@@ -329,7 +347,9 @@ class RehearsalArm:
     def _fetch(self):
         self._seq = self.sh.read(_STATE_SEQ, self.sh.state, self._buf)
         self.cycles = self._seq // 2 - 1
-        self.t = float(self._buf[0])
+        n, b = self.n, self._buf
+        self.t = float(b[0])
+        self._q, self._dq, self._tau = b[2:2 + n].copy(), b[2 + n:2 + 2 * n].copy(), b[2 + 2 * n:].copy()
 
     def state(self):
         """The latest state the plant published (as a robot's interface reads it: no wait)."""
@@ -337,9 +357,7 @@ class RehearsalArm:
             self._start()
         elif int(self.sh.ints[_STATE_SEQ]) != self._seq:
             self._fetch()
-        n = self.n
-        b = self._buf
-        return self.t, b[2:2 + n].copy(), b[2 + n:2 + 2 * n].copy(), b[2 + 2 * n:].copy()
+        return self.t, self._q, self._dq, self._tau  # fresh arrays at each fetch: the caller may keep them
 
     def gravity(self, q):
         if self._model is None:
@@ -365,8 +383,8 @@ class RehearsalArm:
             if now > give_up or self.sh.ints[3] in (ST_DONE, ST_ERROR):
                 raise LinkError(f"the plant process published no state for {now - (give_up - self.timeout):.3g} s "
                                 f"(status {int(self.sh.ints[3])})")
-            if expected - now > 600e-6:
-                time.sleep(min(expected - now - 300e-6, 0.005))
+            if expected - now > self.spin + 300e-6:
+                time.sleep(min(expected - now - self.spin, 0.005))
         self._fetch()
 
     def stop(self) -> None:
@@ -552,6 +570,8 @@ def _report(sc, rt, result, plant, T, load_before, load_after) -> dict:
         "deadline_misses": int(missed.sum()), "deadline_miss_share": float(missed.mean()) if missed.size else None,
         "integration_budget_us": float(plant.get("budget", np.nan)) * 1e6,
         "latency": _histogram(np.asarray(plant.get("latency", []))[:run_cycles] * 1e6),
+        "publish_late": _histogram(np.asarray(plant.get("publish_late", []))[:run_cycles] * 1e6),
+        "plant_stalls": int(plant.get("stalls", 0)),
         "step": _histogram(result.step_ns[:result.samples] / 1e3), "trips": result.trips,
         "counters": result.counters, "tracking": {"rehearsal": m_re, "offline": m_off, "ratio": ratio},
         "load_average": {"before": load_before, "after": load_after},
@@ -617,19 +637,7 @@ def write(report: dict, out: Path, source: Path | None = None) -> list[Path]:
 
 def _json(path, data):
     with atomic_open(path, "w") as fh:
-        json.dump(_strict(_plain(data)), fh, indent=2)
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return x
+        json.dump(strict_json(data), fh, indent=2)
 
 
 def stop_on_signals():
