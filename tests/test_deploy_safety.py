@@ -123,6 +123,10 @@ def test_each_fault_trips_within_the_sample_that_sees_it(fig3, fault, reason, of
     effort = kw.get("effort", BASE["effort"])
     with np.errstate(over="ignore"):
         damp = np.clip(-KD * dq, -effort, effort)
+    if kw.get("torque_rate"):  # the safe action moves from the last command within the rate limit
+        last = layer.controller.log.arrays()["command"][-2]
+        step = kw["torque_rate"] * T
+        damp = np.clip(damp, last - step, last + step)
     assert np.allclose(tau, damp), "the safe action (damp: -D dq, within the effort; no gravity here) at that sample"
     code = layer.controller.log.arrays()["code"]
     assert code.size == 301 and code[-1] == reason and np.all(code[:-1] == 0), "tripped at the faulty sample"
