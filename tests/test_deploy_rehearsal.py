@@ -71,7 +71,9 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_ctrl_c_in_the_cli_stops_safely_and_writes_the_outputs(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p.endswith("src")) or "src")
-    proc = subprocess.Popen([sys.executable, "-m", "hsmc.cli", "rehearse", "configs/ur5_payload_reeval.toml",
+    config = tmp_path / "ur5_payload_reeval.toml"  # the [deploy] table loosens the timing for a busy machine
+    config.write_text(open("configs/ur5_payload_reeval.toml").read() + "\n[deploy]\nmax_period_ratio = 200.0\n")
+    proc = subprocess.Popen([sys.executable, "-m", "hsmc.cli", "rehearse", str(config),
                              "--out", str(tmp_path / "out"), "--duration", "20"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()
@@ -86,6 +88,15 @@ def test_ctrl_c_in_the_cli_stops_safely_and_writes_the_outputs(tmp_path):
     assert (folder / "trajectory.csv").is_file() and (folder / "rehearsal.json").is_file()
     import json
     rec = json.loads((folder / "rehearsal.json").read_text())
-    assert rec["ended"] in ("stopped", "time_late") and any(t["reason"] == "stopped" for t in rec["trips"]) \
-        or rec["ended"] == "stopped"
+    assert rec["ended"] == "stopped" and rec["trips"][0]["reason"] == "stopped"
     assert not list(folder.glob(".*.tmp"))  # nothing written half
+
+
+def test_the_viewer_without_a_display_is_one_line(monkeypatch, capsys):
+    from hsmc.models.mujoco_plant import MujocoTwoLink
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert R._viewer(MujocoTwoLink(), True) is None
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out == ["viewer: no display (DISPLAY is not set); rehearsing without it"]
+    assert R._viewer(MujocoTwoLink(), False) is None and not capsys.readouterr().out

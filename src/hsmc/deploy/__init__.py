@@ -10,5 +10,7 @@ nothing but the CLI and the benchmarks imports it.
 """
 
 from .realtime import RealtimeController, RingLog, describe_trip, unsupported_reason
+from .safety import Reason, SafetyLayer, SafetyLimits, Watchdog
 
-__all__ = ["RealtimeController", "RingLog", "describe_trip", "unsupported_reason"]
+__all__ = ["RealtimeController", "RingLog", "describe_trip", "unsupported_reason", "Reason", "SafetyLayer",
+           "SafetyLimits", "Watchdog"]

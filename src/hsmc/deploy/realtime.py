@@ -357,7 +357,7 @@ class RingLog:
         traj = Trajectory(t=a["t"], q=a["q"], dq=a["dq"], q_des=a["q_des"], dq_des=a["dq_des"],
                           ddq_des=a["ddq_des"], e=a["e"], s=a["s"], tau=a["tau"], theta_hat=a["theta_hat"], theta=th,
                           candidate=a["candidate"], V=a["V"], switches=self.switches(),
-                          status="tripped" if rt.tripped else "ok",
+                          status=self.status(),
                           message="; ".join(tr["message"] for tr in self.trips), path="realtime", period=rt.period)
         names = getattr(model, "param_names", None)
         traj.param_names = list(names) if names is not None and len(names) == p else None
@@ -365,6 +365,11 @@ class RingLog:
         traj.joint_names = list(joints) if joints is not None else None
         traj.title = rt.name
         return traj
+
+    def status(self) -> str:
+        """"ok" (no trip, or the reference's end), else "tripped: <reason>"."""
+        code = self._rt.tripped
+        return "ok" if code in (0, TRIP.code("reference_end")) else f"tripped: {TRIP.name(code)}"
 
     def summary(self) -> dict:
         """What the JSON beside the trajectory file holds."""

@@ -700,8 +700,7 @@ def cli_rehearse(config, out, robot=None, rate=None, duration=None, viewer=False
         return 2
     try:
         reh = prepare(config, robot, rate, duration)
-        RealtimeController(reh.scenario)  # refusals (oracle, computed torque) before anything starts
-        _limits(reh, RealtimeController(reh.scenario))
+        _limits(reh, RealtimeController(reh.scenario))  # refusals and bad limits before anything starts
     except (ConfigError, ValueError) as exc:
         _say(f"error: {exc}".splitlines()[0], True)
         return 2
