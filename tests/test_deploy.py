@@ -27,8 +27,8 @@ def _replay(rt, traj, q=None, dq=None, tau_measured=None):
     return tau, rt.log.trajectory()
 
 
-@pytest.mark.parametrize("config", ["configs/fig3_alg2.toml", "configs/ur5_payload_reeval.toml",
-                                    "configs/panda_payload_reeval.toml"])
+@pytest.mark.parametrize("config", ["configs/fig3_alg2.toml", "configs/ur5_payload.toml",
+                                    "configs/panda_payload.toml"])
 def test_replay_gives_the_simulators_torques_to_the_bit(config):
     sc = Scenario.from_toml(config)
     traj = sc.run()
@@ -46,7 +46,7 @@ def test_replay_with_noise_replays_what_the_controller_measured():
     """With measurement noise the loop's controller saw q + n_q: replaying the measured
     values (the noise redrawn from the config's seed) gives its torques to the bit;
     replaying the true state does not."""
-    sc = Scenario.from_toml("configs/ur5_payload_reeval.toml").with_overrides(
+    sc = Scenario.from_toml("configs/ur5_payload.toml").with_overrides(
         {"simulation.duration": 6.0, "events": [{"time": 5.0, "theta": [3.0]}], "simulation.noise.q": 1e-4,
          "simulation.noise.dq": 1e-3, "simulation.noise.seed": 3})
     traj = sc.run()
@@ -63,7 +63,7 @@ def test_measured_torque_feeds_the_monitor():
     """tau_measured replaces the commanded torque in the measured criterion's monitor: the
     torque applied over the last period (the simulator's) gives the same run to the bit,
     a biased measurement another one."""
-    sc = Scenario.from_toml("configs/ur5_payload_reeval.toml").with_overrides(
+    sc = Scenario.from_toml("configs/ur5_payload.toml").with_overrides(
         {"simulation.duration": 7.0, "events": [{"time": 5.0, "theta": [3.0]}]})
     traj = sc.run()
     rt = RealtimeController(sc)
@@ -96,7 +96,7 @@ def test_a_step_allocates_nothing_after_reset():
     borrowed, freed at return) and nothing else; the torque is the controller's own buffer
     (or ``out``); and nothing stays allocated from step to step."""
     from numba.core.runtime import _nrt_python, rtsys
-    sc = Scenario.from_toml("configs/ur5_payload_reeval.toml")
+    sc = Scenario.from_toml("configs/ur5_payload.toml")
     rt = RealtimeController(sc, log_samples=100)
     comp = sc.components()
     q, dq = comp.q0.copy(), comp.dq0.copy()

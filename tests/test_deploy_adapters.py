@@ -23,13 +23,13 @@ def _scenario(config, period, duration):
 
 @pytest.fixture(scope="module")
 def ur5():
-    sc = _scenario("configs/ur5_payload_reeval.toml", 0.002, 0.4)
+    sc = _scenario("configs/ur5_payload.toml", 0.002, 0.4)
     return sc, sc.run()
 
 
 @pytest.fixture(scope="module")
 def panda():
-    sc = _scenario("configs/panda_payload_reeval.toml", 0.001, 0.3)
+    sc = _scenario("configs/panda_payload.toml", 0.001, 0.3)
     return sc, sc.run()
 
 

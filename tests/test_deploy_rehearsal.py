@@ -20,7 +20,7 @@ LOOSE = {"max_period_ratio": 200.0}  # a busy test machine is not the robot's ti
 
 @pytest.fixture(scope="module")
 def ur5_second():
-    return R.prepare("configs/ur5_payload_reeval.toml", robot="ur", duration=1.0)
+    return R.prepare("configs/ur5_payload.toml", robot="ur", duration=1.0)
 
 
 def test_a_rehearsal_runs_the_adapter_against_the_plant_process(ur5_second, tmp_path):
@@ -40,7 +40,7 @@ def test_a_rehearsal_runs_the_adapter_against_the_plant_process(ur5_second, tmp_
     # rehearsals compare it with the offline run)
     assert rep["tracking"]["ratio"]["rms_error"] is not None
     assert rep["tracking"]["rehearsal"]["rms_error"] < 0.05 and rep["tracking"]["offline"]["rms_error"] < 0.01
-    files = R.write(rep, tmp_path / "reh", ur5_second.scenario.base_dir / "ur5_payload_reeval.toml")
+    files = R.write(rep, tmp_path / "reh", ur5_second.scenario.base_dir / "ur5_payload.toml")
     names = sorted(f.name for f in files)
     assert {"trajectory.csv", "trajectory.csv.json", "metrics.json", "rehearsal.json"} <= set(names)
     assert detect_kind(tmp_path / "reh") == "run" and "rehearsal" in build_report(tmp_path / "reh")
@@ -62,7 +62,7 @@ def test_stop_runs_the_safe_action_with_the_plant_still_running(ur5_second):
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
-    assert R.cli_rehearse("configs/ur5_payload_reeval.toml", tmp_path / "o", robot="kuka") == 2
+    assert R.cli_rehearse("configs/ur5_payload.toml", tmp_path / "o", robot="kuka") == 2
     assert "--robot: unknown robot 'kuka'" in capsys.readouterr().err
     assert R.cli_rehearse("configs/ur5_payload_oracle.toml", tmp_path / "o") == 2
     assert "cannot run on a robot" in capsys.readouterr().err
@@ -71,13 +71,13 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
 
 def test_ctrl_c_in_the_cli_stops_safely_and_writes_the_outputs(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p.endswith("src")) or "src")
-    config = tmp_path / "ur5_payload_reeval.toml"  # the [deploy] table loosens the timing for a busy machine
-    config.write_text(open("configs/ur5_payload_reeval.toml").read() + "\n[deploy]\nmax_period_ratio = 200.0\n")
+    config = tmp_path / "ur5_payload.toml"  # the [deploy] table loosens the timing for a busy machine
+    config.write_text(open("configs/ur5_payload.toml").read() + "\n[deploy]\nmax_period_ratio = 200.0\n")
     proc = subprocess.Popen([sys.executable, "-m", "hsmc.cli", "rehearse", str(config),
                              "--out", str(tmp_path / "out"), "--duration", "20"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()
-    assert line.startswith("rehearsing ur5_payload_reeval"), line
+    assert line.startswith("rehearsing ur5_payload"), line
     import time
     time.sleep(4.0)  # into the run (or still starting: then it stops at its first sample)
     proc.send_signal(signal.SIGINT)

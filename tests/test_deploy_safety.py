@@ -227,7 +227,7 @@ def test_ramp_takes_the_last_command_to_zero_over_ramp_time(fig3):
 
 @pytest.fixture(scope="module")
 def ur5():
-    sc = Scenario.from_toml("configs/ur5_payload_reeval.toml").with_overrides(
+    sc = Scenario.from_toml("configs/ur5_payload.toml").with_overrides(
         {"simulation.duration": 1.0, "events": [], "metrics.windows": {}})
     return sc, sc.run()
 

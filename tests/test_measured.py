@@ -111,24 +111,27 @@ def test_fig3_paper_trigger_alone_misses(fig3_baselines):
 
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
-def test_payload_within_one_candidate_in_half_a_second_and_5x_below_asmc(robot):
+def test_payload_within_one_candidate_in_half_a_second_and_4x_below_asmc(robot):
     """Within one candidate of the true payload (3 kg = 13, 1 kg = 5) within 0.5 s of each
-    jump (measured: UR5 0.13, 0.13 s; Panda 0.14, 0.13 s) and on it at the end; RMS error
-    at least 5x below adaptive SMC's in both windows (UR5 250x, 246x; Panda 15x, 34x).
-    The option off stays on candidate 1 and is no better than adaptive SMC."""
+    jump (measured: UR5 0.13, 0.13 s; Panda 0.15, 0.13 s) and on it at the end; RMS error
+    at least 4x below adaptive SMC's in both windows (measured with the apparent-inertia
+    gains: UR5 14.5x, 15.7x; Panda 4.9x, 6.9x -- with the former M_jj scaling the baseline's
+    coupled joints had higher gains and the ratios were 250x/246x and 15x/34x).
+    The option off (the paper's criterion) does not settle within one candidate of either
+    payload within 0.5 s and is worse than adaptive SMC after the pick-up."""
     pytest.importorskip("pinocchio")
     pytest.importorskip("example_robot_data")
-    sc = _scenario(f"{robot}_payload", PAYLOAD_SHORT)
+    sc = _scenario(f"{robot}_payload_paper", PAYLOAD_SHORT)
     _, asmc = _run(_asmc(sc))
     tr, w = _run(sc, REEVAL, MEMORY)
     assert _settle(tr, 2.0, 5.0, 13, tol=1) <= 0.5
     assert _settle(tr, 5.0, 9.0, 5, tol=1) <= 0.5
     assert tr.candidate[-1] == 5
     for name in ("after_pickup", "after_drop"):
-        assert asmc[name] >= 5.0 * w[name], name
+        assert asmc[name] >= 4.0 * w[name], name
     off, w_off = _run(sc)
-    assert set(off.candidate[off.t >= 1.0].tolist()) == {1}
-    assert asmc["after_pickup"] < 1.5 * w_off["after_pickup"]
+    assert _settle(off, 2.0, 5.0, 13, tol=1) > 0.5 and _settle(off, 5.0, 9.0, 5, tol=1) > 0.5
+    assert w_off["after_pickup"] > asmc["after_pickup"]
 
 
 # ---- one test per mechanism ----

@@ -567,7 +567,7 @@ def _deploy_step(rows, log, quick, rep):
     from .deploy import timing
     from .study.scenario import Scenario
     log("deploy: the real-time step (UR5, 21 candidates, measured criterion) ...")
-    sc = Scenario.from_toml(_benchmarks_config("ur5_payload_reeval"))
+    sc = Scenario.from_toml(_benchmarks_config("ur5_payload"))
     for name, us in timing.dispatch_costs(sc, 2000 if quick else 20000).items():
         rows.append(_row(f"deploy step cost: {name}", us, "us", note="median, unpaced"))
     dur = 2.0 if quick else 60.0
@@ -586,7 +586,7 @@ def _rehearsal(rows, log, quick, rep):
     """hsmc rehearse: UR5 at 500 Hz and the Panda at 1 kHz, 20 s each (2 s with --quick)."""
     from .deploy import rehearsal as R
     dur = 2.0 if quick else 20.0
-    for config, robot in (("ur5_payload_reeval", "ur"), ("panda_payload_reeval", "franka")):
+    for config, robot in (("ur5_payload", "ur"), ("panda_payload", "franka")):
         log(f"deploy: rehearsal of {config} ({robot}), {dur:g} s in wall-clock time ...")
         reh = R.prepare(_benchmarks_config(config), robot=robot, duration=dur)
         rep_ = R.rehearse(reh, rt_priority=40)

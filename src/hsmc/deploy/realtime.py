@@ -1,6 +1,6 @@
 """RealtimeController: the simulator's controller, stepped by a robot's own control loop.
 
-    rt = RealtimeController("configs/ur5_payload_reeval.toml")
+    rt = RealtimeController("configs/ur5_payload.toml")
     rt.reset(q0, dq0)
     tau = rt.step(t, q, dq)          # every control period, t = time since the start (s)
     rt.save("run.csv")               # the log: the usual trajectory CSV / Parquet, atomically

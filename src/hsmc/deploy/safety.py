@@ -1,6 +1,6 @@
 """The safety layer around a real-time controller: limits, safe actions, a watchdog.
 
-    rt = RealtimeController("configs/ur5_payload_reeval.toml")
+    rt = RealtimeController("configs/ur5_payload.toml")
     with SafetyLayer(rt, SafetyLimits.from_config(rt.scenario.config.deploy, rt)) as guard:
         guard.reset(q0, dq0)
         tau = guard.step(t, q, dq)       # the safe action once a limit tripped
