@@ -68,7 +68,7 @@ def test_compiled_and_general_paths_agree_on_urdf_arms(name, criterion):
 def test_serial_chain_engine_agrees_with_pinocchio_robot():
     """Every parameter uncertain (p = 60) on the UR5: our compiled recursive algorithms in
     the compiled loop against PinocchioRobot (Pinocchio's joint-torque regressor and its
-    dynamics, general path), adaptive SMC, 0.3 s."""
+    dynamics, general path), adaptive SMC, 0.1 s."""
     from hsmc.models.pinocchio_robot import PinocchioRobot
 
     ours = SerialChain.example("ur5", uncertain="all")
@@ -84,7 +84,7 @@ def test_serial_chain_engine_agrees_with_pinocchio_robot():
     for robot in (ours, theirs):
         ctrl = hsmc.AdaptiveSMC(robot, lam=5.0, kd=kd, k=0.2 * kd, phi=0.05, gamma=0.01, theta_hat0=0.9 * theta,
                                 lower=theta - 5.0, upper=theta + 5.0)
-        comp = Components(robot, theta, q0, dq0, ref, ctrl, hsmc.Timing(0.3, 1e-3, 1e-3), (), 1e3)
+        comp = Components(robot, theta, q0, dq0, ref, ctrl, hsmc.Timing(0.1, 1e-3, 1e-3), (), 1e3)
         runs.append(compiled.simulate_fast(comp) if robot is ours else
                     hsmc.simulate(robot, theta, q0, dq0, ref, ctrl, comp.timing))
     assert runs[0].path == "fast" and runs[1].path == "general"

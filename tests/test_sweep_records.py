@@ -152,7 +152,9 @@ def test_a_signal_stops_the_sweep_and_a_rerun_completes_it(tmp_path, sig, count)
     n = len(records(out))
     assert 3 <= n < RUNS // 2
     assert lines[0] == f"interrupted: {n} of {RUNS} done; rerun to resume"
-    assert took < 2.0  # about one run's time (~15 ms here), not the whole sweep's
+    # about one run's time (~15 ms) plus writing the tables; generous for a loaded machine: the
+    # evidence that it stopped early is n < RUNS / 2 above, not the wall clock
+    assert took < 10.0, took
     # the tables of what finished are written, and say the sweep is incomplete
     partial = json.loads((out / "summary.json").read_text())
     assert (partial["complete"], partial["done"], partial["total"], partial["runs"]) == (False, n, RUNS, n)

@@ -1,10 +1,11 @@
-"""Compile the engine's main specialisations before the test suite, two at a time.
+"""Compile the engine's entry points before the test suite, two at a time.
 
 ``make test`` runs this first: on a cold numba cache (a fresh clone, or any edit to a
 compiled source) each loop specialisation costs 60-90 s of CPU to compile.  Run here in
 two processes, one per core, they compile side by side instead of one after another inside
-the first tests that need them; the test workers then load them from the disk cache
-(``_jit.py``).  Nothing is asserted: the tests check the numbers.
+the first tests that need them (and in both test workers at once); the test workers then
+load them from the disk cache (``_jit.py``).  The groups split the compiled entry points
+between them, none compiled twice, at about the same CPU time each.  Nothing is asserted: the tests check the numbers.
 
     python tests/warm_cache.py            # both groups, in two processes
     python tests/warm_cache.py two_link   # one group in this process
@@ -21,21 +22,46 @@ CONFIGS = Path(__file__).resolve().parents[1] / "src" / "hsmc" / "configs"
 
 
 def two_link() -> None:
-    """The paper's arm: the loop's two-link specialisation, the general path's entry points, metrics."""
+    """The paper's arm: the loop's two-link specialisation, metrics, the control sample's start
+    for a compiled robot, and a Python robot's path through the control sample (init_state,
+    sliding, decide) with the two-link kernels' Python entry points."""
+    import numpy as np
+
     import hsmc
     sc = hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
-    sc.run(path="general")
+    comp = sc.components()
+    comp.controller.init(comp.q0, comp.dq0, 1e-3)  # start_py
+
+    class PythonArm(hsmc.TwoLinkPlanar):  # no compiled form: the general path's Python robot
+        def compiled(self):
+            return None
+
+    robot = PythonArm()
+    robot.mass_matrix(comp.q0, comp.theta)
+    robot.advance(comp.q0.copy(), comp.dq0.copy(), np.zeros(2), comp.theta, 1e-3)
+    sc.with_components(robot=robot).run(path="general")
 
 
 def chain() -> None:
-    """A serial chain (the UR5): the generic loop, the chain kernels through the Python methods."""
+    """A serial chain (the UR5): the generic loop, the control sample for a compiled robot
+    from Python (the general path), the chain kernels' Python entry points, the deployed
+    controller's compiled step."""
     import hsmc
+    from hsmc.deploy import RealtimeController
+    from hsmc.models.serial_chain import SerialChain
+    from hsmc.testing import check_robot
     sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
     sc.run(path="general")
+    rt = RealtimeController(sc)
+    comp = sc.components()
+    rt.reset(comp.q0, comp.dq0)
+    for k in range(3):
+        rt.step(k * rt.period, comp.q0, comp.dq0)
+    check_robot(SerialChain.example("ur5"), n_states=1)
 
 
 GROUPS = {"two_link": two_link, "chain": chain}
