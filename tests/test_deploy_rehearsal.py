@@ -23,6 +23,7 @@ def ur5_second():
     return R.prepare("configs/ur5_payload.toml", robot="ur", duration=1.0)
 
 
+@pytest.mark.slow
 def test_a_rehearsal_runs_the_adapter_against_the_plant_process(ur5_second, tmp_path):
     rep = R.rehearse(ur5_second, limits=LOOSE, settle=0.2)
     assert rep["error"] is None and rep["ended"] == "reference_end"
@@ -69,6 +70,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_the_cli_stops_safely_and_writes_the_outputs(tmp_path):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p.endswith("src")) or "src")
     config = tmp_path / "ur5_payload.toml"  # the [deploy] table loosens the timing for a busy machine

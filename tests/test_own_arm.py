@@ -77,6 +77,7 @@ def test_the_default_config_beats_its_baseline_after_each_jump(robot):
 
 
 
+@pytest.mark.slow
 def test_run_baseline_prints_the_ratio_per_window_and_says_when_the_hybrid_is_worse(tmp_path):
     cfg = tmp_path / "ur5.toml"
     cfg.write_text((CONFIGS / "ur5_payload.toml").read_text())

@@ -422,6 +422,7 @@ def browse(chromium: str, page: Path, tmp: Path, *mode: str) -> subprocess.Compl
 CONSOLE_ERROR = re.compile(r"CONSOLE.*|Uncaught|Refused to|Failed to load resource|net::ERR_", re.I)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["run", "reproduce", "sweep"])
 def test_report_in_a_headless_browser(kind, chromium, run_dir, reproduce_dir, sweep_dir, tmp_path):
     folder = {"run": run_dir, "reproduce": reproduce_dir, "sweep": sweep_dir}[kind]

@@ -47,6 +47,7 @@ def write_peak(traj, path, fmt):
     return peak
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
 def test_writing_needs_one_chunks_memory_whatever_the_length(tmp_path, fmt):
     short, long = synthetic(40_000), synthetic(160_000)

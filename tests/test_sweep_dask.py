@@ -10,6 +10,7 @@ from test_sweep_records import CLI, records, short_config
 distributed = pytest.importorskip("distributed")
 
 
+@pytest.mark.slow
 def test_scheduler_gives_the_same_records(tmp_path):
     cfg = short_config(tmp_path)
     args = ["--vary", "plant.theta=uniform:0.5:10", "--runs", "8", "--seed", "4"]
@@ -23,6 +24,7 @@ def test_scheduler_gives_the_same_records(tmp_path):
     assert records(tmp_path / "remote") == records(tmp_path / "local")
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_exit_2(tmp_path):
     cfg = short_config(tmp_path)
     res = subprocess.run(CLI + [str(cfg), "--out", str(tmp_path / "o"), "--vary", "plant.theta=uniform:0.5:10",

@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from test_sweep_records import CLI, records, short_config, sweep
 
 from hsmc import Scenario
@@ -23,6 +25,7 @@ def test_run_id_is_a_stable_hash_of_the_resolved_config(tmp_path):
     assert run_id(a.with_overrides({"plant.dq0": a.to_dict()["plant"]["dq0"]})) == run_id(a)
 
 
+@pytest.mark.slow
 def test_a_different_sweep_is_refused_unless_force_new(tmp_path):
     cfg = short_config(tmp_path)
     out = tmp_path / "out"
@@ -63,6 +66,7 @@ def test_a_locked_folder_is_refused(tmp_path):
     assert sweep(cfg, out, runs=3).returncode == 0  # the lock is gone with its holder
 
 
+@pytest.mark.slow
 def test_two_concurrent_sweeps_do_not_duplicate_work(tmp_path):
     cfg = short_config(tmp_path, duration=20.0)
     out = tmp_path / "out"

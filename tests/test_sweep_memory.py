@@ -75,6 +75,7 @@ def _retained(runs, hold, tmp_path):
     return after - before
 
 
+@pytest.mark.slow
 def test_a_sweep_without_held_metrics_keeps_a_few_hundred_bytes_per_run(tmp_path):
     run_batch(_sweep(4, grid=False).points(), total=4, checkpoint=tmp_path / "warm.jsonl")
     per_run_slim = (_retained(300, False, tmp_path) - _retained(100, False, tmp_path)) / 200

@@ -91,6 +91,7 @@ def test_read_checkpoint_drops_a_damaged_tail(tmp_path, reference, damage):
     assert path.read_bytes() == b"".join(lines[:-1])  # repaired: later appends start on a fresh line
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["mid_line", "newline_only", "not_utf8"])
 def test_a_damaged_tail_is_reported_dropped_and_recomputed(tmp_path, reference, damage):
     cfg, want, raw = reference
@@ -142,6 +143,7 @@ def _interrupt(tmp_path, sig, count):
     return cmd, proc.returncode, stderr, time.monotonic() - sent, out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, count", [(signal.SIGINT, 1), (signal.SIGINT, 3), (signal.SIGTERM, 1)])
 def test_a_signal_stops_the_sweep_and_a_rerun_completes_it(tmp_path, sig, count):
     cmd, code, stderr, took, out = _interrupt(tmp_path, sig, count)
