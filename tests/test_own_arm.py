@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import hsmc
-from hsmc.study.scenario import apparent_inertia, design_model, gain_warnings, inertia_scale
+from hsmc.study.build import apparent_inertia, design_model, gain_warnings, inertia_scale
 
 CONFIGS = Path(hsmc.__file__).parent / "configs"
 SCRIPT = Path(sys.executable).parent / "hsmc"

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import hsmc
-from hsmc.study.scenario import inertia_scale
+from hsmc.study.build import inertia_scale
 
 pytest.importorskip("pinocchio")
 pytest.importorskip("example_robot_data")

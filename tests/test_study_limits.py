@@ -15,7 +15,7 @@ import hsmc
 from hsmc import ConfigError, Scenario
 from hsmc.paper.experiments import config_path
 from hsmc.sim.references import SampledTrajectory
-from hsmc.study import config as config_mod
+from hsmc.study import build as config_mod  # the sampled-reference cache lives in the builders
 from hsmc.study.batch import run_batch
 from hsmc.study.sweep import Axis, Sweep
 

@@ -1,12 +1,14 @@
 """The error a component raises for a bad parameter: it names the parameter, so the config
-layer can name the whole field (``controller.phi``) without checking the value again; and
+layer can name the whole field (``controller.phi``) without checking the value again; the
+config layer's own error (:class:`ConfigError`, naming the dotted field), here so that the
+builders below the config (``study.build``) raise it without importing the schema; and
 :func:`whole_count`, the one check of a count argument (a segment's samples, plot rows)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ParameterError", "whole_count"]
+__all__ = ["ConfigError", "ParameterError", "whole_count"]
 
 
 class ParameterError(ValueError):
@@ -15,6 +17,15 @@ class ParameterError(ValueError):
     def __init__(self, name: str, problem: str):
         self.name, self.problem = name, problem
         super().__init__(f"{name} {problem}")
+
+
+class ConfigError(ValueError):
+    """A bad scenario: ``field`` is the dotted path of the offending key."""
+
+    def __init__(self, field: str, problem: str, source: str | None = None):
+        self.field, self.problem, self.source = field, problem, source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {problem}")
 
 
 def whole_count(name: str, value, minimum: int = 1) -> int:

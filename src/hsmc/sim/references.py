@@ -268,7 +268,7 @@ class SampledTrajectory(Reference):
     through a cubic spline (not-a-knot) so q_d, q̇_d, q̈_d are consistent.
 
     Compared and hashed by identity (its fields are arrays): a batch whose scenarios share
-    one parsed file (``study.config.load_sampled_reference``) samples it once."""
+    one parsed file (``study.build.load_sampled_reference``) samples it once."""
 
     t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))

@@ -31,7 +31,7 @@ import os
 import threading
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Iterator
 from types import MappingProxyType
 
 from ..sim import compiled as fastpath

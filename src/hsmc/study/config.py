@@ -12,10 +12,7 @@ The format is documented in README.md ("Config format") and configs/*.toml.
 
 from __future__ import annotations
 
-import io
-import threading
 import tomllib
-from collections import OrderedDict
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic resolves the aliases)
@@ -23,6 +20,7 @@ from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic r
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
 
+from .._errors import ConfigError
 from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
                         PLANT_ENGINE, REFERENCE, ROBOT, SAFE_ACTION, SUPERVISOR)
 
@@ -58,15 +56,6 @@ _Reference_SquarePrefilter = REFERENCE.literal("square_prefilter")
 _Reference_PointToPoint = REFERENCE.literal("point_to_point")
 _Supervisor = SUPERVISOR.literal()
 _SafeAction = SAFE_ACTION.literal()
-
-
-class ConfigError(ValueError):
-    """A bad scenario: ``field`` is the dotted path of the offending key."""
-
-    def __init__(self, field: str, problem: str, source: str | None = None):
-        self.field, self.problem, self.source = field, problem, source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{field}: {problem}")
 
 
 class _Strict(BaseModel):
@@ -297,16 +286,6 @@ def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):
         raise ConfigError(f"plant.{exc.field}", exc.problem, source) from None
 
 
-def point_to_point(ref, control_period):
-    """The PointToPoint reference of a ``point_to_point`` table (ValueError if infeasible)."""
-    from ..sim.references import PointToPoint
-    if ref.times is not None:
-        return PointToPoint(ref.points, ref.times, ref.vmax, ref.amax)
-    if ref.vmax is None and ref.amax is None:
-        raise ValueError("give times, or vmax and/or amax to compute them")
-    return PointToPoint.from_limits(ref.points, ref.vmax, ref.amax, grid=ref.grid or control_period)
-
-
 def plant_defaults(robot) -> dict:
     """theta, q0, dq0 of a plant table that leaves them out."""
     if robot.name == "two_link_planar":
@@ -483,63 +462,6 @@ def load_config(path, settings=()) -> ScenarioConfig:
 
 
 #: parsed sampled references, by file version: a sweep's scenarios share one parse
-_SAMPLED_CACHE: "OrderedDict[tuple, object]" = OrderedDict()
-_SAMPLED_LOCK = threading.Lock()
-SAMPLED_CACHE_SIZE = 4  # distinct files (or file versions) kept
-
-
-def load_sampled_reference(path, n):
-    """The SampledTrajectory of a CSV with a header row t, q1, ..., qn (ValueError if not).
-
-    The file is parsed once per version: the result is cached on the file's resolved
-    path, size, inode and modification time (and ``n``), so every scenario of a sweep, its
-    validation and a resumed sweep share one parse, and an edited file is read again.
-    The cached reference's arrays are read-only (it is shared)."""
-    path = Path(path)
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_ino, st.st_mtime_ns, int(n))
-    with _SAMPLED_LOCK:  # held while parsing: two threads asking for one file parse it once
-        ref = _SAMPLED_CACHE.get(key)
-        if ref is None:
-            ref = _parse_sampled_csv(path, n)
-            _SAMPLED_CACHE[key] = ref
-            while len(_SAMPLED_CACHE) > SAMPLED_CACHE_SIZE:
-                _SAMPLED_CACHE.popitem(last=False)
-        else:
-            _SAMPLED_CACHE.move_to_end(key)
-    return ref
-
-
-def _parse_sampled_csv(path, n):
-    """Parse the CSV of :func:`load_sampled_reference` (no cache)."""
-    from ..sim.references import SampledTrajectory
-    with open(path, encoding="utf-8-sig") as fh:  # -sig: a UTF-8 byte-order mark (Excel) is not part of "t"
-        first = fh.readline()
-        header = [h.strip() for h in first.split(",")]
-        want = ["t"] + [f"q{j + 1}" for j in range(n)]
-        if not first.strip():
-            raise ValueError(f"is empty; it needs a header row {', '.join(want)} and at least 4 data rows")
-        missing = [c for c in want if c not in header]
-        if missing:
-            raise ValueError(f"needs the columns {', '.join(want)} in its header row (missing {', '.join(missing)})")
-        rest = fh.read()
-    if not rest.strip():
-        raise ValueError("has a header row but no data rows (it needs at least 4)")
-    try:
-        data = np.loadtxt(io.StringIO(rest), delimiter=",", ndmin=2)
-    except ValueError as exc:
-        raise ValueError(f"not a numeric CSV after the header ({exc})") from None
-    if data.shape[1] != len(header):
-        raise ValueError(f"rows have {data.shape[1]} values for {len(header)} header columns")
-    if not np.all(np.isfinite(data)):
-        raise ValueError("contains non-finite values")
-    cols = [header.index(c) for c in want]
-    ref = SampledTrajectory(np.ascontiguousarray(data[:, cols[0]]), np.ascontiguousarray(data[:, cols[1:]]))
-    ref.t.setflags(write=False)
-    ref.q.setflags(write=False)
-    return ref
-
-
 def _length(field, value, size, source, what):
     if isinstance(value, list) and len(value) != size:
         raise ConfigError(field, f"must be a scalar or {size} values, one per {what} (got {len(value)})", source)
@@ -594,7 +516,7 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> Scenar
     _check_family_and_supervision(cfg.controller, p, sim, source)
     # build the controller: its objects own their defaults and invariants (control/*), and
     # their errors name the parameter, to which the builder adds the field path
-    from .scenario import build_controller
+    from .build import build_controller
     try:
         build_controller(cfg, robot, pl).params(sim.control_period)
     except ConfigError as exc:
@@ -671,6 +593,7 @@ def _check_state_limits(cfg, robot, pl, source, warnings_out=None) -> None:
 def reference_range(cfg, n, base_dir=None):
     """(lowest q_d, highest q_d, largest |q̇_d|) per joint over the whole run: exact for the
     analytic references, from the samples of a sampled file."""
+    from .build import load_sampled_reference, point_to_point
     ref, sim = cfg.reference, cfg.simulation
     b = lambda x: np.broadcast_to(np.asarray(x, float), (n,)).astype(float)  # noqa: E731
     if ref.kind == "sinusoid":
@@ -751,6 +674,7 @@ def _check_timing(sim, n, p, source) -> None:
 
 def _check_reference(ref, n, sim, source, base_dir) -> None:
     """Per-joint lengths and feasibility of the reference."""
+    from .build import load_sampled_reference, point_to_point
     if ref.kind == "sinusoid":
         for name in ("amplitude", "omega", "phase", "offset"):
             _length(f"reference.{name}", getattr(ref, name), n, source, "joint")
@@ -851,7 +775,7 @@ def _reference_range(ref, n, sim, source) -> None:
 def _probe_reference(ref, n, sim, source) -> None:
     """The reference on the first (and, where it can be sampled anywhere, the last) grid
     samples of the run must be finite, computed without a float64 overflow."""
-    from .scenario import _REFERENCES
+    from .build import REFERENCES
     N = int(round(sim.duration / sim.control_period))
     t = np.arange(min(N, _REFERENCE_PROBE)) * sim.control_period
     grids = [t] if ref.kind == "square_prefilter" else [t, (np.arange(max(N - _REFERENCE_PROBE, 0), N)
@@ -859,7 +783,7 @@ def _probe_reference(ref, n, sim, source) -> None:
     owner = SimpleNamespace(config=SimpleNamespace(simulation=sim), base_dir=Path.cwd())  # what a builder reads
     speed_field = {"sinusoid": "reference.omega", "square_prefilter": "reference.wn"}.get(ref.kind, "reference")
     try:
-        built = _REFERENCES[ref.kind](owner, ref, n)
+        built = REFERENCES[ref.kind](owner, ref, n)
         with np.errstate(over="raise", invalid="raise"):
             for g in grids:
                 qd, dqd, ddqd = built.sample(g)

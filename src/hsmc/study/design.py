@@ -55,7 +55,8 @@ from .._io import atomic_open
 from .batch import strict_json
 from .config import MAX_CANDIDATES, ConfigError, _loc, parse_config, read_toml
 from .metrics import rms
-from .scenario import Scenario, inertia_scale
+from .build import inertia_scale
+from .scenario import Scenario
 
 __all__ = ["DesignConfig", "Design", "Region", "Cell", "load_design", "compute", "run_designs", "write_outputs",
            "mismatch", "PAPER_CLASSICAL", "MAX_CELLS"]
