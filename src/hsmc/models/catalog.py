@@ -5,9 +5,13 @@
 
 1. ``robot``: a name of ``registry.ROBOT`` ("two_link_planar", the paper's arm of eq. (4);
    "ur5", "panda", bundled through example-robot-data, the Panda without its fingers) or
-   ``{"urdf": path, "joints": [...]}`` (any serial URDF arm; ``joints`` keeps those joints
-   and locks the others at their neutral position; a relative path is taken from
-   ``base_dir``).
+   ``{"urdf": path, "joints": [...]}`` (any serial URDF arm; ``joints`` keeps those joints,
+   named in the chain's order, and locks the others at their neutral position; a relative
+   path is taken from ``base_dir``) or ``{"example": name, "joints": [...]}`` (any robot of
+   example-robot-data whose chain, after ``joints``, is serial).  The URDF intake
+   (``models.urdf_intake``, ``SerialChain.check_inertias``) refuses non-finite or
+   unphysical inertias, mimic joints, armature, joints out of order, and a model with no
+   movable joint, naming the link or joint.
 2. What is uncertain (URDF arms only; at most one of the two):
    * ``payload = {"frame": ..., "parameters": "mass" | "mass_com" | "inertia", "com": [...]}``:
      a load on ``frame`` (default: the last joint's frame, the tool flange), theta its mass
@@ -68,34 +72,54 @@ def _cached(spec: str) -> Robot:
     if payload is not None and links is not None:
         raise RobotSpecError("links", "give either payload or links, not both")
     try:
-        from .serial_chain import SerialChain, example_model, load_urdf
+        from . import serial_chain as sc
     except ImportError as exc:  # pragma: no cover - hsmc[robotics] is in hsmc[all]
         raise RobotSpecError("robot", f"URDF robots need hsmc[robotics] (pin, example-robot-data): {exc}") from None
+    model, name, urdf_path = _model(robot, sc)
+    chain = _chain(sc.SerialChain, model, name, payload, links)
+    chain.urdf_path = urdf_path  # MuJoCo plants load the same file (None: a bundled robot)
+    return chain
+
+
+def _model(robot, sc):
+    """(Pinocchio model, name, URDF path or None) of a robot spec; RobotSpecError naming the field."""
     if isinstance(robot, str):
         if robot not in ROBOT:
             raise RobotSpecError("robot", f"unknown robot {robot!r}; expected one of {', '.join(ROBOT.names)} "
-                                          "or {{ urdf = \"path.urdf\" }}")
-        model, name = example_model(robot), robot
-    else:
-        try:
-            model = load_urdf(robot["urdf"], robot.get("joints"))
-        except ValueError as exc:
-            raise RobotSpecError("robot.joints" if "no joint named" in str(exc) else "robot.urdf", str(exc)) from None
-        name = Path(robot["urdf"]).stem
-    urdf_path = None if isinstance(robot, str) else robot["urdf"]
+                                          "or {{ urdf = \"path.urdf\" }} or {{ example = \"xarm7\" }}")
+        return sc.example_model(robot), robot, None  # the bundled arms, as they always were
+    key = "robot.example" if "example" in robot else "robot.urdf"
+    try:
+        if "example" in robot:
+            model, path = sc.example_robot_model(robot["example"], robot.get("joints"))
+            name = robot["example"]
+        else:
+            model, path = sc.load_urdf(robot["urdf"], robot.get("joints")), robot["urdf"]
+            name = Path(robot["urdf"]).stem
+        probe = sc.SerialChain(model, name=name)
+    except sc.JointsError as exc:
+        raise RobotSpecError("robot.joints", str(exc)) from None
+    except ValueError as exc:
+        raise RobotSpecError(key, str(exc)) from None
+    try:
+        probe.check_inertias()
+    except ValueError as exc:
+        raise RobotSpecError(key, f"not a physical arm: {exc}") from None
+    return model, name, path
+
+
+def _chain(cls, model, name, payload, links):
+    """The SerialChain with the uncertain parameters of contract 2."""
     try:
         if links is not None:
-            chain = SerialChain.with_links(model, links, name=name)
-        else:
-            payload = payload or {}
-            parameters = payload.get("parameters", "mass")
-            if parameters not in PAYLOAD_PARAMETERS:
-                raise RobotSpecError("payload.parameters", f"expected one of {', '.join(PAYLOAD_PARAMETERS.names)} "
-                                                           f"(got {parameters!r})")
-            chain = SerialChain.with_payload(model, frame=payload.get("frame"), parameters=parameters,
-                                             com=payload.get("com", (0.0, 0.0, 0.0)), name=name)
-        chain.urdf_path = urdf_path  # MuJoCo plants load the same file (None: a bundled robot)
-        return chain
+            return cls.with_links(model, links, name=name)
+        payload = payload or {}
+        parameters = payload.get("parameters", "mass")
+        if parameters not in PAYLOAD_PARAMETERS:
+            raise RobotSpecError("payload.parameters", f"expected one of {', '.join(PAYLOAD_PARAMETERS.names)} "
+                                                       f"(got {parameters!r})")
+        return cls.with_payload(model, frame=payload.get("frame"), parameters=parameters,
+                                com=payload.get("com", (0.0, 0.0, 0.0)), name=name)
     except RobotSpecError:
         raise
     except ValueError as exc:

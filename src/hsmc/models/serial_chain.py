@@ -4,8 +4,11 @@ Contracts
 ---------
 1. ``SerialChain(model, pi0=None, A=None, names=None, name=None)`` parses a
    ``pinocchio.Model`` once: joint i's parent must be joint i-1, every joint one of
-   RX/RY/RZ/RevoluteUnaligned/PX/PY/PZ/PrismaticUnaligned (unit axis) and nq == nv;
-   otherwise ValueError naming the joint.  Pinocchio is not called at run time.
+   RX/RY/RZ/RevoluteUnaligned/PX/PY/PZ/PrismaticUnaligned (unit axis) or a continuous
+   (unbounded revolute) RUBX/RUBY/RUBZ/RevoluteUnboundedUnaligned joint; otherwise
+   ValueError naming the joint.  hsmc's q has one entry per joint (a continuous joint's is
+   its angle; Pinocchio's (cos, sin) only where Pinocchio is called, ``pinocchio_q``).
+   Pinocchio is not called at run time.
 2. Parameters: pi(theta) = pi0 + A theta, pi = 10 per body in Pinocchio's
    ``Inertia.toDynamicParameters()`` order (m, m c, I about the joint origin in the joint
    frame).  Default (pi0, A) = (0, I): theta = pi, all 10 nb parameters uncertain
@@ -20,13 +23,24 @@ Contracts
    workspace per call (thread-safe), and run the kernels; ``compiled()`` hands the same
    arrays to the engine (``models._dynamics``), so a SerialChain runs on the compiled loop.
    ``regressor`` is Y alone (the uncertain columns); Y theta + y0 is the whole dynamics.
-5. ``to_pinocchio_model(theta)``: a copy of the model with inertias pi(theta), for
-   cross-checks against Pinocchio (tests/test_serial_chain.py).
+5. ``to_pinocchio_model(theta)``: a copy of the model with inertias pi(theta), and
+   ``pinocchio_q(q)`` its configuration, for cross-checks against Pinocchio
+   (tests/test_serial_chain.py, tests/test_urdf_intake.py).
+6. ``limits``: a :class:`Limits` (lower, upper, velocity, effort; float64 arrays of n) from
+   Pinocchio's lowerPositionLimit/upperPositionLimit/velocityLimit/effortLimit through the
+   q layout; +-inf where the URDF gives none and for continuous joints.
+7. ``check_inertias(theta=None)``: each body of pi(theta) physical (finite, mass >= 0,
+   inertia about the centre of mass positive semi-definite, triangle inequality) and M(q)
+   not singular at sampled q; ValueError naming the link.  ``models.catalog`` runs it on
+   the URDF's inertias before anything is built on them.
 References: Featherstone, "Rigid Body Dynamics Algorithms" (2008); Slotine & Li (1987);
 Atkeson, An & Hollerbach (1986).
 """
 
 from __future__ import annotations
+
+import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,9 +48,21 @@ from ..registry import FORM_CHAIN
 from . import _chain
 from .robot import CompiledForm, Robot
 
-__all__ = ["SerialChain"]
+__all__ = ["SerialChain", "Limits"]
+
+
+class Limits(NamedTuple):
+    """Joint limits of a SerialChain, float64 arrays of n (hsmc's q: one entry per joint);
+    +-inf where the URDF gives none and for continuous joints."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
 
 _REVOLUTE = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelRevoluteUnaligned": 3}
+# continuous (unbounded revolute) joints: Pinocchio's q is (cos, sin), nq = 2, nv = 1; hsmc's q is the angle
+_CONTINUOUS = {"JointModelRUBX": 0, "JointModelRUBY": 1, "JointModelRUBZ": 2, "JointModelRevoluteUnboundedUnaligned": 3}
 _PRISMATIC = {"JointModelPX": 0, "JointModelPY": 1, "JointModelPZ": 2, "JointModelPrismaticUnaligned": 3}
 _PARAM_SUFFIX = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -84,28 +110,70 @@ def inertial_transform(R, t) -> np.ndarray:
     return out
 
 
-def load_urdf(path, joints=None):
-    """A Pinocchio model of the URDF at ``path``; with ``joints`` (names), every other joint
-    is locked at its neutral position (``pinocchio.buildReducedModel``)."""
-    import os
+class JointsError(ValueError):
+    """A bad ``joints`` list (the config's ``robot.joints``)."""
 
+
+def load_urdf(path, joints=None):
+    """A Pinocchio model of the URDF at ``path``; with ``joints`` (names, in chain order),
+    every other joint is locked at its neutral position (``pinocchio.buildReducedModel``).
+    Before Pinocchio reads the file, its ``<inertial>`` elements are checked
+    (``urdf_intake.read_urdf_inertials``, ValueError naming the link); urdfdom's own stderr
+    is captured and, if the file is bad, reported in the ValueError.  Mimic joints that
+    would move are refused (JointsError naming the joint)."""
     import pinocchio as pin
+
+    from . import urdf_intake
 
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ValueError(f"no such URDF file: {path}")
+    urdf_intake.read_urdf_inertials(path)
+    err = urdf_intake.quiet_stderr()
     try:
-        model = pin.buildModelFromUrdf(path)
+        with err:
+            model = pin.buildModelFromUrdf(path)
     except Exception as exc:  # Pinocchio raises its own types for malformed files
-        raise ValueError(f"{path}: not a URDF Pinocchio can read ({type(exc).__name__}: {exc})") from None
+        said = f"; urdfdom: {' '.join(err.text.split())}" if err.text else ""
+        raise ValueError(f"{path}: not a URDF Pinocchio can read ({type(exc).__name__}: "
+                         f"{' '.join(str(exc).split())}{said})") from None
+    model = reduce_model(model, joints, path)
+    mimic = [j for j in urdf_intake.mimic_joints(path) if model.existJointName(j)]
+    if mimic:
+        raise JointsError(f"joint {mimic[0]!r} is a <mimic> joint (it follows another joint); hsmc drives every "
+                          f"joint independently, so lock it: leave it out of joints = [...]")
+    return model
+
+
+def reduce_model(model, joints, where: str):
+    """``model`` with only ``joints`` movable (the others locked at neutral), checking that
+    ``joints`` names each joint once, in the chain's order; JointsError otherwise.  A model
+    with no movable joint left is a ValueError."""
+    import pinocchio as pin
+
+    names = [model.names[i] for i in range(1, model.njoints)]
     if joints is not None:
-        names = [model.names[i] for i in range(1, model.njoints)]
+        joints = list(joints)
+        seen = set()
+        for j in joints:
+            if j in seen:
+                raise JointsError(f"joint {j!r} is named twice in joints = [...]")
+            seen.add(j)
         unknown = [j for j in joints if j not in names]
         if unknown:
-            raise ValueError(f"no joint named {', '.join(map(repr, unknown))} in {path} (joints: {', '.join(names)})")
-        lock = [model.getJointId(j) for j in names if j not in joints]
+            raise JointsError(f"no joint named {', '.join(map(repr, unknown))} in {where} "
+                              f"(joints: {', '.join(names)})")
+        order = [j for j in names if j in seen]
+        if order != joints:
+            raise JointsError(f"joints = {joints} is not in the chain's order {order}: hsmc keeps the chain's order "
+                              f"(q0 and the reference are per joint in it), so list them as {order}")
+        if not joints:
+            raise JointsError(f"joints = [] leaves {where} with no movable joint")
+        lock = [model.getJointId(j) for j in names if j not in seen]
         if lock:
             model = pin.buildReducedModel(model, lock, pin.neutral(model))
+    if model.njoints < 2 or model.nv == 0:
+        raise ValueError(f"{where} has no movable joint (every joint is fixed or locked): nothing to control")
     return model
 
 
@@ -125,6 +193,117 @@ def example_model(robot: str):
     return model
 
 
+def example_robot_model(robot: str, joints=None):
+    """(Pinocchio model, URDF path) of any robot of example-robot-data (``{ example = ... }``);
+    with ``joints``, the others are locked as in :func:`reduce_model`.  A model that branches
+    (two joints on one parent: grippers, humanoids) without ``joints`` is a JointsError
+    naming the joint where it branches."""
+    try:
+        import example_robot_data
+        from example_robot_data.robots_loader import ROBOTS
+    except ImportError as exc:  # pragma: no cover - the robotics extra is part of hsmc[all]
+        raise ImportError("example robots need hsmc[robotics] (pin, example-robot-data)") from exc
+    from . import urdf_intake
+    from .mujoco_plant import example_urdf_path
+
+    if robot not in ROBOTS:
+        raise ValueError(f"{robot!r} is not a robot of example-robot-data (example_robot_data.robots_loader.ROBOTS)")
+    path = example_urdf_path(robot)
+    if os.path.isfile(path):
+        urdf_intake.read_urdf_inertials(path)
+    err = urdf_intake.quiet_stderr()
+    try:
+        with err:
+            model = example_robot_data.load(robot).model
+    except Exception as exc:  # noqa: BLE001 - its loader's own errors, one line
+        raise ValueError(f"example-robot-data cannot load {robot!r}: {' '.join(str(exc).split())}") from None
+    where = f"example robot {robot!r}"
+    if joints is None:
+        problem = urdf_intake.branch_point(model)
+        if problem is not None:
+            raise JointsError(f"{where} is not a serial chain: {problem}")
+        for i in range(1, model.njoints):
+            if model.joints[i].shortname() == "JointModelFreeFlyer":
+                raise JointsError(f"{where}: joint {model.names[i]!r} is a free-flyer (a floating base); hsmc models "
+                                  f"fixed-base arms: keep the arm's joints with joints = [...] (the base is locked)")
+    model = reduce_model(model, joints, where)
+    if os.path.isfile(path):
+        mimic = [j for j in urdf_intake.mimic_joints(path) if model.existJointName(j)]
+        if mimic:
+            raise JointsError(f"joint {mimic[0]!r} is a <mimic> joint (it follows another joint); hsmc drives every "
+                              f"joint independently, so lock it: leave it out of joints = [...]")
+    return model, path
+
+
+def _parse_joints(model):
+    """(jtype, kind, E, t, axis, continuous, idx_q) of a serial Pinocchio model (contract 1);
+    ValueError naming the joint otherwise."""
+    njoints = int(model.njoints)
+    nb = njoints - 1
+    jtype = np.zeros(nb, dtype=np.int64)
+    kind = np.zeros(nb, dtype=np.int64)
+    E = np.zeros((nb, 3, 3))
+    t = np.zeros((nb, 3))
+    axis = np.zeros((nb, 3))
+    continuous = np.zeros(nb, dtype=bool)
+    idx_q = np.zeros(nb, dtype=np.int64)
+    nq = 0
+    for i in range(1, njoints):
+        jname = model.names[i]
+        if int(model.parents[i]) != i - 1:
+            raise ValueError(f"not a serial chain: the parent of joint {i} ({jname!r}) is joint "
+                             f"{int(model.parents[i])} ({model.names[int(model.parents[i])]!r}), expected "
+                             f"joint {i - 1}")
+        joint = model.joints[i]
+        sn = joint.shortname()
+        if sn in _REVOLUTE:
+            jtype[i - 1], k = 0, _REVOLUTE[sn]
+        elif sn in _CONTINUOUS:
+            jtype[i - 1], k = 0, _CONTINUOUS[sn]
+            continuous[i - 1] = True
+        elif sn in _PRISMATIC:
+            jtype[i - 1], k = 1, _PRISMATIC[sn]
+        else:
+            raise ValueError(f"joint {i} ({jname!r}) has unsupported type {sn}; SerialChain supports "
+                             f"{sorted(_REVOLUTE) + sorted(_CONTINUOUS) + sorted(_PRISMATIC)}")
+        kind[i - 1] = k
+        if k < 3:
+            axis[i - 1, k] = 1.0
+        else:
+            ax = np.array(joint.extract().axis, dtype=np.float64).reshape(3)
+            if not np.isfinite(ax).all() or abs(np.linalg.norm(ax) - 1.0) > 1e-9:
+                raise ValueError(f"joint {i} ({jname!r}): axis {ax.tolist()} is not a unit vector")
+            axis[i - 1] = ax
+        if joint.idx_q != nq or joint.idx_v != i - 1:
+            raise ValueError(f"joint {i} ({jname!r}): expected idx_q = {nq}, idx_v = {i - 1}, got "
+                             f"{joint.idx_q}, {joint.idx_v}")
+        idx_q[i - 1] = nq
+        nq += 2 if continuous[i - 1] else 1
+        pl = model.jointPlacements[i]
+        E[i - 1] = pl.rotation
+        t[i - 1] = pl.translation
+    if model.nq != nq or model.nv != nb:
+        raise ValueError(f"SerialChain needs nq = {nq} and nv = {nb} for {nb} joints, got nq = {model.nq}, "
+                         f"nv = {model.nv}")
+    return jtype, kind, E, t, axis, continuous, idx_q
+
+
+def _limits(model, continuous, idx_q) -> Limits:
+    """Contract 6: Pinocchio's limits mapped through the q layout (continuous: +-inf); a
+    value beyond 1e300 in magnitude (Pinocchio's "none") and a zero velocity or effort
+    limit (urdfdom's default where the URDF gives none) are inf."""
+    lo_q = np.asarray(model.lowerPositionLimit, dtype=np.float64)
+    hi_q = np.asarray(model.upperPositionLimit, dtype=np.float64)
+    big = 1e300
+    lower = np.where(continuous | (lo_q[idx_q] <= -big), -np.inf, lo_q[idx_q])
+    upper = np.where(continuous | (hi_q[idx_q] >= big), np.inf, hi_q[idx_q])
+    vel = np.asarray(model.velocityLimit, dtype=np.float64).copy()
+    eff = np.asarray(model.effortLimit, dtype=np.float64).copy()
+    vel[(vel <= 0) | (vel >= big)] = np.inf
+    eff[(eff <= 0) | (eff >= big)] = np.inf
+    return Limits(*(np.ascontiguousarray(a, dtype=np.float64) for a in (lower, upper, vel, eff)))
+
+
 class SerialChain(Robot):
     """Serial revolute/prismatic chain parsed from a Pinocchio ``Model`` (contracts above)."""
 
@@ -133,43 +312,12 @@ class SerialChain(Robot):
         if njoints < 2:
             raise ValueError("SerialChain needs at least one joint besides the universe")
         nb = njoints - 1
-        jtype = np.zeros(nb, dtype=np.int64)
-        kind = np.zeros(nb, dtype=np.int64)
-        E = np.zeros((nb, 3, 3))
-        t = np.zeros((nb, 3))
-        axis = np.zeros((nb, 3))
-        for i in range(1, njoints):
-            jname = model.names[i]
-            if int(model.parents[i]) != i - 1:
-                raise ValueError(f"not a serial chain: the parent of joint {i} ({jname!r}) is joint "
-                                 f"{int(model.parents[i])} ({model.names[int(model.parents[i])]!r}), expected "
-                                 f"joint {i - 1}")
-            joint = model.joints[i]
-            sn = joint.shortname()
-            if sn in _REVOLUTE:
-                jtype[i - 1], k = 0, _REVOLUTE[sn]
-            elif sn in _PRISMATIC:
-                jtype[i - 1], k = 1, _PRISMATIC[sn]
-            else:
-                raise ValueError(f"joint {i} ({jname!r}) has unsupported type {sn}; SerialChain supports "
-                                 f"{sorted(_REVOLUTE) + sorted(_PRISMATIC)}")
-            kind[i - 1] = k
-            if k < 3:
-                axis[i - 1, k] = 1.0
-            else:
-                ax = np.array(joint.extract().axis, dtype=np.float64).reshape(3)
-                if not np.isfinite(ax).all() or abs(np.linalg.norm(ax) - 1.0) > 1e-9:
-                    raise ValueError(f"joint {i} ({jname!r}): axis {ax.tolist()} is not a unit vector")
-                axis[i - 1] = ax
-            if joint.idx_q != i - 1 or joint.idx_v != i - 1:
-                raise ValueError(f"joint {i} ({jname!r}): expected idx_q = idx_v = {i - 1}, got "
-                                 f"{joint.idx_q}, {joint.idx_v}")
-            pl = model.jointPlacements[i]
-            E[i - 1] = pl.rotation
-            t[i - 1] = pl.translation
-        if model.nq != model.nv or model.nv != nb:
-            raise ValueError(f"SerialChain needs nq == nv == number of joints, got nq = {model.nq}, "
-                             f"nv = {model.nv}, {nb} joints")
+        jtype, kind, E, t, axis, continuous, idx_q = _parse_joints(model)
+        armature = np.asarray(getattr(model, "armature", np.zeros(model.nv)), dtype=np.float64)
+        if armature.size and np.any(armature != 0.0):
+            j = int(np.flatnonzero(armature != 0.0)[0])
+            raise ValueError(f"joint {j + 1} ({model.names[j + 1]!r}) has armature {armature[j]:g} (rotor inertia): "
+                             f"SerialChain does not model armature yet, so M(q) would be wrong by it")
         nominal = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
                                   for i in range(1, njoints)])
         if A is None:
@@ -213,6 +361,9 @@ class SerialChain(Robot):
                                             np.asarray(g.linear, dtype=np.float64),
                                             np.asarray(g.angular, dtype=np.float64))
         self.jtype = jtype
+        self.continuous = continuous  # per joint: Pinocchio's q is (cos, sin) at idx_q
+        self.idx_q = idx_q
+        self.limits = _limits(model, continuous, idx_q)
         self.payload = None  # set by with_payload: frame, joint, parameters, com
         self._form = CompiledForm((FORM_CHAIN, self.ints, self.reals), int(self.ints[3]))
 
@@ -378,13 +529,57 @@ class SerialChain(Robot):
         theta = self._theta(theta)
         if getattr(self, "payload", None) is not None and theta[0] < 0:
             raise ValueError(f"the payload's mass must be >= 0 kg (got {theta[0]:g})")
-        model = self.pinocchio_model
-        lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
-        hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+        lo = np.where(np.isfinite(self.limits.lower), self.limits.lower, -np.pi)
+        hi = np.where(np.isfinite(self.limits.upper), self.limits.upper, np.pi)
         rng = np.random.default_rng(0)
         for q in rng.uniform(np.maximum(lo, -np.pi), np.minimum(hi, np.pi), size=(32, self.n)):
             if np.linalg.eigvalsh(self.mass_matrix(q, theta)).min() <= 0:
                 raise ValueError(f"M(q) is not positive definite at q = {np.round(q, 3).tolist()}")
+
+    def check_inertias(self, theta=None) -> None:
+        """Contract 7: every body of pi(theta) (default: the URDF's own inertias) physical
+        (``urdf_intake.check_body``), and M(q) not singular; ValueError naming the link."""
+        from . import urdf_intake
+
+        pi = self._nominal_pi if theta is None else self.pi(theta)
+        for b in range(self.nb):
+            what = f"link {self.body_names[b]!r} (joint {self.joint_names[b]!r})"
+            try:
+                m, Ic = urdf_intake.inertia_from_params(pi[10 * b:10 * (b + 1)])
+            except ValueError as exc:
+                raise ValueError(f"{what}: {exc}") from None
+            urdf_intake.check_body(what, m, Ic)
+        theta = self.nominal_theta() if theta is None else self._theta(theta)
+        lo = np.maximum(np.where(np.isfinite(self.limits.lower), self.limits.lower, -np.pi), -np.pi)
+        hi = np.minimum(np.where(np.isfinite(self.limits.upper), self.limits.upper, np.pi), np.pi)
+        for q in np.random.default_rng(1).uniform(lo, hi, size=(8, self.n)):
+            M = self.mass_matrix(q, theta)
+            d = np.diag(M)
+            scale = max(float(np.abs(d).max()), 1e-300)
+            for j in range(self.n):
+                if d[j] <= 1e-12 * scale:
+                    raise ValueError(f"link {self.body_names[j]!r} (joint {self.joint_names[j]!r}): it and the links "
+                                     f"it carries have no mass or inertia about the joint's axis (M_jj = {d[j]:.3g}), "
+                                     f"so M(q) is singular; give them an <inertial>")
+            w, V = np.linalg.eigh(M)
+            if w[0] <= 1e-12 * scale:
+                j = int(np.argmax(np.abs(V[:, 0])))
+                raise ValueError(f"link {self.body_names[j]!r} (joint {self.joint_names[j]!r}): M(q) is singular at "
+                                 f"q = {np.round(q, 3).tolist()} (lambda_min = {w[0]:.3g}); the links from this joint "
+                                 f"on have too little mass or inertia")
+
+    def pinocchio_q(self, q) -> np.ndarray:
+        """Pinocchio's configuration of hsmc's q (contract 5): (cos q_j, sin q_j) for a
+        continuous joint, q_j otherwise."""
+        q = self._q(q)
+        out = np.zeros(int(self.pinocchio_model.nq))
+        for j in range(self.n):
+            k = int(self.idx_q[j])
+            if self.continuous[j]:
+                out[k], out[k + 1] = np.cos(q[j]), np.sin(q[j])
+            else:
+                out[k] = q[j]
+        return out
 
     def to_pinocchio_model(self, theta):
         """A copy of the Pinocchio model with inertias pi(theta)."""
