@@ -78,6 +78,11 @@ check_robot(robot, *, seed=0, n_states=8, rtol=1e-8)
         for q and dq, each relative to its RK4 increment.  This is loose enough for another
         consistent integrator (MuJoCo's) and tight enough to catch wrong dynamics, a wrong
         sign, theta or step length, or swapped outputs.
+    R16b ``physical_inertias`` (SerialChain robots, i.e. with ``check_inertias``; skipped
+        with a reason for others): at the nominal theta every body is physical (finite,
+        mass >= 0, inertia about its centre of mass positive semi-definite, principal
+        moments within the triangle inequality) and M(q) is not singular at sampled q
+        (``SerialChain.check_inertias``); the failure names the link.
     R17 ``compiled.form`` (only if ``compiled()`` is not None; robot contract 6):
         compiled() returns a ``CompiledForm``.  Its record is ``(form, ints, reals)``: form
         a known ``registry.ROBOT_FORM`` code, ints a 1-d int64 array, reals a 1-d float64
@@ -468,6 +473,9 @@ _ROBOT_CHECKS = (
      "when there is no known part (robot contract 3)"),
     ("advance", ("advance", "forward_dynamics"),
      "advance agrees with one RK4 step of forward_dynamics (robot contract 4)"),
+    ("physical_inertias", ("check_inertias",),
+     "every body's inertia at the nominal theta is physical (finite, mass >= 0, inertia about the centre of mass "
+     "positive semi-definite, triangle inequality) and M(q) is not singular (SerialChain robots)"),
     ("compiled.form", ("compiled",), "compiled() is None or a well-formed CompiledForm (robot contract 6)"),
     ("compiled.regressor", ("compiled", "affine_regressor"), "the compiled regressor kernel equals affine_regressor"),
     ("compiled.momentum", ("compiled", "momentum_regressor"), "the compiled momentum kernel equals momentum_regressor"),
@@ -625,6 +633,7 @@ def check_robot(robot, *, seed: int = 0, n_states: int = 8, rtol: float = 1e-8) 
         if first_pd_theta is None and st["pd"]:
             first_pd_theta = state.theta
     _validate_theta_checks(robot, led, call, p, first_pd_theta, known_part)
+    _physical_check(robot, led)
     if not has_advance:
         led.skip("advance", "the robot has no advance() (the engine integrates forward_dynamics by RK4)")
     return led.finish()
@@ -791,6 +800,24 @@ def _validate_theta_checks(robot, led, call, p, theta, known_part):
     else:
         led.fail("validate_theta", "validate_theta(-theta) did not raise, though M(q; -theta) = -M(q; theta) is "
                                    "negative definite (no known part)")
+
+
+def _physical_check(robot, led) -> None:
+    """physical_inertias: a SerialChain's bodies at its nominal theta (the URDF's inertias, or
+    pi0 for a payload map at theta = 0) through ``SerialChain.check_inertias``."""
+    fn = getattr(robot, "check_inertias", None)
+    if not callable(fn) or not hasattr(robot, "body_names"):
+        led.skip("physical_inertias", "not a SerialChain (no per-body inertial parameters to check)")
+        return
+    try:
+        theta = np.asarray(robot.nominal_theta(), dtype=float)
+        fn(theta)
+    except ValueError as e:
+        led.fail("physical_inertias", str(e))
+    except Exception as e:  # noqa: BLE001
+        led.fail("physical_inertias", f"check_inertias raised {_exc(e)}")
+    else:
+        led.ok("physical_inertias")
 
 
 # ---------------------------------------------------------------------------- compiled form

@@ -163,6 +163,6 @@ def branch_point(model):
         kids = children[parent]
         if len(kids) > 1:
             where = "the base (universe)" if parent == 0 else f"joint {model.names[parent]!r}"
-            return (f"the chain branches at {where}: joints {', '.join(map(repr, kids))} both follow it; keep one "
+            return (f"the chain branches at {where}: joints {', '.join(map(repr, kids))} follow it; keep one "
                     f"branch with joints = [...] (the others are locked)")
     return None
