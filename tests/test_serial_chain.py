@@ -270,11 +270,11 @@ def test_rejects_unsupported_models():
     with pytest.raises(ValueError, match="base"):
         SerialChain(floating)
 
-    continuous = pin.Model()
-    jid = continuous.addJoint(0, pin.JointModelRUBZ(), pin.SE3.Identity(), "wheel")
-    continuous.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-    with pytest.raises(ValueError, match="wheel.*JointModelRUBZ"):
-        SerialChain(continuous)
+    spherical = pin.Model()  # continuous joints are supported (tests/test_urdf_intake.py); a ball joint is not
+    jid = spherical.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    spherical.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+    with pytest.raises(ValueError, match="ball.*JointModelSpherical"):
+        SerialChain(spherical)
 
     with pytest.raises(ValueError):
         SerialChain(pin.Model())

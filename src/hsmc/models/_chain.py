@@ -60,11 +60,17 @@ Contracts
    30 values; ABA: IA (36), pA, c, U, D, u per body (ABA_S n) then 26 values).  Nothing in
    Z survives a call.  Kernels are re-entrant on distinct ws only.
 12. ``ints`` (int64): [0] n, [1] p, [2] nblk, [3] ws size, [4] any pi0 != 0, [5] layout
-   version, [6:8] 0; then jtype[n] (0 revolute, 1 prismatic), axis kind[n] (0/1/2 = x/y/z
+   version, [6] any armature != 0, [7] 0; then jtype[n] (0 revolute, 1 prismatic), axis kind[n] (0/1/2 = x/y/z
    aligned, 3 general), has_pi0[n], body_ptr[n + 1] (blocks of body b: body_ptr[b] ..
    body_ptr[b + 1] - 1), blk_col[nblk], blk_body[nblk].
    ``reals`` (float64): gravity (linear 3, angular 3); per joint E (9, row-major), t (3),
-   axis (3); pi0 (10 n); block values (10 nblk).  Built by ``pack``.
+   axis (3); pi0 (10 n); block values (10 nblk); if ints[6]: the armature (n), from
+   offset 6 + 25 n + 10 nblk.  Built by ``pack``.
+14. Armature (rotor inertia a_j on joint j's axis, Pinocchio's ``model.armature``):
+   M + diag(a), i.e. the known parts y0 += a * (the regressor's a) and w0 += a * x,
+   chain_mass adds it to the diagonal and the ABA to D_j = S_j^T U_j + a_j (Featherstone
+   7.3; Pinocchio's aba).  -C^T dq + g does not change (a is constant).  Without armature
+   (ints[6] = 0) no kernel does any operation more, so the numbers are those of before.
 13. No allocation inside kernels (scalar code, all scratch in ws); outputs are written, not
    accumulated.  Inputs are not checked here (the Python class checks them).
 """
@@ -97,9 +103,10 @@ def workspace_size(n: int) -> int:
     return 2 * KS * n + max(ABA_S * n, 18 * n + 60, 12 * n + 120, 6 * n + 60) + 32
 
 
-def pack(jtype, kind, E, t, axis, pi0, A, gravity_linear, gravity_angular=(0.0, 0.0, 0.0)):
+def pack(jtype, kind, E, t, axis, pi0, A, gravity_linear, gravity_angular=(0.0, 0.0, 0.0), armature=None):
     """Build (ints, reals) of contract 12 from per-joint arrays (jtype (n,), kind (n,),
-    E (n, 3, 3), t (n, 3), axis (n, 3)), pi0 (10 n,), A (10 n, p) and gravity."""
+    E (n, 3, 3), t (n, 3), axis (n, 3)), pi0 (10 n,), A (10 n, p), gravity and the joints'
+    armature (n,; None or all zero: none, and the layout is that of a chain without it)."""
     jtype = np.asarray(jtype, dtype=np.int64)
     kind = np.asarray(kind, dtype=np.int64)
     n = int(jtype.shape[0])
@@ -122,13 +129,17 @@ def pack(jtype, kind, E, t, axis, pi0, A, gravity_linear, gravity_angular=(0.0, 
     body_ptr = np.searchsorted(np.asarray(blk_body, dtype=np.int64), np.arange(n + 1), side="left")
     has_pi0 = np.array([np.any(pi0[10 * b:10 * b + 10] != 0.0) for b in range(n)], dtype=np.int64)
     header = np.zeros(HDR, dtype=np.int64)
-    header[:6] = (n, p, nblk, workspace_size(n), int(has_pi0.any()), LAYOUT_VERSION)
+    arm = np.zeros(n) if armature is None else np.asarray(armature, dtype=np.float64).reshape(n)
+    header[:7] = (n, p, nblk, workspace_size(n), int(has_pi0.any()), LAYOUT_VERSION, int(np.any(arm != 0.0)))
     ints = np.concatenate([header, jtype, kind, has_pi0, body_ptr.astype(np.int64),
                            np.asarray(blk_col, dtype=np.int64), np.asarray(blk_body, dtype=np.int64)])
     joints = np.concatenate([E, t, axis], axis=1).reshape(-1)
     vals = np.asarray(blk_val, dtype=np.float64).reshape(-1)
-    reals = np.concatenate([np.asarray(gravity_linear, dtype=np.float64).reshape(3),
-                            np.asarray(gravity_angular, dtype=np.float64).reshape(3), joints, pi0, vals])
+    parts = [np.asarray(gravity_linear, dtype=np.float64).reshape(3),
+             np.asarray(gravity_angular, dtype=np.float64).reshape(3), joints, pi0, vals]
+    if header[6]:
+        parts.append(arm)
+    reals = np.concatenate(parts)
     return np.ascontiguousarray(ints), np.ascontiguousarray(reals)
 
 
@@ -674,6 +685,10 @@ def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
     else:
         for i in range(n):
             y0[i] = 0.0
+    if ints[6] != 0:
+        oarm = 6 + 25 * n + 10 * ints[2]
+        for i in range(n):
+            y0[i] += reals[oarm + i] * a[i]
     # regressor columns: body frame, block by block
     for i in range(n):
         for k in range(p):
@@ -757,6 +772,10 @@ def chain_momentum(ints, reals, ws, x, W, w0):
     else:
         for i in range(n):
             w0[i] = 0.0
+    if ints[6] != 0:
+        oarm = 6 + 25 * n + 10 * ints[2]
+        for i in range(n):
+            w0[i] += reals[oarm + i] * x[i]
     for i in range(n):
         for k in range(p):
             W[i, k] = 0.0
@@ -913,6 +932,10 @@ def chain_mass(ints, reals, ws, theta, M):
             mij = _dot_s(ws, KS * i + 12, f0, f1, f2, f3, f4, f5)
             M[i, j] = mij
             M[j, i] = mij
+    if ints[6] != 0:
+        oarm = 6 + 25 * n + 10 * ints[2]
+        for j in range(n):
+            M[j, j] += reals[oarm + j]
 
 
 # ----------------------------------------------------------------------------- ABA
@@ -1024,6 +1047,8 @@ def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
         U4 = ws[ou + 4]
         U5 = ws[ou + 5]
         D = s0 * U0 + s1 * U1 + s2 * U2 + s3 * U3 + s4 * U4 + s5 * U5
+        if ints[6] != 0:
+            D += reals[6 + 25 * n + 10 * ints[2] + i]
         uu = tau[i] - _dot_s(ws, o + 36, s0, s1, s2, s3, s4, s5)
         ws[o + 48] = U0
         ws[o + 49] = U1

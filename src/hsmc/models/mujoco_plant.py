@@ -50,7 +50,8 @@ computes M(q), the bias forces and the RK4 step.  Contracts:
    (Panda fingers), ``<collision>`` into contact geoms (self-collision); compiler defaults
    for URDF: ``fusestatic`` and ``discardvisual`` true; option defaults: gravity
    (0, 0, -9.81), Euler integrator, timestep 0.002.  Here: ``<visual>``/``<collision>`` are
-   removed before parsing (no mesh files are read, no geoms); armature, damping (and its
+   removed before parsing (no mesh files are read, no geoms); armature is the chain's
+   (``dof_armature`` = Pinocchio's ``model.armature``, 0 for most URDFs); damping (and its
    polynomial), frictionloss, stiffness, joint limits and margins are zero/off in the
    spec *and* in the compiled model; contacts, constraints, springs, dampers and
    auto-reset are disabled (a diverging run stays non-finite for the simulator to see);
@@ -335,6 +336,8 @@ class MujocoArm(Robot):
             if hasattr(m, field):
                 getattr(m, field)[:] = 0.0
         m.jnt_limited[:] = 0
+        # the chain's armature (Pinocchio's model.armature; MuJoCo's URDF import reads none)
+        m.dof_armature[:] = np.asarray(getattr(self.chain, "armature", np.zeros(m.nv)), dtype=np.float64)
         m.opt.disableflags = self._disabled()
         m.opt.enableflags = 0
         m.opt.integrator = self._mj.mjtIntegrator.mjINT_RK4

@@ -8,7 +8,8 @@ Contracts
    (unbounded revolute) RUBX/RUBY/RUBZ/RevoluteUnboundedUnaligned joint; otherwise
    ValueError naming the joint.  hsmc's q has one entry per joint (a continuous joint's is
    its angle; Pinocchio's (cos, sin) only where Pinocchio is called, ``pinocchio_q``).
-   Pinocchio is not called at run time.
+   Pinocchio is not called at run time.  ``model.armature`` (rotor inertia, e.g. 0.1 on
+   talos_arm) is modelled: M + diag(armature) (contract 14 of ``_chain``), ``armature``.
 2. Parameters: pi(theta) = pi0 + A theta, pi = 10 per body in Pinocchio's
    ``Inertia.toDynamicParameters()`` order (m, m c, I about the joint origin in the joint
    frame).  Default (pi0, A) = (0, I): theta = pi, all 10 nb parameters uncertain
@@ -313,11 +314,11 @@ class SerialChain(Robot):
             raise ValueError("SerialChain needs at least one joint besides the universe")
         nb = njoints - 1
         jtype, kind, E, t, axis, continuous, idx_q = _parse_joints(model)
-        armature = np.asarray(getattr(model, "armature", np.zeros(model.nv)), dtype=np.float64)
-        if armature.size and np.any(armature != 0.0):
-            j = int(np.flatnonzero(armature != 0.0)[0])
-            raise ValueError(f"joint {j + 1} ({model.names[j + 1]!r}) has armature {armature[j]:g} (rotor inertia): "
-                             f"SerialChain does not model armature yet, so M(q) would be wrong by it")
+        armature = np.array(getattr(model, "armature", np.zeros(nb)), dtype=np.float64).reshape(nb)
+        if not np.isfinite(armature).all() or np.any(armature < 0):
+            j = int(np.flatnonzero(~(np.isfinite(armature) & (armature >= 0)))[0])
+            raise ValueError(f"joint {j + 1} ({model.names[j + 1]!r}) has armature {armature[j]:g}: it must be "
+                             f"finite and >= 0 (a rotor inertia, kg m^2)")
         nominal = np.concatenate([np.asarray(model.inertias[i].toDynamicParameters(), dtype=np.float64)
                                   for i in range(1, njoints)])
         if A is None:
@@ -357,9 +358,10 @@ class SerialChain(Robot):
         self._nominal_pi = nominal
         self._nominal_theta = None
         g = model.gravity
+        self.armature = armature  # rotor inertia per joint: M + diag(armature) (contract 14 of _chain)
         self.ints, self.reals = _chain.pack(jtype, kind, E, t, axis, self.pi0, self.A,
                                             np.asarray(g.linear, dtype=np.float64),
-                                            np.asarray(g.angular, dtype=np.float64))
+                                            np.asarray(g.angular, dtype=np.float64), armature)
         self.jtype = jtype
         self.continuous = continuous  # per joint: Pinocchio's q is (cos, sin) at idx_q
         self.idx_q = idx_q

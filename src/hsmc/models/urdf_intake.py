@@ -35,7 +35,7 @@ def _root(path):
     try:
         root = ET.parse(os.fspath(path)).getroot()
     except ET.ParseError as exc:
-        raise ValueError(f"{path}: not well-formed XML ({exc})") from None
+        raise ValueError(f"{path}: not a URDF: not well-formed XML ({exc})") from None
     if root.tag != "robot":
         raise ValueError(f"{path}: not a URDF (root element <{root.tag}>, expected <robot>)")
     return root
