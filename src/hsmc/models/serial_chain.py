@@ -118,8 +118,8 @@ class JointsError(ValueError):
 def load_urdf(path, joints=None):
     """A Pinocchio model of the URDF at ``path``; with ``joints`` (names, in chain order),
     every other joint is locked at its neutral position (``pinocchio.buildReducedModel``).
-    Before Pinocchio reads the file, its ``<inertial>`` elements are checked
-    (``urdf_intake.read_urdf_inertials``, ValueError naming the link); urdfdom's own stderr
+    Its ``<inertial>`` elements are checked before Pinocchio reads the file
+    (``urdf_intake``; ValueError naming a link that moves with a kept joint); urdfdom's own stderr
     is captured and, if the file is bad, reported in the ValueError.  Mimic joints that
     would move are refused (JointsError naming the joint)."""
     import pinocchio as pin
@@ -129,7 +129,7 @@ def load_urdf(path, joints=None):
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ValueError(f"no such URDF file: {path}")
-    urdf_intake.read_urdf_inertials(path)
+    problems = urdf_intake.urdf_inertial_problems(path)
     err = urdf_intake.quiet_stderr()
     try:
         with err:
@@ -139,6 +139,7 @@ def load_urdf(path, joints=None):
         raise ValueError(f"{path}: not a URDF Pinocchio can read ({type(exc).__name__}: "
                          f"{' '.join(str(exc).split())}{said})") from None
     model = reduce_model(model, joints, path)
+    urdf_intake.raise_for_moving_links(problems, model)
     mimic = [j for j in urdf_intake.mimic_joints(path) if model.existJointName(j)]
     if mimic:
         raise JointsError(f"joint {mimic[0]!r} is a <mimic> joint (it follows another joint); hsmc drives every "
@@ -210,8 +211,7 @@ def example_robot_model(robot: str, joints=None):
     if robot not in ROBOTS:
         raise ValueError(f"{robot!r} is not a robot of example-robot-data (example_robot_data.robots_loader.ROBOTS)")
     path = example_urdf_path(robot)
-    if os.path.isfile(path):
-        urdf_intake.read_urdf_inertials(path)
+    problems = urdf_intake.urdf_inertial_problems(path) if os.path.isfile(path) else {}
     err = urdf_intake.quiet_stderr()
     try:
         with err:
@@ -228,6 +228,7 @@ def example_robot_model(robot: str, joints=None):
                 raise JointsError(f"{where}: joint {model.names[i]!r} is a free-flyer (a floating base); hsmc models "
                                   f"fixed-base arms: keep the arm's joints with joints = [...] (the base is locked)")
     model = reduce_model(model, joints, where)
+    urdf_intake.raise_for_moving_links(problems, model)
     if os.path.isfile(path):
         mimic = [j for j in urdf_intake.mimic_joints(path) if model.existJointName(j)]
         if mimic:

@@ -7,6 +7,9 @@ URDF intake reads and refuses").
    that is missing, not a number, non-finite, a negative mass, an inertia about the centre
    of mass that is not positive semidefinite or whose principal moments break the
    triangle inequality (I1 + I2 >= I3 for every ordering, relative tolerance 1e-9).
+   ``urdf_inertial_problems(path)`` collects the same problems per link, and
+   ``raise_for_moving_links(problems, model)`` raises the first on a link that moves with
+   a joint of the built model (links welded to the base do not enter the dynamics).
 2. ``check_body(what, mass, inertia_com)``: the same physical check on one body (used on
    a Pinocchio model's inertias and on pi(theta) by ``hsmc.testing.check_robot``).
 3. ``mimic_joints(path)``: the joints with a ``<mimic>`` element.
@@ -25,7 +28,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-__all__ = ["read_urdf_inertials", "check_body", "mimic_joints", "quiet_stderr", "branch_point",
+__all__ = ["read_urdf_inertials", "urdf_inertial_problems", "raise_for_moving_links", "check_body", "mimic_joints", "quiet_stderr", "branch_point",
            "inertia_from_params", "TRIANGLE_RTOL"]
 
 TRIANGLE_RTOL = 1e-9  # relative to the largest principal moment (URDFs round their inertias)
@@ -79,34 +82,60 @@ def check_body(what: str, mass: float, inertia) -> None:
                          f"triangle inequality ({w[0]:.6g} + {w[1]:.6g} < {w[2]:.6g}): no rigid body has them")
 
 
+def _link_inertial(link):
+    """(mass, com, inertia about the com in the link frame) of one <link>, or None; ValueError."""
+    name = link.get("name", "?")
+    inertial = link.find("inertial")
+    if inertial is None:
+        return None
+    what = f"link {name!r}"
+    mass_el = inertial.find("mass")
+    if mass_el is None:
+        raise ValueError(f"{what}: <inertial> has no <mass>")
+    mass = _floats(mass_el.get("value"), 1, f"{what}: <mass value>")[0]
+    origin = inertial.find("origin")
+    xyz = _floats(origin.get("xyz", "0 0 0"), 3, f"{what}: <inertial><origin xyz>") if origin is not None else [0.0] * 3
+    rpy = _floats(origin.get("rpy", "0 0 0"), 3, f"{what}: <inertial><origin rpy>") if origin is not None else [0.0] * 3
+    in_el = inertial.find("inertia")
+    if in_el is None:
+        raise ValueError(f"{what}: <inertial> has no <inertia>")
+    v = {k: _floats(in_el.get(k, "0"), 1, f"{what}: <inertia {k}>")[0] for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    Ii = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
+    check_body(what, mass, Ii)
+    R = _rpy(*rpy)
+    return mass, np.array(xyz), R @ Ii @ R.T
+
+
+def urdf_inertial_problems(path) -> dict:
+    """Contract 1 without raising: {link name: the problem} for every link whose <inertial>
+    is not physical (a malformed file still raises ValueError)."""
+    out = {}
+    for link in _root(path).iter("link"):
+        try:
+            _link_inertial(link)
+        except ValueError as exc:
+            out[link.get("name", "?")] = str(exc)
+    return out
+
+
 def read_urdf_inertials(path) -> dict:
     """Contract 1: {link name: (mass, com (3,), inertia about the com in the link frame (3, 3))}."""
     out = {}
     for link in _root(path).iter("link"):
-        name = link.get("name", "?")
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        what = f"link {name!r}"
-        mass_el = inertial.find("mass")
-        if mass_el is None:
-            raise ValueError(f"{what}: <inertial> has no <mass>")
-        mass = _floats(mass_el.get("value"), 1, f"{what}: <mass value>")[0]
-        origin = inertial.find("origin")
-        xyz = _floats(origin.get("xyz", "0 0 0"), 3, f"{what}: <inertial><origin xyz>") if origin is not None else [0.0] * 3
-        rpy = _floats(origin.get("rpy", "0 0 0"), 3, f"{what}: <inertial><origin rpy>") if origin is not None else [0.0] * 3
-        in_el = inertial.find("inertia")
-        if in_el is None:
-            raise ValueError(f"{what}: <inertial> has no <inertia>")
-        vals = {}
-        for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-            vals[k] = _floats(in_el.get(k, "0"), 1, f"{what}: <inertia {k}>")[0]
-        Ii = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]], [vals["ixy"], vals["iyy"], vals["iyz"]],
-                       [vals["ixz"], vals["iyz"], vals["izz"]]])
-        check_body(what, mass, Ii)
-        R = _rpy(*rpy)
-        out[name] = (mass, np.array(xyz), R @ Ii @ R.T)
+        value = _link_inertial(link)
+        if value is not None:
+            out[link.get("name", "?")] = value
     return out
+
+
+def raise_for_moving_links(problems: dict, model) -> None:
+    """The first problem of ``urdf_inertial_problems`` on a link that moves with a joint of
+    ``model`` (the built, reduced Pinocchio model): ValueError.  A link welded to the base
+    (its body frame on the universe) does not enter the dynamics and is let through."""
+    for link, problem in problems.items():
+        if model.existFrame(link) and int(model.frames[model.getFrameId(link)].parentJoint) == 0:
+            continue
+        raise ValueError(problem)
 
 
 def inertia_from_params(pi) -> tuple:
