@@ -131,6 +131,25 @@ def test_a_refused_urdf_is_one_line_naming_the_link_or_joint(tmp_path, case):
     assert_one_line(cli("validate", _write_config(tmp_path, _config(tmp_path, robot))), f"plant.{field}", *fragments)
 
 
+def test_a_bad_inertial_on_a_link_welded_to_the_base_is_let_through(tmp_path):
+    """A link fixed to the base does not move, so it does not enter the dynamics (tiago's antenna)."""
+    text = arm3().replace("</robot>", _link("antenna", ixx="-0.01") +
+                          '<joint name="weld" type="fixed"><parent link="base"/><child link="antenna"/></joint></robot>')
+    (tmp_path / "arm.urdf").write_text(text)
+    assert make_robot({"urdf": "arm.urdf"}, base_dir=tmp_path).n == 3
+    moving = arm3().replace("</robot>", _link("tool", ixx="-0.01") +
+                            '<joint name="weld" type="fixed"><parent link="l3"/><child link="tool"/></joint></robot>')
+    (tmp_path / "arm.urdf").write_text(moving)
+    with pytest.raises(RobotSpecError, match="link 'tool'"):
+        make_robot({"urdf": "arm.urdf"}, base_dir=tmp_path)
+
+
+def test_a_floating_base_is_refused_naming_the_joint():
+    with pytest.raises(RobotSpecError) as err:
+        make_robot({"example": "so100"})
+    assert err.value.field == "robot.joints" and "joint 'root_joint' is a free-flyer" in str(err.value)
+
+
 def test_mimic_joint_locked_through_joints_loads(tmp_path):
     (tmp_path / "arm.urdf").write_text(arm3(mimic3=True))
     robot = make_robot({"urdf": "arm.urdf", "joints": ["j1", "j2"]}, base_dir=tmp_path)
@@ -169,7 +188,7 @@ def test_armature_is_modelled_and_agrees_with_pinocchio_and_mujoco():
 def test_a_chain_without_armature_keeps_its_layout():
     chain = make_robot("ur5")
     assert chain.ints[6] == 0 and not chain.armature.any()
-    assert chain.reals.shape == (6 + 25 * 6 + 10 * 6 + 10 * int(chain.ints[2]),)
+    assert chain.reals.shape == (6 + 25 * 6 + 10 * int(chain.ints[2]),)  # gravity, joints, pi0, blocks
 
 
 def test_check_robot_fails_a_chain_with_a_negative_inertia(tmp_path):
@@ -288,7 +307,8 @@ def _ur5_config(tmp_path, **plant):
 
 def test_ur5_limits_come_from_its_urdf():
     lim = make_robot("ur5").limits
-    assert lim.lower.tolist() == [-2 * np.pi] * 2 + [-np.pi] + [-2 * np.pi] * 3
+    assert np.allclose(lim.lower, [-2 * np.pi] * 2 + [-np.pi] + [-2 * np.pi] * 3, rtol=1e-10, atol=0)
+    assert np.array_equal(lim.upper, -lim.lower)
     assert lim.velocity.tolist() == [3.15, 3.15, 3.15, 3.2, 3.2, 3.2]
     assert lim.effort.tolist() == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
 

@@ -22,8 +22,8 @@
 3. Errors are :class:`RobotSpecError` (a ``ValueError``) whose ``field`` says which key is
    wrong ("robot", "robot.urdf", "robot.joints", "payload.frame", "links", ...), so the
    config layer can name the whole path.
-4. Built robots are cached (same spec, same object): they are immutable, and sweeps
-   build thousands of scenarios.
+4. Built robots are cached (same spec and, for a URDF, the same file modification time
+   and size: same object): they are immutable, and sweeps build thousands of scenarios.
 """
 
 from __future__ import annotations
@@ -55,7 +55,15 @@ def make_robot(robot="two_link_planar", *, payload=None, links=None, base_dir=No
             if not p.is_absolute() and base_dir is not None:
                 p = Path(base_dir) / p
             robot["urdf"] = str(p.resolve())
-    spec = json.dumps({"robot": robot, "payload": payload, "links": links}, sort_keys=True, default=str)
+    stamp = None  # an edited URDF is a new robot, not the cached one
+    if isinstance(robot, dict) and "urdf" in robot:
+        try:
+            st = Path(robot["urdf"]).stat()
+            stamp = [st.st_mtime_ns, st.st_size]
+        except OSError:
+            pass
+    spec = json.dumps({"robot": robot, "payload": payload, "links": links, "file": stamp}, sort_keys=True,
+                      default=str)
     return _cached(spec)
 
 

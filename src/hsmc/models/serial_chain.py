@@ -135,7 +135,7 @@ def load_urdf(path, joints=None):
         with err:
             model = pin.buildModelFromUrdf(path)
     except Exception as exc:  # Pinocchio raises its own types for malformed files
-        said = f"; urdfdom: {' '.join(err.text.split())}" if err.text else ""
+        said = f"; urdfdom: {_urdfdom_said(err.text)}" if err.text else ""
         raise ValueError(f"{path}: not a URDF Pinocchio can read ({type(exc).__name__}: "
                          f"{' '.join(str(exc).split())}{said})") from None
     model = reduce_model(model, joints, path)
@@ -145,6 +145,15 @@ def load_urdf(path, joints=None):
         raise JointsError(f"joint {mimic[0]!r} is a <mimic> joint (it follows another joint); hsmc drives every "
                           f"joint independently, so lock it: leave it out of joints = [...]")
     return model
+
+
+def _urdfdom_said(text: str) -> str:
+    """urdfdom's stderr lines as one clause, without its source locations."""
+    import re
+
+    parts = [re.sub(r"\s*at line \d+ in \S+", "", line).strip() for line in text.splitlines()]
+    parts = [re.sub(r"^Error:\s*", "", p) for p in parts if p]
+    return "; ".join(parts)
 
 
 def reduce_model(model, joints, where: str):
