@@ -281,15 +281,22 @@ def test_a_branching_example_robot_is_refused_naming_the_joint_and_loads_with_jo
     assert_one_line(proc, "plant.robot.joints", "branches at joint 'root_joint'")
 
 
-def test_example_robot_runs_with_a_gripper_locked_on_both_engines(tmp_path):
-    arm = [f"panda_joint{i}" for i in range(1, 8)]
-    q0 = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]
-    data = _config(tmp_path, {"example": "panda", "joints": arm}, q0=q0)
-    data["reference"]["offset"] = q0
+def test_example_robot_runs_with_a_gripper_locked_on_both_engines():
+    """panda_payload.toml with { example = "panda", joints = the arm's } (the bundled "panda" is
+    the same arm): the same run on the compiled loop and on MuJoCo."""
+    import tomllib
+    data = tomllib.loads((Path(hsmc.__file__).parent / "configs" / "panda_payload.toml").read_text())
+    data["plant"]["robot"] = {"example": "panda", "joints": [f"panda_joint{i}" for i in range(1, 8)]}
+    data["simulation"]["duration"] = 0.05
+    data["events"] = []
+    data["metrics"] = {"transient": 0.0, "windows": {}}
     sc = hsmc.Scenario.from_dict(data)
     fast = sc.run()
+    bundled = sc.with_overrides({"plant.robot": "panda"}).run()
     mj = sc.with_overrides({"plant.engine": "mujoco"}).run()
-    assert not fast.diverged and not mj.diverged and np.abs(mj.q - fast.q).max() < 1e-6
+    assert not fast.diverged and not mj.diverged
+    assert np.array_equal(fast.q, bundled.q)
+    assert np.abs(mj.q - fast.q).max() < 1e-9
 
 
 def test_an_unknown_example_robot_is_one_line():
