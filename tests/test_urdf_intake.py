@@ -254,7 +254,7 @@ def test_continuous_joints_run_on_the_compiled_loop_and_on_mujoco(tmp_path):
     assert list(mj.model.jnt_type) == [mujoco.mjtJoint.mjJNT_HINGE] * 3
     traj = sc.with_overrides({"plant.engine": "mujoco"}).run()
     assert not traj.diverged
-    assert np.abs(traj.q - fast.q).max() < 1e-6
+    assert np.abs(traj.q - fast.q).max() < 1e-10  # measured 2.6e-18
 
 
 # ----------------------------------------------------------------------------- example-robot-data
@@ -348,7 +348,15 @@ def test_limits_warn_is_a_warning_line_and_the_metrics_count_the_violations(tmp_
 
 
 def test_deploy_safety_limits_take_the_urdf_limits():
-    from hsmc.deploy.safety import _robot_limits
+    """SafetyLimits' defaults are the UR5's URDF limits (the margins taken off), its effort the torque clip."""
+    from hsmc.deploy.realtime import RealtimeController
+    from hsmc.deploy.safety import SafetyLimits
 
-    lo, hi, vel, eff = _robot_limits(make_robot("ur5"))
-    assert np.array_equal(hi, make_robot("ur5").limits.upper) and np.array_equal(eff, [150.0] * 3 + [28.0] * 3)
+    sc = hsmc.Scenario.from_toml(Path(hsmc.__file__).parent / "configs" / "ur5_payload.toml").with_overrides(
+        {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
+    lim = make_robot("ur5").limits
+    b = SafetyLimits().bundle(RealtimeController(sc))
+    assert np.allclose(b.q_lo, lim.lower + 0.05, rtol=0, atol=1e-15) and np.allclose(b.q_hi, lim.upper - 0.05, rtol=0,
+                                                                                    atol=1e-15)
+    assert np.allclose(b.dq_max, lim.velocity - 0.1, rtol=0, atol=1e-15)
+    assert np.array_equal(b.tau_max, [150.0] * 3 + [28.0] * 3)
