@@ -209,6 +209,19 @@ def test_check_robot_fails_a_chain_with_a_negative_inertia(tmp_path):
     assert check_robot(hsmc.TwoLinkPlanar())["physical_inertias"].skipped.startswith("not a SerialChain")
 
 
+@pytest.mark.parametrize("name", ["kinova", "talos_arm"])
+def test_continuous_and_armature_chains_pass_check_robot(name):
+    """The Robot contract on every kernel (the compiled ones too) with continuous joints (kinova)
+    and armature (talos_arm, a known part y0 = armature * a even with every parameter uncertain)."""
+    from hsmc.models.serial_chain import SerialChain
+    from hsmc.testing import check_robot
+
+    chain = make_robot({"example": name})
+    report = check_robot(SerialChain.from_pinocchio_all(chain.pinocchio_model, name=name))
+    assert report.passed and "physical_inertias" in report.checks_run and "compiled.forward" in report.checks_run
+    assert report["slotine_li"].max_error < 1e-12 and report["forward_dynamics"].max_error < 1e-10
+
+
 # ----------------------------------------------------------------------------- continuous joints
 def _pinocchio_error(chain, seed=0, states=6):
     """The largest relative difference of rnea, crba and aba from Pinocchio's at random states."""

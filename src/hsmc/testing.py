@@ -376,6 +376,13 @@ def _dims(obj, ledger, name="attributes", owner="robot"):
 
 
 def _pinocchio_limits(robot, n):
+    lim = getattr(robot, "limits", None)  # a SerialChain's, one per joint (continuous joints: inf)
+    if lim is not None and hasattr(lim, "lower"):
+        lo = np.asarray(lim.lower, dtype=float).reshape(-1)
+        hi = np.asarray(lim.upper, dtype=float).reshape(-1)
+        if lo.shape == (n,) and hi.shape == (n,):
+            ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (hi - lo < 1e6)
+            return np.where(ok, lo, -np.pi), np.where(ok, hi, np.pi)
     model = getattr(robot, "pinocchio_model", None)
     if model is None:
         model = getattr(robot, "model", None)  # PinocchioRobot keeps its Pinocchio model as .model
