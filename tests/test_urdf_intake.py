@@ -133,8 +133,8 @@ def test_a_refused_urdf_is_one_line_naming_the_link_or_joint(tmp_path, case):
 
 def test_a_bad_inertial_on_a_link_welded_to_the_base_is_let_through(tmp_path):
     """A link fixed to the base does not move, so it does not enter the dynamics (tiago's antenna)."""
-    text = arm3().replace("</robot>", _link("antenna", ixx="-0.01") +
-                          '<joint name="weld" type="fixed"><parent link="base"/><child link="antenna"/></joint></robot>')
+    weld = '<joint name="weld" type="fixed"><parent link="base"/><child link="antenna"/></joint></robot>'
+    text = arm3().replace("</robot>", _link("antenna", ixx="-0.01") + weld)
     (tmp_path / "arm.urdf").write_text(text)
     assert make_robot({"urdf": "arm.urdf"}, base_dir=tmp_path).n == 3
     moving = arm3().replace("</robot>", _link("tool", ixx="-0.01") +

@@ -28,7 +28,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-__all__ = ["read_urdf_inertials", "urdf_inertial_problems", "raise_for_moving_links", "check_body", "mimic_joints", "quiet_stderr", "branch_point",
+__all__ = ["read_urdf_inertials", "urdf_inertial_problems", "raise_for_moving_links", "check_body", "mimic_joints",
+           "quiet_stderr", "branch_point",
            "inertia_from_params", "TRIANGLE_RTOL"]
 
 TRIANGLE_RTOL = 1e-9  # relative to the largest principal moment (URDFs round their inertias)
@@ -99,7 +100,8 @@ def _link_inertial(link):
     in_el = inertial.find("inertia")
     if in_el is None:
         raise ValueError(f"{what}: <inertial> has no <inertia>")
-    v = {k: _floats(in_el.get(k, "0"), 1, f"{what}: <inertia {k}>")[0] for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    v = {k: _floats(in_el.get(k, "0"), 1, f"{what}: <inertia {k}>")[0]
+         for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
     Ii = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
     check_body(what, mass, Ii)
     R = _rpy(*rpy)
