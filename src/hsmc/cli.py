@@ -1,4 +1,4 @@
-"""Command-line interface: ``hsmc run``, ``example``, ``reproduce``, ``validate``, ``sweep``, ``plot``, ``report``, ``rehearse``, ``bench``.
+"""Command-line interface: ``hsmc run``, ``example``, ``reproduce``, ``validate``, ``sweep``, ``plot``, ``compare``, ``report``, ``rehearse``, ``bench``.
 
 Exit codes: 0 success; 1 the simulation diverged (its partial outputs are written and
 marked); 2 bad input (a one-line message naming the field, no traceback, nothing written).
@@ -705,6 +705,102 @@ def plot(folder: Path = typer.Argument(..., help="sweep folder (results.parquet,
     """Plot a sweep: a metric against one drawn value (curve) or two (heat map)."""
     from .study.sweep_plots import cli_plot
     raise typer.Exit(cli_plot(folder, x, y, metric, out, ratio_to=ratio_to))
+
+
+@app.command()
+def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario TOML files (the first is the "
+                                                          "reference of the ratios)"),
+            out: Path = typer.Option(..., "--out", help="output folder: compare.json, compare.md, compare.png "
+                                                        "(and compare_box.png with --seeds)"),
+            settings: list[str] = _SET_OPTION,
+            seeds: int = typer.Option(None, "--seeds", help="run each config with simulation.noise.seed = 0 .. N-1: "
+                                                           "mean and 95 % confidence interval per metric (N >= 2)"),
+            workers: int = typer.Option(0, "--workers", help="threads (0: all cores)")):
+    """Compare configs side by side: each runs its own scenario; their controllers and gains, metrics
+    (whole run and per metrics window) and ratios to the first config, error and torque norms overlaid
+    (docs/comparison.md).  --set applies to every config."""
+    from .study import compare as C
+
+    if workers < 0 or workers > 4096:
+        _fail(f"--workers: must be 0 (all cores) or a thread count up to 4096 (got {workers})")
+    try:
+        entries, notes = C.load_entries(configs, settings or (), seeds)
+    except (C.CompareError, ValueError) as exc:
+        _fail(str(exc))
+    _check_out(out)
+    for e in entries:
+        for line in e.warnings:
+            _warn(f"{e.path}: {line}")
+    for line in notes:
+        _warn(line)
+    created = not out.exists()
+    restore = _interrupt_on_sigterm()
+    try:
+        with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
+            metrics, trajs = C.run_entries(entries, workers or None, prog)
+        result = C.build_result(entries, metrics, settings or (), notes, seeds)
+        written = C.write_outputs(result, entries, trajs, out)
+    except KeyboardInterrupt:
+        _ignore_signals()
+        _remove_if_created(out, created)
+        _interrupted("interrupted: nothing written")
+    except OSError as exc:
+        _remove_if_created(out, created)
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc})")
+    finally:
+        restore()
+    _print_compare(result, written)
+    bad = [(c["name"], s) for c in result["configs"] for s in ([c["status"]] if not seeds else c["status"])
+           if s != "ok"]
+    if bad:
+        _fail(f"{len(bad)} of {sum(len(e.scenarios) for e in entries)} runs did not end ok ("
+              + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); their rows are marked in compare.md", 1)
+
+
+def _remove_if_created(out: Path, created: bool) -> None:
+    if created:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+class _CompareProgress:
+    """A progress bar on a terminal (nothing in a pipe or a log)."""
+
+    def __init__(self, total: int):
+        self.total, self.bar = total, None
+
+    def __enter__(self):
+        if err_console.is_terminal:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+            self.bar = Progress(TextColumn("compare"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                                console=err_console, transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task("compare", total=self.total)
+        return self
+
+    def __call__(self, done: int, total: int):
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done)
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.stop()
+        return False
+
+
+def _print_compare(result: dict, written: list) -> None:
+    from rich.text import Text
+
+    from .study.compare import gains_rows, metric_rows
+    for title, (header, rows) in (("controllers and the gains they ran with", gains_rows(result)),
+                                  ("metrics" + (f": mean ± 95 % CI over {result['seeds']} seeds" if result["seeds"]
+                                                else "") + "; (ratio to the first config)", metric_rows(result))):
+        table = Table(title=Text(title))
+        for col in header:
+            table.add_column(Text(col), justify="right")
+        for r in rows:
+            table.add_row(*(Text(str(x)) for x in r))
+        out_console.print(table)
+    out_console.print("outputs: " + ", ".join(map(str, written)), markup=False, emoji=False, highlight=False)
 
 
 @app.command()

@@ -1,0 +1,484 @@
+"""``hsmc compare``: existing configs side by side on their own scenarios (issue 16, item 4, the quick form).
+
+:func:`load_entries` validates every config first (``Scenario.from_toml``: ``load_config`` and
+``check_consistency``; then its components are built, so a bad gain is refused here too) and
+says in one warning line when their durations or metrics windows differ.  :func:`run_entries`
+runs them (``run_batch``, all cores) and :func:`build_result` gathers, per config, its controller
+kind and the gains it ran with, its metrics (``study.metrics``, the numbers ``hsmc run`` writes into
+metrics.json, to the bit) and the ratio of each to the first config's.  :func:`write_outputs`
+writes ``compare.json``, ``compare.md``, ``compare.png`` (the error and torque norms overlaid)
+and, with seeds, ``compare_box.png``; each atomically, all of them only once every run is done.
+
+With ``seeds = N`` every config runs with ``simulation.noise.seed = 0 .. N-1`` (a config must
+have a ``[simulation.noise]`` table with some noise); each metric is then the mean over the
+seeds with the half-width of its 95 % confidence interval, Student's t:
+``t.ppf(0.975, n - 1) * std(ddof=1) / sqrt(n)`` over the n seeds whose value is finite.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._io import atomic_open
+from .config import ConfigError, apply_settings, read_toml
+from .scenario import Scenario
+
+__all__ = ["CompareError", "Entry", "load_entries", "run_entries", "build_result", "write_outputs", "markdown",
+           "confidence", "METRICS", "WINDOW_METRICS", "GAINS", "OUTPUTS", "MAX_SEEDS"]
+
+#: whole-run metrics of ``study.metrics`` shown, with their units
+METRICS = {"rms_error": "rad", "peak_error": "rad", "iae": "rad s", "control_effort": "(N m)^2",
+           "chattering": "N m/s", "peak_torque": "N m", "switches": "", "resets": "", "final_candidate": ""}
+#: per-window metrics of ``study.metrics``
+WINDOW_METRICS = {"rms_error": "rad", "iae": "rad s", "peak_error": "rad"}
+#: the gains reported per controller, where the controller has them (config key: controller attribute)
+GAINS = ("lam", "kd", "k", "phi", "gamma")
+#: no ratio for these (an index, not an amount)
+NO_RATIO = ("final_candidate",)
+OUTPUTS = ("compare.json", "compare.md", "compare.png")
+MAX_SEEDS = 10_000
+
+
+class CompareError(ValueError):
+    """Bad input to a comparison: the message is one line naming the file and field."""
+
+
+@dataclass
+class Entry:
+    """One config of the comparison: its label, file, and the scenarios it runs (one, or one per seed)."""
+
+    label: str
+    path: Path
+    scenarios: list
+    warnings: list = field(default_factory=list)
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.scenarios[0]
+
+
+def _named(path: Path, exc: Exception) -> str:
+    text = " ".join(str(exc).split())
+    return text if text.startswith(str(path)) else f"{path}: {text}"
+
+
+def _load_one(path: Path, settings, seeds: int | None) -> tuple[Scenario, list]:
+    """The validated scenario of ``path`` (its components built) and its warnings; CompareError."""
+    try:
+        sc = Scenario.from_toml(path, settings)
+        if seeds is not None:
+            _check_noise(path, settings, sc)
+        sc.components()
+        return sc, list(sc.warnings())
+    except ConfigError as exc:
+        raise CompareError(_named(path, exc)) from None
+    except (ValueError, OSError) as exc:  # a component's own check, a MuJoCo model, an unreadable URDF
+        raise CompareError(_named(path, exc)) from None
+
+
+def _check_noise(path: Path, settings, sc: Scenario) -> None:
+    """--seeds needs a [simulation.noise] table (in the file or made by --set) with some noise."""
+    data = apply_settings(read_toml(path), settings)
+    if not isinstance(data.get("simulation"), dict) or "noise" not in data["simulation"]:
+        raise ConfigError("simulation.noise", "--seeds varies simulation.noise.seed, and this config has no "
+                                              "[simulation.noise] table (add one, or --set simulation.noise.q=...)",
+                          str(path))
+    nz = sc.config.simulation.noise
+    if not (np.any(np.asarray(nz.q, float) > 0) or np.any(np.asarray(nz.dq, float) > 0)):
+        raise ConfigError("simulation.noise", "q and dq are 0: every seed would give the same run", str(path))
+
+
+def _labels(scenarios) -> list[str]:
+    """The configs' names, made unique (``name``, ``name#2``, ...)."""
+    seen: dict = {}
+    out = []
+    for sc in scenarios:
+        seen[sc.name] = seen.get(sc.name, 0) + 1
+        out.append(sc.name if seen[sc.name] == 1 else f"{sc.name}#{seen[sc.name]}")
+    return out
+
+
+def load_entries(paths, settings=(), seeds: int | None = None) -> tuple[list[Entry], list[str]]:
+    """Every config validated before anything runs; returns the entries and the comparison's
+    warnings (one line when durations or metrics windows differ).  CompareError (one line
+    naming the file and field) for fewer than 2 configs, a bad config or a bad ``seeds``."""
+    paths = [Path(p) for p in paths]
+    if len(paths) < 2:
+        raise CompareError(f"configs: give at least 2 configs to compare (got {len(paths)})")
+    if seeds is not None and (isinstance(seeds, bool) or not 2 <= int(seeds) <= MAX_SEEDS):
+        raise CompareError(f"--seeds: needs 2 to {MAX_SEEDS} seeds for a confidence interval (got {seeds})")
+    loaded = [_load_one(p, tuple(settings or ()), seeds) for p in paths]
+    labels = _labels([sc for sc, _ in loaded])
+    entries = []
+    for label, path, (sc, warns) in zip(labels, paths, loaded):
+        scs = [sc] if seeds is None else [sc.with_overrides({"simulation.noise.seed": s}) for s in range(seeds)]
+        entries.append(Entry(label, path, scs, warns))
+    return entries, _differences(entries)
+
+
+def _differences(entries) -> list[str]:
+    lines = []
+    durations = {e.label: e.scenario.config.simulation.duration for e in entries}
+    if len(set(durations.values())) > 1:
+        lines.append("the configs run for different durations (" +
+                     ", ".join(f"{k} {v:g} s" for k, v in durations.items()) + "): whole-run metrics differ in span")
+    windows = {e.label: dict(e.scenario.config.metrics.windows) for e in entries}
+    if len({tuple(sorted((k, tuple(v)) for k, v in w.items())) for w in windows.values()}) > 1:
+        lines.append("the configs have different metrics windows (" + "; ".join(
+            f"{k}: " + (", ".join(f"{n} [{a:g}, {b:g})" for n, (a, b) in w.items()) or "none")
+            for k, w in windows.items()) + "): a window missing in a config is blank in the table")
+    return lines
+
+
+# ----------------------------------------------------------------------------- running
+
+def run_entries(entries, workers: int | None = None, progress=None):
+    """Run every scenario: returns (metrics, trajectories) per entry, the metrics a list over
+    seeds and the trajectory that of the first scenario (seed 0).  Ctrl-C raises
+    KeyboardInterrupt once the runs under way end (``run_batch``)."""
+    from .batch import run_batch
+    total = sum(len(e.scenarios) for e in entries)
+    done = [0]
+
+    def tick(k, _total):
+        if progress is not None:
+            progress(done[0] + k, total)
+
+    first = run_batch([e.scenario for e in entries], workers=workers, keep_trajectories=True, progress=tick)
+    done[0] = len(entries)
+    rest_scs = [sc for e in entries for sc in e.scenarios[1:]]
+    rest = run_batch(rest_scs, workers=workers, progress=tick).metrics if rest_scs else []
+    metrics, k = [], 0
+    for i, e in enumerate(entries):
+        more = len(e.scenarios) - 1
+        metrics.append([first.metrics[i]] + list(rest[k:k + more]))
+        k += more
+    return metrics, list(first.trajectories)
+
+
+# ----------------------------------------------------------------------------- the result
+
+def _vector(x) -> list:
+    return [float(v) for v in np.atleast_1d(np.asarray(x, dtype=np.float64)).ravel()]
+
+
+def gains_of(sc: Scenario) -> dict:
+    """The controller's kind and gains: as configured (``gains`` mode, scalars or per joint)
+    and as applied (per joint / parameter, after ``gains = "scaled"``), for lam, kd, k, phi,
+    gamma where the controller has them (computed torque has no gamma; classical SMC's is 0)."""
+    c = sc.config.controller
+    ctrl = sc.components().controller
+    base = getattr(ctrl, "base", ctrl)
+    configured = {g: getattr(c, g) for g in GAINS if getattr(c, g, None) is not None}
+    applied = {g: _vector(getattr(base, g)) for g in GAINS if getattr(base, g, None) is not None}
+    if c.kind == "computed_torque":
+        configured.pop("gamma", None)
+        applied.pop("gamma", None)
+    out = {"kind": c.kind, "boundary": getattr(c, "boundary", None), "gains_mode": c.gains,
+           "configured": configured, "applied": applied}
+    if c.kind == "hybrid":
+        out["candidates"] = int(len(ctrl.thetas) - 1)
+        out["supervisor"] = c.supervisor.algorithm
+        out["criterion"] = c.criterion.kind
+        cc = c.candidates  # the candidates' own K_i, phi_i when the config gives them (else the base's)
+        out["candidate_gains"] = {g: (None if getattr(cc, g) is None else getattr(cc, g)) for g in ("k", "phi")}
+    return out
+
+
+def flat_metrics(m: dict, hybrid: bool) -> dict:
+    """The compared metrics of one run's metrics dict, flat: ``rms_error``, ...,
+    ``windows.<name>.<metric>``, ``limit_violations.<kind>`` (samples; with the robot's limits).
+    ``final_candidate`` is None for a controller that is not hybrid.  Values as computed."""
+    if m.get("status") == "error":
+        return {}
+    out = {k: m.get(k) for k in METRICS}
+    if not hybrid:
+        out["final_candidate"] = None
+    for name, w in (m.get("windows") or {}).items():
+        for k in WINDOW_METRICS:
+            out[f"windows.{name}.{k}"] = w.get(k)
+    for kind, v in (m.get("limit_violations") or {}).items():
+        out[f"limit_violations.{kind}"] = None if v is None else v.get("samples")
+    return out
+
+
+def _finite(x) -> bool:
+    return x is not None and not isinstance(x, bool) and math.isfinite(float(x))
+
+
+def confidence(values) -> dict:
+    """Mean, std (ddof 1), n and the 95 % CI half-width (Student t) of the finite values."""
+    from scipy.stats import t as student_t
+    v = np.array([float(x) for x in values if _finite(x)], dtype=np.float64)
+    n = int(v.size)
+    mean = float(v.mean()) if n else None
+    std = float(v.std(ddof=1)) if n > 1 else None
+    ci = float(student_t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else None
+    return {"mean": mean, "ci95": ci, "std": std, "n": n,
+            "low": None if ci is None else mean - ci, "high": None if ci is None else mean + ci}
+
+
+def _ratio(x, ref):
+    if not (_finite(x) and _finite(ref)) or float(ref) == 0.0:
+        return None
+    return float(x) / float(ref)
+
+
+def _keys(rows) -> list[str]:
+    """Every metric key of the rows, in first-seen order."""
+    return list(dict.fromkeys(k for r in rows for k in r))
+
+
+def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None = None) -> dict:
+    """The comparison as JSON-ready data (compare.json)."""
+    configs = []
+    for e, runs in zip(entries, metrics):
+        hybrid = e.scenario.config.controller.kind == "hybrid"
+        flats = [flat_metrics(m, hybrid) for m in runs]
+        row = {"name": e.label, "scenario": e.scenario.name, "path": str(e.path),
+               "description": e.scenario.config.description, "controller": gains_of(e.scenario),
+               "duration": e.scenario.config.simulation.duration,
+               "status": [m.get("status", "ok") for m in runs] if seeds else runs[0].get("status", "ok"),
+               "sim_path": runs[0].get("path"), "warnings": list(e.warnings)}
+        errors = [m.get("error") or m.get("message") for m in runs if m.get("status", "ok") != "ok"]
+        if errors:
+            row["errors"] = errors
+        if seeds is None:
+            row["metrics"] = flats[0]
+            if hybrid and runs[0].get("status") != "error":
+                row["final_candidate_label"] = _candidate(e.scenario, runs[0].get("final_candidate"))
+        else:
+            row["seeds"] = list(range(seeds))
+            row["metrics"] = {k: {**confidence([f.get(k) for f in flats]), "values": [f.get(k) for f in flats]}
+                              for k in _keys(flats)}
+        configs.append(row)
+    _add_ratios(configs, seeds is not None)
+    return {"kind": "compare", "seeds": seeds, "settings": list(settings or ()), "warnings": list(warnings),
+            "keys": _keys([c["metrics"] for c in configs]), "units": _units(configs), "configs": configs}
+
+
+def _candidate(sc, index) -> str:
+    try:
+        return sc.candidate_label(int(index))
+    except (ValueError, TypeError, IndexError, AttributeError):
+        return str(index)
+
+
+def _value(cell, seeded: bool):
+    return (cell or {}).get("mean") if seeded else cell
+
+
+def _add_ratios(configs, seeded: bool) -> None:
+    """``ratio[key]`` = the config's value (mean, with seeds) / the first config's."""
+    ref = configs[0]["metrics"]
+    for c in configs:
+        c["ratio"] = {k: (None if k.rsplit(".", 1)[-1] in NO_RATIO else
+                          _ratio(_value(v, seeded), _value(ref.get(k), seeded)))
+                      for k, v in c["metrics"].items()}
+
+
+def _units(configs) -> dict:
+    out = {}
+    for c in configs:
+        for k in c["metrics"]:
+            last = k.rsplit(".", 1)[-1]
+            out[k] = WINDOW_METRICS.get(last, "") if k.startswith("windows.") else METRICS.get(last, "samples")
+    return out
+
+
+# ----------------------------------------------------------------------------- Markdown
+
+def _num(x) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+        return str(int(x))
+    x = float(x)
+    return "NaN" if math.isnan(x) else f"{x:.4g}"
+
+
+def _vec(v) -> str:
+    v = _vector(v)
+    return _num(v[0]) if len(set(v)) == 1 else "[" + ", ".join(f"{x:.3g}" for x in v) + "]"
+
+
+def gains_rows(result) -> tuple[list, list]:
+    """(header, rows) of the gains table: each config's controller and the gains it ran with."""
+    header = ["config", "controller", "gains", *GAINS]
+    rows = []
+    for c in result["configs"]:
+        ct = c["controller"]
+        kind = ct["kind"] + (f" ({ct['supervisor']}, {ct['criterion']}, {ct['candidates']} candidates)"
+                             if ct["kind"] == "hybrid" else "")
+        mode = ct["gains_mode"] + (" (applied per joint)" if ct["gains_mode"] == "scaled" else "")
+        rows.append([c["name"], kind, mode] + [_vec(ct["applied"][g]) if g in ct["applied"] else "–"
+                                               for g in GAINS])
+    return header, rows
+
+
+def _cell(c, key, seeded: bool, first: bool) -> str:
+    v = c["metrics"].get(key)
+    if key == "final_candidate" and not seeded and c.get("final_candidate_label"):
+        return c["final_candidate_label"]
+    if seeded:
+        v = v or {}
+        if key == "final_candidate":
+            vals = [x for x in v.get("values", []) if x is not None]
+            if not vals:
+                return "–"
+            top = max(set(vals), key=vals.count)
+            return f"{top} ({vals.count(top)}/{len(v['values'])} seeds)"
+        text = _num(v.get("mean")) + ("" if v.get("ci95") is None else f" ± {_num(v['ci95'])}")
+    else:
+        text = _num(v)
+    r = c["ratio"].get(key)
+    return text if first or r is None else f"{text} ({r:.3g}x)"
+
+
+def metric_rows(result) -> tuple[list, list]:
+    """(header, rows) of the metrics table: a row per metric, a column per config."""
+    seeded = bool(result["seeds"])
+    header = ["metric", "unit"] + [c["name"] for c in result["configs"]]
+    rows = [[k, result["units"].get(k, "")] +
+            [_cell(c, k, seeded, i == 0) for i, c in enumerate(result["configs"])] for k in result["keys"]]
+    return header, rows
+
+
+def _md_table(header, rows) -> str:
+    esc = lambda s: str(s).replace("|", "\\|")  # noqa: E731
+    lines = ["| " + " | ".join(map(esc, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(esc, r)) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def markdown(result) -> str:
+    """compare.md: the gains table and the metrics table, with how to read them."""
+    seeded = result["seeds"]
+    names = ", ".join(c["name"] for c in result["configs"])
+    out = [f"# Comparison: {names}", ""]
+    if result["settings"]:
+        out += ["Settings applied to every config: " + ", ".join(f"`--set {s}`" for s in result["settings"]), ""]
+    out += [f"- {c['name']}: `{c['path']}`, status {c['status'] if not seeded else _statuses(c['status'])}"
+            for c in result["configs"]]
+    out += ["", "## Controllers and the gains they ran with", "",
+            "Applied gains: per joint (per parameter for gamma) after `gains = \"scaled\"`; one number when every "
+            "joint has it.", "", _md_table(*gains_rows(result)), "", "## Metrics", ""]
+    if seeded:
+        out += [f"Mean ± half-width of the 95 % confidence interval over {seeded} seeds "
+                f"(simulation.noise.seed = 0 .. {seeded - 1}; Student t). "]
+    out += ["In parentheses: the ratio to the first config's value" + (" (of the means)" if seeded else "") +
+            " (below 1: smaller than the first). Window metrics are `windows.<name>.<metric>`.", "",
+            _md_table(*metric_rows(result)), ""]
+    out += [f"Warning: {w}" for w in result["warnings"]]
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _statuses(statuses) -> str:
+    counts = {s: statuses.count(s) for s in dict.fromkeys(statuses)}
+    return ", ".join(f"{v} {k}" for k, v in counts.items())
+
+
+# ----------------------------------------------------------------------------- figures
+
+def plot_traces(entries, trajectories, seeded: bool = False):
+    """compare.png: the error norm |e(t)| and the torque norm |tau(t)| of every config on shared
+    axes (seed 0 with seeds), the plant's parameter jumps as dash-dot lines, each config's
+    resets as ticks at the top of the error panel."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from ..sim.plots import DPI, EVENT_COLOR
+    fig = Figure(figsize=(10, 6.4), layout="constrained", dpi=DPI)
+    ax_e, ax_t = fig.subplots(2, 1, sharex=True)
+    events = set()
+    handles = []
+    for i, (e, tr) in enumerate(zip(entries, trajectories)):
+        color = f"C{i % 10}"
+        if tr is None or not len(tr.t):
+            continue
+        ax_e.plot(tr.t, np.linalg.norm(tr.e, axis=1), color=color, linewidth=0.9)
+        ax_t.plot(tr.t, np.linalg.norm(tr.tau, axis=1), color=color, linewidth=0.9)
+        resets = [r.t for r in tr.switches]
+        if resets:
+            ax_e.vlines(resets, 0.95 - 0.03 * i, 1.0 - 0.03 * i, transform=ax_e.get_xaxis_transform(),
+                        colors=color, linewidths=0.8)
+        events.update(float(x) for x in tr.event_times or ())
+        handles.append(Line2D([], [], color=color, label=e.label + (" (diverged)" if tr.diverged else "")))
+    for ax in (ax_e, ax_t):
+        if events:
+            ax.vlines(sorted(events), 0.0, 1.0, transform=ax.get_xaxis_transform(), colors=EVENT_COLOR,
+                      linestyles="-.", linewidths=1.0, alpha=0.75)
+        ax.grid(True, linewidth=0.4, alpha=0.4)
+    ax_e.set_yscale("log")
+    ax_e.set_ylabel("|e(t)| [rad]")
+    ax_t.set_ylabel("|τ(t)| [N·m]")
+    ax_t.set_xlabel("t [s]")
+    if events:
+        handles.append(Line2D([], [], color=EVENT_COLOR, linestyle="-.", label="parameter jump (plant)"))
+    handles.append(Line2D([], [], color="0.3", linewidth=0.8, label="ticks at top: estimator resets"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=8, frameon=False)
+    fig.suptitle("error and torque norms (Euclidean over the joints)" + (", seed 0" if seeded else ""), fontsize=10)
+    return fig
+
+
+def plot_boxes(result):
+    """compare_box.png: a box per config over the seeds, one panel per metric."""
+    from matplotlib.figure import Figure
+
+    from ..sim.plots import DPI
+    keys = [k for k in result["keys"] if k.rsplit(".", 1)[-1] not in NO_RATIO]
+    ncols = 4
+    nrows = max(1, math.ceil(len(keys) / ncols))
+    fig = Figure(figsize=(3.2 * ncols, 2.5 * nrows), layout="constrained", dpi=DPI)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    names = [c["name"] for c in result["configs"]]
+    for ax, k in zip(axes, keys):
+        data = [np.array([float(x) for x in (c["metrics"].get(k) or {}).get("values", []) if _finite(x)])
+                for c in result["configs"]]
+        ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
+        ax.set_title(f"{k} [{result['units'].get(k) or '-'}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.tick_params(axis="x", labelrotation=20)
+        ax.grid(True, axis="y", linewidth=0.4, alpha=0.4)
+    for ax in axes[len(keys):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{result['seeds']} seeds per config (simulation.noise.seed = 0 .. {result['seeds'] - 1})",
+                 fontsize=10)
+    return fig
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def write_outputs(result, entries, trajectories, out) -> list[Path]:
+    """Render everything in memory, then write each file atomically into ``out`` (created);
+    returns the paths.  An error while rendering writes nothing."""
+    from .batch import strict_json
+    import json
+    files = {"compare.json": (json.dumps(strict_json(result), indent=2, allow_nan=False) + "\n").encode(),
+             "compare.md": markdown(result).encode(),
+             "compare.png": _png(plot_traces(entries, trajectories, bool(result["seeds"])))}
+    if result["seeds"]:
+        files["compare_box.png"] = _png(plot_boxes(result))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, data in files.items():
+        with atomic_open(out / name, "wb") as fh:
+            fh.write(data)
+        written.append(out / name)
+    stale = out / "compare_box.png"
+    if "compare_box.png" not in files and stale.is_file():
+        os.unlink(stale)  # from an earlier comparison with seeds into the same folder
+    return written
