@@ -123,17 +123,18 @@ def load_entries(paths, settings=(), seeds: int | None = None) -> tuple[list[Ent
 
 
 def _differences(entries) -> list[str]:
-    lines = []
+    """One line when the configs' durations or metrics windows differ (else none)."""
+    parts = []
     durations = {e.label: e.scenario.config.simulation.duration for e in entries}
     if len(set(durations.values())) > 1:
-        lines.append("the configs run for different durations (" +
-                     ", ".join(f"{k} {v:g} s" for k, v in durations.items()) + "): whole-run metrics differ in span")
+        parts.append("durations (" + ", ".join(f"{k} {v:g} s" for k, v in durations.items()) +
+                     "; whole-run metrics cover different spans)")
     windows = {e.label: dict(e.scenario.config.metrics.windows) for e in entries}
     if len({tuple(sorted((k, tuple(v)) for k, v in w.items())) for w in windows.values()}) > 1:
-        lines.append("the configs have different metrics windows (" + "; ".join(
+        parts.append("metrics windows (" + "; ".join(
             f"{k}: " + (", ".join(f"{n} [{a:g}, {b:g})" for n, (a, b) in w.items()) or "none")
-            for k, w in windows.items()) + "): a window missing in a config is blank in the table")
-    return lines
+            for k, w in windows.items()) + "; a window a config lacks is blank in its column)")
+    return ["the configs differ in " + " and in ".join(parts)] if parts else []
 
 
 # ----------------------------------------------------------------------------- running

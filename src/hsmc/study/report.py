@@ -96,12 +96,14 @@ footer { margin-top: 40px; color: var(--muted); font-size: 12px; border-top: 1px
 # ----------------------------------------------------------------------------- folder kinds
 
 def detect_kind(folder) -> str:
-    """"run", "reproduce" or "sweep" by the files of ``folder``; ValueError if none fits."""
+    """"compare", "run", "reproduce" or "sweep" by the files of ``folder``; ValueError if none fits."""
     folder = Path(folder)
     if not folder.exists():
         raise ValueError(f"{folder}: no such folder")
     if not folder.is_dir():
         raise ValueError(f"{folder}: not a folder (give a run, reproduce or sweep output folder)")
+    if (folder / "compare.json").is_file():
+        return "compare"
     if (folder / "results.parquet").is_file() or (folder / "sweep.jsonl").is_file():
         return "sweep"
     if (folder / "claims.json").is_file():
@@ -769,13 +771,50 @@ def _histogram(data, metric: str):
     return fig
 
 
+# ----------------------------------------------------------------------------- compare
+
+def _compare_report(folder: Path) -> tuple[str, list, list]:
+    """``hsmc compare``'s folder: the gains table, the metrics table (ratios to the first
+    config; mean ± 95 % CI with seeds), compare.png and compare_box.png, compare.md."""
+    from .compare import gains_rows, metric_rows
+    data = _read_json(folder / "compare.json")
+    if not isinstance(data, dict) or not isinstance(data.get("configs"), list) or not data["configs"]:
+        raise ValueError(f"{folder / 'compare.json'}: not a comparison (no configs)")
+    notes = [f"warning: {w}" for w in data.get("warnings") or []]
+    try:
+        gh, gr = gains_rows(data)
+        mh, mr = metric_rows(data)
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{folder / 'compare.json'}: not a comparison this hsmc reads ({exc!r})") from None
+    seeds = data.get("seeds")
+    files = [("config", "file", "status")]
+    rows = [[c.get("name"), c.get("path"), _fmt(c.get("status"))] for c in data["configs"]]
+    caption = ("mean ± half-width of the 95 % confidence interval over " f"{seeds} seeds (Student t); "
+               if seeds else "") + "in parentheses the ratio to the first config's value"
+    sections = [("configs", "Configs", _table(list(files[0]), rows, kind="compare_configs")),
+                ("gains", "Controllers and their gains", _table(gh, gr, caption="the gains each controller ran "
+                                                                "with (applied, per joint after scaling)",
+                                                                kind="compare_gains")),
+                ("comparison", "Comparison", _table(mh, mr, caption=caption, kind="compare"))]
+    pngs = [folder / n for n in ("compare.png", "compare_box.png") if _is_png(folder / n)]
+    figs = "".join(_png_figure(p.read_bytes(), p.name, p.name) for p in pngs)
+    sections.append(("figures", "Figures", figs or '<p class="note">No figures in this folder.</p>'))
+    if (folder / "compare.md").is_file():
+        sections.append(("markdown", "compare.md", f"<details><summary>compare.md</summary><pre>"
+                                                   f"{_e(_read_text(folder / 'compare.md'))}</pre></details>"))
+    sections.append(("files", "Files", _files_table(folder)))
+    names = ", ".join(str(c.get("name")) for c in data["configs"])
+    return f"Comparison: {names}", sections, notes
+
+
 # ----------------------------------------------------------------------------- entry points
 
 def build_report(folder) -> str:
     """The report of ``folder`` as one HTML document (a str)."""
     folder = Path(folder)
     kind = detect_kind(folder)
-    title, sections, notes = {"run": _run_report, "reproduce": _reproduce_report, "sweep": _sweep_report}[kind](folder)
+    title, sections, notes = {"run": _run_report, "reproduce": _reproduce_report, "sweep": _sweep_report,
+                              "compare": _compare_report}[kind](folder)
     return _assemble(title, kind, folder, sections, notes)
 
 

@@ -1,0 +1,198 @@
+"""``hsmc compare`` (study/compare.py): configs side by side on short runs of the paper's Fig. 3.
+
+* the table's numbers are each config's own ``hsmc run`` metrics.json, to the bit, and the
+  ratios are value / the first config's;
+* the gains each controller ran with are in compare.json and compare.md;
+* with ``--seeds N`` the mean and the 95 % interval are numpy's and scipy's computation from
+  the per-seed values, each of which is the seed's own run; the same seeds give the same numbers;
+* a bad config (or fewer than 2, or --seeds without noise) is one line naming the file and
+  field, exit 2, and nothing is written;
+* ``hsmc report`` renders the comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import hsmc
+from hsmc.study import compare as C
+
+from test_cli import CLI, PNG_SIGNATURE, cli
+
+CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
+HYBRID, ASMC = CONFIG_DIR / "fig3_alg2.toml", CONFIG_DIR / "fig3_asmc.toml"
+# 0.3 s runs with both parameter jumps and two windows inside them
+SHORT = ("simulation.duration=0.3", "events.0.time=0.1", "events.1.time=0.2", "metrics.transient=0.05",
+         "metrics.windows={early=[0.0,0.15],late=[0.15,0.3]}")
+NOISE = ("simulation.noise={q=1e-3,dq=1e-2,seed=0}",)
+
+
+def _sets(settings):
+    return [x for s in settings for x in ("--set", s)]
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("compare")
+    res = cli("compare", HYBRID, ASMC, "--out", tmp / "cmp", *_sets(SHORT))
+    assert res.returncode == 0, res.stderr
+    runs = {}
+    for cfg in (HYBRID, ASMC):
+        r = cli("run", cfg, "--out", tmp / cfg.stem, *_sets(SHORT))
+        assert r.returncode == 0, r.stderr
+        runs[cfg.stem] = json.loads((tmp / cfg.stem / "metrics.json").read_text())
+    return tmp / "cmp", json.loads((tmp / "cmp" / "compare.json").read_text()), runs, res
+
+
+def test_table_is_each_runs_metrics_to_the_bit(compared):
+    _, data, runs, _ = compared
+    assert [c["name"] for c in data["configs"]] == ["fig3_alg2", "fig3_asmc"]
+    for c in data["configs"]:
+        m = runs[c["name"]]
+        got = c["metrics"]
+        for k in ("rms_error", "peak_error", "iae", "control_effort", "chattering", "peak_torque", "switches",
+                  "resets"):
+            assert got[k] == m[k], (c["name"], k)  # exact: the same float64 through JSON
+        for w in ("early", "late"):
+            for k in ("rms_error", "iae", "peak_error"):
+                assert got[f"windows.{w}.{k}"] == m["windows"][w][k], (c["name"], w, k)
+        assert c["status"] == "ok" and c["duration"] == 0.3
+    hybrid, asmc = data["configs"]
+    assert hybrid["metrics"]["final_candidate"] == runs["fig3_alg2"]["final_candidate"]
+    assert asmc["metrics"]["final_candidate"] is None  # not hybrid
+    assert hybrid["metrics"]["resets"] >= 1 and asmc["metrics"]["resets"] == 0
+    # not the same run twice: the two controllers differ
+    assert hybrid["metrics"]["chattering"] != asmc["metrics"]["chattering"]
+
+
+def test_ratios_to_the_first_config(compared):
+    _, data, _, _ = compared
+    first, second = data["configs"]
+    assert all(v == 1.0 for k, v in first["ratio"].items() if v is not None)
+    for k, v in second["metrics"].items():
+        ref = first["metrics"][k]
+        if k == "final_candidate" or v is None or not ref:
+            assert second["ratio"][k] is None, k
+        else:
+            assert second["ratio"][k] == v / ref, k
+    assert second["ratio"]["chattering"] != 1.0
+
+
+def test_gains_each_ran_with(compared):
+    out, data, _, res = compared
+    for c in data["configs"]:
+        ct = c["controller"]
+        assert ct["configured"] == {"lam": 2.0, "kd": 15.0, "k": 125.0, "phi": 0.7, "gamma": 10.0}
+        assert ct["applied"] == {"lam": [2.0, 2.0], "kd": [15.0, 15.0], "k": [125.0, 125.0], "phi": [0.7, 0.7],
+                                 "gamma": [10.0, 10.0]}
+    assert data["configs"][0]["controller"]["kind"] == "hybrid"
+    assert data["configs"][0]["controller"]["candidates"] == 41
+    assert data["configs"][1]["controller"]["kind"] == "adaptive_smc"
+    md = (out / "compare.md").read_text()
+    assert "| fig3_alg2 | hybrid (alg2, measured, 41 candidates) | given | 2 | 15 | 125 | 0.7 | 10 |" in md
+    assert "| fig3_asmc | adaptive_smc | given | 2 | 15 | 125 | 0.7 | 10 |" in md
+    c0, c1 = data["configs"]
+    row = next(ln for ln in md.splitlines() if ln.startswith("| chattering |"))
+    assert row == (f"| chattering | N m/s | {c0['metrics']['chattering']:.4g} | "
+                   f"{c1['metrics']['chattering']:.4g} ({c1['ratio']['chattering']:.3g}x) |")
+    assert (out / "compare.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert not (out / "compare_box.png").exists()
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
+    assert "metrics" in res.stdout and "fig3_asmc" in res.stdout
+
+
+def test_report_renders_the_comparison(compared):
+    out, data, _, _ = compared
+    res = cli("report", out)
+    assert res.returncode == 0, res.stderr
+    html = (out / "report.html").read_text()
+    assert "hsmc compare report" in html
+    assert 'data-table="compare"' in html and 'data-table="compare_gains"' in html
+    assert html.count("data:image/png;base64,") == 1
+    assert f"{data['configs'][1]['metrics']['windows.late.rms_error']:.4g}" in html
+
+
+def test_seeds_mean_and_interval_are_numpys(tmp_path):
+    res = cli("compare", HYBRID, ASMC, "--out", tmp_path / "s", "--seeds", "3", *_sets(SHORT + NOISE))
+    assert res.returncode == 0, res.stderr
+    data = json.loads((tmp_path / "s" / "compare.json").read_text())
+    assert data["seeds"] == 3
+    t = stats.t.ppf(0.975, 2)
+    for c in data["configs"]:
+        assert c["status"] == ["ok"] * 3 and c["seeds"] == [0, 1, 2]
+        for k, cell in c["metrics"].items():
+            v = np.array([x for x in cell["values"] if x is not None], dtype=np.float64)
+            if k == "final_candidate" and c["name"] == "fig3_asmc":
+                assert cell["n"] == 0 and cell["mean"] is None
+                continue
+            assert cell["n"] == v.size == 3, k
+            assert cell["mean"] == float(np.mean(v)), k
+            assert cell["ci95"] == pytest.approx(t * np.std(v, ddof=1) / math.sqrt(3), rel=1e-12, abs=0), k
+        # the noise acts: the seeds differ
+        assert np.std(c["metrics"]["rms_error"]["values"]) > 0
+        assert c["metrics"]["rms_error"]["ci95"] > 0
+    first, second = data["configs"]
+    assert second["ratio"]["rms_error"] == second["metrics"]["rms_error"]["mean"] / first["metrics"]["rms_error"]["mean"]
+    assert (tmp_path / "s" / "compare_box.png").read_bytes()[:8] == PNG_SIGNATURE
+    md = (tmp_path / "s" / "compare.md").read_text()
+    cell = second["metrics"]["rms_error"]
+    assert f"| rms_error | rad | " in md and f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in md
+    # seed 1 of the asmc config is that seed's own run
+    sc = hsmc.Scenario.from_toml(ASMC, SHORT + NOISE).with_overrides({"simulation.noise.seed": 1})
+    assert second["metrics"]["rms_error"]["values"][1] == sc.metrics(sc.run())["rms_error"]
+
+
+def test_same_seeds_same_numbers():
+    entries, _ = C.load_entries([HYBRID, ASMC], SHORT + NOISE, seeds=2)
+    a, _ = C.run_entries(entries)
+    b, _ = C.run_entries(entries)
+    ra, rb = C.build_result(entries, a, seeds=2), C.build_result(entries, b, seeds=2)
+    assert ra["configs"] == rb["configs"]
+
+
+def _one_error_line(res, *words):
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2, res.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
+    assert "Traceback" not in res.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def test_bad_config_exit_2_nothing_written(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(ASMC.read_text().replace("phi = 0.7", "phi = -0.7"))
+    out = tmp_path / "out"
+    res = cli("compare", HYBRID, bad, "--out", out, *_sets(SHORT))
+    _one_error_line(res, str(bad), "controller.phi")
+    assert not out.exists()
+    res = cli("compare", HYBRID, "--out", out)
+    _one_error_line(res, "at least 2 configs")
+    res = cli("compare", HYBRID, tmp_path / "missing.toml", "--out", out)
+    _one_error_line(res, "missing.toml")
+    res = cli("compare", HYBRID, ASMC, "--out", out, "--seeds", "3")  # no [simulation.noise]
+    _one_error_line(res, str(HYBRID), "simulation.noise")
+    res = cli("compare", HYBRID, ASMC, "--out", out, "--seeds", "1", *_sets(NOISE))
+    _one_error_line(res, "--seeds")
+    assert not out.exists()
+
+
+def test_one_warning_line_for_different_windows_and_durations():
+    _, notes = C.load_entries([HYBRID, ASMC], ())
+    assert notes == []
+    _, notes = C.load_entries([HYBRID, CONFIG_DIR / "fig2_alg2.toml"], ())  # both 40 s, other windows
+    assert len(notes) == 1 and "metrics windows" in notes[0] and "durations" not in notes[0]
+    _, notes = C.load_entries([HYBRID, CONFIG_DIR / "ur5_payload_asmc.toml"], ())  # 40 s and 20 s, other windows
+    assert len(notes) == 1 and "durations (fig3_alg2 40 s, ur5_payload_asmc 20 s" in notes[0]
+    assert "metrics windows" in notes[0] and "\n" not in notes[0]
+
+
+def test_labels_unique_for_the_same_config_twice():
+    entries, _ = C.load_entries([ASMC, ASMC], SHORT)
+    assert [e.label for e in entries] == ["fig3_asmc", "fig3_asmc#2"]
