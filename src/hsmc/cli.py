@@ -738,7 +738,7 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
     try:
         with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
             metrics, trajs = C.run_entries(entries, workers or None, prog)
-        result = C.build_result(entries, metrics, settings or (), notes, seeds)
+        result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs)
         written = C.write_outputs(result, entries, trajs, out)
     except KeyboardInterrupt:
         _ignore_signals()

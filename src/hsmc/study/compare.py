@@ -236,10 +236,11 @@ def _keys(rows) -> list[str]:
     return list(dict.fromkeys(k for r in rows for k in r))
 
 
-def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None = None) -> dict:
-    """The comparison as JSON-ready data (compare.json)."""
+def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None = None, trajectories=None) -> dict:
+    """The comparison as JSON-ready data (compare.json); with ``trajectories`` (the first run of
+    each config) also each config's reset log: time, source and target candidate."""
     configs = []
-    for e, runs in zip(entries, metrics):
+    for i, (e, runs) in enumerate(zip(entries, metrics)):
         hybrid = e.scenario.config.controller.kind == "hybrid"
         flats = [flat_metrics(m, hybrid) for m in runs]
         row = {"name": e.label, "scenario": e.scenario.name, "path": str(e.path),
@@ -258,6 +259,10 @@ def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None =
             row["seeds"] = list(range(seeds))
             row["metrics"] = {k: {**confidence([f.get(k) for f in flats]), "values": [f.get(k) for f in flats]}
                               for k in _keys(flats)}
+        tr = trajectories[i] if trajectories is not None else None
+        if tr is not None and e.scenario.config.controller.kind == "hybrid":
+            row["resets_log" + ("_seed0" if seeds else "")] = [
+                {"t": float(r.t), "source": int(r.source), "target": int(r.target)} for r in tr.switches]
         configs.append(row)
     _add_ratios(configs, seeds is not None)
     return {"kind": "compare", "seeds": seeds, "settings": list(settings or ()), "warnings": list(warnings),
@@ -317,7 +322,9 @@ def gains_rows(result) -> tuple[list, list]:
         ct = c["controller"]
         kind = ct["kind"] + (f" ({ct['supervisor']}, {ct['criterion']}, {ct['candidates']} candidates)"
                              if ct["kind"] == "hybrid" else "")
-        mode = ct["gains_mode"] + (" (applied per joint)" if ct["gains_mode"] == "scaled" else "")
+        conf = ct.get("configured", {})
+        mode = ct["gains_mode"] + (f" (kd {_vec(conf['kd'])}, k {_vec(conf['k'])} x 1/(M^-1)_jj at q0)"
+                                   if ct["gains_mode"] == "scaled" and "kd" in conf and "k" in conf else "")
         rows.append([c["name"], kind, mode] + [_vec(ct["applied"][g]) if g in ct["applied"] else "–"
                                                for g in GAINS])
     return header, rows
@@ -403,8 +410,9 @@ def plot_traces(entries, trajectories, seeded: bool = False):
         color = f"C{i % 10}"
         if tr is None or not len(tr.t):
             continue
-        ax_e.plot(tr.t, np.linalg.norm(tr.e, axis=1), color=color, linewidth=0.9)
-        ax_t.plot(tr.t, np.linalg.norm(tr.tau, axis=1), color=color, linewidth=0.9)
+        z = 3 + len(entries) - i  # the first config on top (the reference of the ratios)
+        ax_e.plot(tr.t, np.linalg.norm(tr.e, axis=1), color=color, linewidth=0.9, zorder=z)
+        ax_t.plot(tr.t, np.linalg.norm(tr.tau, axis=1), color=color, linewidth=0.9, zorder=z)
         resets = [r.t for r in tr.switches]
         if resets:
             ax_e.vlines(resets, 0.95 - 0.03 * i, 1.0 - 0.03 * i, transform=ax_e.get_xaxis_transform(),
@@ -423,7 +431,7 @@ def plot_traces(entries, trajectories, seeded: bool = False):
     if events:
         handles.append(Line2D([], [], color=EVENT_COLOR, linestyle="-.", label="parameter jump (plant)"))
     handles.append(Line2D([], [], color="0.3", linewidth=0.8, label="ticks at top: estimator resets"))
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 5), fontsize=8, frameon=False)
     fig.suptitle("error and torque norms (Euclidean over the joints)" + (", seed 0" if seeded else ""), fontsize=10)
     return fig
 

@@ -1,4 +1,4 @@
-"""One self-contained HTML report of a ``run``, ``reproduce`` or ``sweep`` folder.
+"""One self-contained HTML report of a ``run``, ``reproduce``, ``sweep`` or ``compare`` folder.
 
 ``write_report(folder)`` looks at what the folder holds (:func:`detect_kind`) and writes
 ``folder/report.html`` (or ``out``): the config when the folder records one, the metric
@@ -787,11 +787,10 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison this hsmc reads ({exc!r})") from None
     seeds = data.get("seeds")
-    files = [("config", "file", "status")]
     rows = [[c.get("name"), c.get("path"), _fmt(c.get("status"))] for c in data["configs"]]
-    caption = ("mean ± half-width of the 95 % confidence interval over " f"{seeds} seeds (Student t); "
+    caption = (f"mean ± half-width of the 95 % confidence interval over {seeds} seeds (Student t); "
                if seeds else "") + "in parentheses the ratio to the first config's value"
-    sections = [("configs", "Configs", _table(list(files[0]), rows, kind="compare_configs")),
+    sections = [("configs", "Configs", _table(["config", "file", "status"], rows, kind="compare_configs")),
                 ("gains", "Controllers and their gains", _table(gh, gr, caption="the gains each controller ran "
                                                                 "with (applied, per joint after scaling)",
                                                                 kind="compare_gains")),
