@@ -196,3 +196,35 @@ def test_one_warning_line_for_different_windows_and_durations():
 def test_labels_unique_for_the_same_config_twice():
     entries, _ = C.load_entries([ASMC, ASMC], SHORT)
     assert [e.label for e in entries] == ["fig3_asmc", "fig3_asmc#2"]
+
+
+def _compare_file(tmp_path, **extra) -> Path:
+    lines = [f'configs = ["{HYBRID}", "{ASMC}"]', "seeds = 3",
+             "set = [" + ", ".join(f"'{s}'" for s in SHORT + NOISE) + "]"]
+    lines += [f"{k} = {v}" for k, v in extra.items()]
+    path = tmp_path / "cmp.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_compare_file_resumes_from_its_records(tmp_path):
+    spec = _compare_file(tmp_path)
+    out = tmp_path / "out"
+    first = cli("compare", spec, "--out", out)
+    assert first.returncode == 0, first.stderr
+    records = (out / "compare.jsonl").read_text().splitlines()
+    assert len(records) == 4  # seeds 1 and 2 of both configs (seed 0 is rerun for its traces)
+    data = (out / "compare.json").read_text()
+    again = cli("compare", spec, "--out", out)
+    assert again.returncode == 0, again.stderr
+    assert "4 runs taken from" in again.stdout
+    assert (out / "compare.jsonl").read_text().splitlines() == records  # nothing run twice
+    assert (out / "compare.json").read_text() == data  # the same numbers from the records
+    assert json.loads(data)["seeds"] == 3
+
+
+def test_compare_file_bad_key_exit_2(tmp_path):
+    spec = _compare_file(tmp_path, controllers='["x"]')
+    res = cli("compare", spec, "--out", tmp_path / "out")
+    _one_error_line(res, str(spec), "controllers", "unknown key")
+    assert not (tmp_path / "out").exists()

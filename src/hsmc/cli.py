@@ -709,7 +709,8 @@ def plot(folder: Path = typer.Argument(..., help="sweep folder (results.parquet,
 
 @app.command()
 def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario TOML files (the first is the "
-                                                          "reference of the ratios)"),
+                                                          "reference of the ratios), or one comparison file "
+                                                          "(COMPARE.toml: configs, seeds, set; resumable)"),
             out: Path = typer.Option(..., "--out", help="output folder: compare.json, compare.md, compare.png "
                                                         "(and compare_box.png with --seeds)"),
             settings: list[str] = _SET_OPTION,
@@ -723,38 +724,57 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
 
     if workers < 0 or workers > 4096:
         _fail(f"--workers: must be 0 (all cores) or a thread count up to 4096 (got {workers})")
+    spec = None
     try:
+        if len(configs) == 1 and C.is_compare_file(configs[0]):
+            spec = C.load_compare_file(configs[0], settings or (), seeds)
+            configs, settings, seeds = spec.configs, spec.settings, spec.seeds
         entries, notes = C.load_entries(configs, settings or (), seeds)
     except (C.CompareError, ValueError) as exc:
         _fail(str(exc))
     _check_out(out)
-    for e in entries:
-        for line in e.warnings:
-            _warn(f"{e.path}: {line}")
-    for line in notes:
+    for line in [f"{e.path}: {w}" for e in entries for w in e.warnings] + notes:
         _warn(line)
-    created = not out.exists()
-    restore = _interrupt_on_sigterm()
-    try:
-        with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
-            metrics, trajs = C.run_entries(entries, workers or None, prog)
-        result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs)
-        written = C.write_outputs(result, entries, trajs, out)
-    except KeyboardInterrupt:
-        _ignore_signals()
-        _remove_if_created(out, created)
-        _interrupted("interrupted: nothing written")
-    except OSError as exc:
-        _remove_if_created(out, created)
-        _fail(f"--out: cannot write to {out} ({exc.strerror or exc})")
-    finally:
-        restore()
+    result, written, resumed = _compare_run(C, entries, notes, settings, seeds, out, spec is not None, workers)
     _print_compare(result, written)
+    if resumed:
+        out_console.print(f"{resumed} runs taken from {out / C.CHECKPOINT} (recorded by an earlier call)",
+                          markup=False, emoji=False, highlight=False)
     bad = [(c["name"], s) for c in result["configs"] for s in ([c["status"]] if not seeds else c["status"])
            if s != "ok"]
     if bad:
         _fail(f"{len(bad)} of {sum(len(e.scenarios) for e in entries)} runs did not end ok ("
               + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); their rows are marked in compare.md", 1)
+
+
+def _compare_run(C, entries, notes, settings, seeds, out: Path, resumable: bool, workers: int):
+    """Run and write a comparison; Ctrl-C or SIGTERM: nothing written (the folder removed when
+    this call made it), except a comparison file's records (OUT/compare.jsonl), kept to resume."""
+    created = not out.exists()
+    restore = _interrupt_on_sigterm()
+    resumed: list = []
+    try:
+        checkpoint = None
+        if resumable and seeds:
+            out.mkdir(parents=True, exist_ok=True)
+            checkpoint = out / C.CHECKPOINT
+        with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
+            metrics, trajs = C.run_entries(entries, workers or None, prog, checkpoint, resumed)
+        result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs)
+        written = C.write_outputs(result, entries, trajs, out)
+    except KeyboardInterrupt:
+        _ignore_signals()
+        if checkpoint is not None and checkpoint.is_file():
+            _interrupted(f"interrupted: the finished runs are kept in {checkpoint}; rerun to resume")
+        _remove_if_created(out, created)
+        _interrupted("interrupted: nothing written")
+    except OSError as exc:
+        if checkpoint is None:
+            _remove_if_created(out, created)
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc})")
+    finally:
+        restore()
+    return result, written, (resumed[0] if resumed else 0)
 
 
 def _remove_if_created(out: Path, created: bool) -> None:

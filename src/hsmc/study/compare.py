@@ -29,7 +29,7 @@ from .._io import atomic_open
 from .config import ConfigError, apply_settings, read_toml
 from .scenario import Scenario
 
-__all__ = ["CompareError", "Entry", "load_entries", "run_entries", "build_result", "write_outputs", "markdown",
+__all__ = ["CompareError", "Entry", "CompareFile", "is_compare_file", "load_compare_file", "load_entries", "run_entries", "build_result", "write_outputs", "markdown",
            "confidence", "METRICS", "WINDOW_METRICS", "GAINS", "OUTPUTS", "MAX_SEEDS"]
 
 #: whole-run metrics of ``study.metrics`` shown, with their units
@@ -137,12 +137,79 @@ def _differences(entries) -> list[str]:
     return ["the configs differ in " + " and in ".join(parts)] if parts else []
 
 
+# ----------------------------------------------------------------------------- COMPARE.toml
+
+#: the keys of a comparison file
+FILE_KEYS = ("name", "description", "configs", "seeds", "set")
+CHECKPOINT = "compare.jsonl"
+
+
+@dataclass
+class CompareFile:
+    """A comparison file: the configs (paths relative to the file), the settings applied to
+    every config, the seeds (None: one run each)."""
+
+    path: Path
+    name: str
+    configs: list
+    settings: tuple
+    seeds: int | None
+
+
+def is_compare_file(path) -> bool:
+    """Whether ``path`` is a TOML comparison file (a top-level ``configs`` list), not a scenario."""
+    try:
+        return isinstance(read_toml(path).get("configs"), list)
+    except (ConfigError, OSError):
+        return False
+
+
+def load_compare_file(path, settings=(), seeds: int | None = None) -> CompareFile:
+    """Read and check a comparison file; ``settings`` (--set) come after the file's ``set``,
+    ``seeds`` (--seeds) replaces the file's.  ConfigError naming the file and the key."""
+    path = Path(path)
+    data = read_toml(path)
+    src = str(path)
+    for key in data:
+        if key not in FILE_KEYS:
+            raise ConfigError(key, f"unknown key in a comparison file (expected {', '.join(FILE_KEYS)})", src)
+    configs = data.get("configs")
+    if not isinstance(configs, list) or not all(isinstance(c, str) and c for c in configs):
+        raise ConfigError("configs", "must be a list of scenario file paths (relative to this file)", src)
+    given = data.get("set", [])
+    if not isinstance(given, list) or not all(isinstance(x, str) for x in given):
+        raise ConfigError("set", 'must be a list of "KEY=VALUE" strings, as --set takes', src)
+    file_seeds = data.get("seeds")
+    if file_seeds is not None and (isinstance(file_seeds, bool) or not isinstance(file_seeds, int)):
+        raise ConfigError("seeds", f"must be a whole number of seeds (got {file_seeds!r})", src)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str):
+        raise ConfigError("name", "must be a string", src)
+    return CompareFile(path, name, [path.parent / c for c in configs], tuple(given) + tuple(settings or ()),
+                       file_seeds if seeds is None else seeds)
+
+
+def identity_hash(entries) -> str:
+    """A hash of every run of the comparison (the resolved configs of each seed), the tag of
+    its records in compare.jsonl."""
+    import hashlib
+    import json
+    text = json.dumps([[sc.to_dict() for sc in e.scenarios] for e in entries], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 # ----------------------------------------------------------------------------- running
 
-def run_entries(entries, workers: int | None = None, progress=None):
+def run_entries(entries, workers: int | None = None, progress=None, checkpoint=None, resumed=None):
     """Run every scenario: returns (metrics, trajectories) per entry, the metrics a list over
     seeds and the trajectory that of the first scenario (seed 0).  Ctrl-C raises
-    KeyboardInterrupt once the runs under way end (``run_batch``)."""
+    KeyboardInterrupt once the runs under way end (``run_batch``).
+
+    With ``checkpoint`` (a JSON-lines file, the comparison file's form) the runs of seeds
+    1 .. N-1 are recorded there as they end, tagged with :func:`identity_hash`, and a later
+    call skips those already recorded (resumed); their metrics come back as recorded (strict
+    JSON: the same float64 values).  The first run of each config is always computed (its
+    trajectory is plotted).  ``resumed`` (a list) receives the number of runs resumed."""
     from .batch import run_batch
     total = sum(len(e.scenarios) for e in entries)
     done = [0]
@@ -154,7 +221,11 @@ def run_entries(entries, workers: int | None = None, progress=None):
     first = run_batch([e.scenario for e in entries], workers=workers, keep_trajectories=True, progress=tick)
     done[0] = len(entries)
     rest_scs = [sc for e in entries for sc in e.scenarios[1:]]
-    rest = run_batch(rest_scs, workers=workers, progress=tick).metrics if rest_scs else []
+    kw = {} if checkpoint is None else {"checkpoint": checkpoint, "tag": identity_hash(entries)}
+    later = run_batch(rest_scs, workers=workers, progress=tick, **kw) if rest_scs else None
+    rest = later.metrics if later is not None else []
+    if resumed is not None:
+        resumed.append(later.resumed if later is not None else 0)
     metrics, k = [], 0
     for i, e in enumerate(entries):
         more = len(e.scenarios) - 1
