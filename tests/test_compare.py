@@ -228,3 +228,33 @@ def test_compare_file_bad_key_exit_2(tmp_path):
     res = cli("compare", spec, "--out", tmp_path / "out")
     _one_error_line(res, str(spec), "controllers", "unknown key")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_writes_nothing_and_a_compare_file_keeps_its_records(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "quick"
+    args = [sys.executable, "-m", "hsmc.cli", "compare", str(HYBRID), str(ASMC), "--seeds", "400", "--set", NOISE[0]]
+    proc = subprocess.Popen(args + ["--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)  # loaded and running: 800 runs of 40 s take far longer
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and err.splitlines() == ["interrupted: nothing written"], err
+    assert not out.exists()
+    spec = tmp_path / "cmp.toml"
+    spec.write_text(f'configs = ["{HYBRID}", "{ASMC}"]\nseeds = 400\nset = ["{NOISE[0]}"]\n')
+    out = tmp_path / "file"
+    proc = subprocess.Popen([sys.executable, "-m", "hsmc.cli", "compare", str(spec), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "compare.jsonl").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.splitlines() == [f"interrupted: the finished runs are kept in {out / 'compare.jsonl'}; rerun to resume"]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["compare.jsonl"]
