@@ -174,13 +174,19 @@ def test_bad_config_exit_2_nothing_written(tmp_path):
     assert not out.exists()
     res = cli("compare", HYBRID, "--out", out)
     _one_error_line(res, "at least 2 configs")
-    res = cli("compare", HYBRID, tmp_path / "missing.toml", "--out", out)
-    _one_error_line(res, "missing.toml")
-    res = cli("compare", HYBRID, ASMC, "--out", out, "--seeds", "3")  # no [simulation.noise]
-    _one_error_line(res, str(HYBRID), "simulation.noise")
-    res = cli("compare", HYBRID, ASMC, "--out", out, "--seeds", "1", *_sets(NOISE))
-    _one_error_line(res, "--seeds")
     assert not out.exists()
+    # the same checks, one line each, through the Python API (a subprocess costs seconds)
+    for paths, settings, seeds, words in [
+            ([HYBRID, tmp_path / "missing.toml"], (), None, ["missing.toml", "no such config file"]),
+            ([HYBRID, ASMC], (), 3, [str(HYBRID), "simulation.noise", "no [simulation.noise] table"]),
+            ([HYBRID, ASMC], ("simulation.noise={q=0.0,dq=0.0,seed=0}",), 3, [str(HYBRID), "every seed"]),
+            ([HYBRID, ASMC], NOISE, 1, ["--seeds", "(got 1)"]),
+            ([HYBRID, bad], SHORT, None, [str(bad), "controller.phi"])]:
+        with pytest.raises(C.CompareError) as exc:
+            C.load_entries(paths, settings, seeds)
+        assert "\n" not in str(exc.value)
+        for w in words:
+            assert w in str(exc.value), (w, str(exc.value))
 
 
 def test_one_warning_line_for_different_windows_and_durations():
