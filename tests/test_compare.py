@@ -143,6 +143,10 @@ def test_seeds_mean_and_interval_are_numpys(tmp_path):
     md = (tmp_path / "s" / "compare.md").read_text()
     cell = second["metrics"]["rms_error"]
     assert f"| rms_error | rad | " in md and f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in md
+    from hsmc.study.report import build_report
+    html = build_report(tmp_path / "s")
+    assert html.count("data:image/png;base64,") == 2  # the traces and the box plots
+    assert f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in html and "over 3 seeds" in html
     # seed 1 of the asmc config is that seed's own run
     sc = hsmc.Scenario.from_toml(ASMC, SHORT + NOISE).with_overrides({"simulation.noise.seed": 1})
     assert second["metrics"]["rms_error"]["values"][1] == sc.metrics(sc.run())["rms_error"]
