@@ -268,3 +268,34 @@ def test_ctrl_c_writes_nothing_and_a_compare_file_keeps_its_records(tmp_path):
     assert proc.returncode == 130, err
     assert err.splitlines() == [f"interrupted: the finished runs are kept in {out / 'compare.jsonl'}; rerun to resume"]
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["compare.jsonl"]
+
+
+def test_a_diverged_run_is_written_marked_and_exits_1(tmp_path):
+    diverge = ("controller.boundary=sign", "controller.k=1e6", "controller.phi=1e-6", "simulation.state_bound=50.0")
+    short = ("simulation.duration=0.3", "events=[]", "metrics.windows={}")
+    res = cli("compare", ASMC, CONFIG_DIR / "fig2_smc.toml", "--out", tmp_path / "d", *_sets(short + diverge))
+    assert res.returncode == 1, res.stderr
+    assert res.stderr.strip().splitlines()[-1].startswith("error: 2 of 2 runs did not end ok (fig2_smc: diverged")
+    data = json.loads((tmp_path / "d" / "compare.json").read_text())
+    assert [c["status"] for c in data["configs"]] == ["diverged", "diverged"]
+    assert all(c["errors"] and c["metrics"]["rms_error"] is not None for c in data["configs"])
+    assert "status diverged" in (tmp_path / "d" / "compare.md").read_text()
+
+
+@pytest.mark.slow
+def test_the_documented_ur5_table_is_what_the_code_gives():
+    """docs/comparison.md's first table (docs/results/compare_ur5/compare.json) reproduces."""
+    root = Path(__file__).resolve().parents[1]
+    doc = json.loads((root / "docs" / "results" / "compare_ur5" / "compare.json").read_text())
+    paths = [root / c["path"] for c in doc["configs"]]
+    entries, _ = C.load_entries(paths)
+    metrics, trajs = C.run_entries(entries)
+    fresh = json.loads(json.dumps(C.build_result(entries, metrics, trajectories=trajs), default=float))
+    for old, new in zip(doc["configs"], fresh["configs"]):
+        assert new["metrics"] == old["metrics"] and new["ratio"] == old["ratio"], old["name"]
+        assert new["controller"] == old["controller"] and new.get("resets_log") == old.get("resets_log")
+    hybrid, asmc, paper = fresh["configs"]
+    # what the docs say of it
+    assert asmc["ratio"]["windows.after_pickup.rms_error"] > 4.5 and asmc["ratio"]["windows.after_drop.rms_error"] > 6
+    assert paper["metrics"]["windows.after_pickup.rms_error"] > 10 * asmc["metrics"]["windows.after_pickup.rms_error"]
+    assert hybrid["metrics"]["final_candidate"] == 5 and paper["metrics"]["final_candidate"] == 10

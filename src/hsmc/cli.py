@@ -744,7 +744,7 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
            if s != "ok"]
     if bad:
         _fail(f"{len(bad)} of {sum(len(e.scenarios) for e in entries)} runs did not end ok ("
-              + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); their rows are marked in compare.md", 1)
+              + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); compare.md gives each config's status", 1)
 
 
 def _compare_run(C, entries, notes, settings, seeds, out: Path, resumable: bool, workers: int):
