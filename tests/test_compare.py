@@ -60,7 +60,7 @@ def test_table_is_each_runs_metrics_to_the_bit(compared):
                   "resets"):
             assert got[k] == m[k], (c["name"], k)  # exact: the same float64 through JSON
         for w in ("early", "late"):
-            for k in ("rms_error", "iae", "peak_error"):
+            for k in ("rms_error", "iae", "peak_error", "control_effort", "chattering", "peak_torque"):
                 assert got[f"windows.{w}.{k}"] == m["windows"][w][k], (c["name"], w, k)
         assert c["status"] == "ok" and c["duration"] == 0.3
     hybrid, asmc = data["configs"]
@@ -299,3 +299,24 @@ def test_the_documented_ur5_table_is_what_the_code_gives():
     assert asmc["ratio"]["windows.after_pickup.rms_error"] > 4.5 and asmc["ratio"]["windows.after_drop.rms_error"] > 6
     assert paper["metrics"]["windows.after_pickup.rms_error"] > 10 * asmc["metrics"]["windows.after_pickup.rms_error"]
     assert hybrid["metrics"]["final_candidate"] == 5 and paper["metrics"]["final_candidate"] == 10
+
+
+def test_window_torque_metrics_are_numpys_and_piece_invariant():
+    """study.metrics' per-window control effort, chattering and peak |tau| (added for the
+    comparison): numpy's computation on the window's rows, and the same bits in pieces."""
+    from hsmc.study.metrics import MetricsAccumulator
+    sc = hsmc.Scenario.from_toml(HYBRID, SHORT)
+    tr = sc.run()
+    whole = sc.metrics(tr)
+    acc = MetricsAccumulator(tr.period, tr.n, 0.05, dict(sc.config.metrics.windows))
+    for piece in sc.run_segments(37):
+        acc.add(piece)
+    assert acc.result()["windows"] == whole["windows"]
+    for name, (a, b) in sc.config.metrics.windows.items():
+        tau = tr.tau[tr.window_slice(a, b)]
+        w = whole["windows"][name]
+        assert w["control_effort"] == pytest.approx(np.mean(np.sum(tau ** 2, axis=1)), rel=1e-13)
+        assert w["chattering"] == pytest.approx(np.abs(np.diff(tau, axis=0)).sum() / (len(tau) * tr.period),
+                                                rel=1e-13)
+        assert w["peak_torque"] == np.abs(tau).max()
+    assert whole["windows"]["early"]["control_effort"] != whole["windows"]["late"]["control_effort"]

@@ -36,7 +36,8 @@ __all__ = ["CompareError", "Entry", "CompareFile", "is_compare_file", "load_comp
 METRICS = {"rms_error": "rad", "peak_error": "rad", "iae": "rad s", "control_effort": "(N m)^2",
            "chattering": "N m/s", "peak_torque": "N m", "switches": "", "resets": "", "final_candidate": ""}
 #: per-window metrics of ``study.metrics``
-WINDOW_METRICS = {"rms_error": "rad", "iae": "rad s", "peak_error": "rad"}
+WINDOW_METRICS = {"rms_error": "rad", "iae": "rad s", "peak_error": "rad", "control_effort": "(N m)^2",
+                  "chattering": "N m/s", "peak_torque": "N m"}
 #: the gains reported per controller, where the controller has them (config key: controller attribute)
 GAINS = ("lam", "kd", "k", "phi", "gamma")
 #: no ratio for these (an index, not an amount)

@@ -17,6 +17,10 @@ Definitions (T the control period, e_kj the error of joint j at sample k):
   joint.
 
 Windows (``windows``, :func:`rms`, :func:`iae`) cover the samples with start <= t < stop.
+Each window has ``rms_error`` (and per joint), ``iae``, ``peak_error`` (max |e|), and the
+torque's ``control_effort`` (mean tau^T tau over the window's m samples), ``chattering``
+(the total variation of tau between consecutive samples both in the window, per second
+of window, m T) and ``peak_torque`` (max |tau|).
 A window with no samples (start = stop, or wholly after the end of the run, e.g. of a
 diverged or shortened run) has NaN for every metric, ``rms_error``, ``iae`` and
 ``peak_error`` alike (null in JSON): there is nothing to measure, and 0 would read as a
@@ -83,6 +87,9 @@ class MetricsAccumulator:
         self._i_after = self._rows(transient, np.inf)[0]
         self._joint, self._scalar, self._win_sums = K.new_sums(self.n, len(self.windows))
         self._resets, self._last = 0, None
+        # per window: sum tau^T tau, sum_j |tau_k - tau_{k-1}| (both rows in the window), max |tau|
+        self._wtau = np.zeros((len(self.windows), 3))
+        self._last_tau = None
         self._limits = None
         if limits is not None:
             self._limits = tuple(np.broadcast_to(np.asarray(getattr(limits, f), float), (self.n,))
@@ -100,6 +107,7 @@ class MetricsAccumulator:
         """Add the next rows of the run (a piece starting where the last one ended)."""
         if piece.e.shape[1:] != (self.n,):
             raise ValueError(f"the piece has {piece.e.shape[1:]} error columns, the accumulator n = {self.n}")
+        self._add_window_torques(np.asarray(piece.tau, dtype=np.float64), int(self._scalar[K.ROWS]))
         K.trajectory_sums(np.ascontiguousarray(piece.e), np.ascontiguousarray(piece.tau),
                           np.ascontiguousarray(piece.candidate), int(self._scalar[K.ROWS]), self._i_after,
                           self._win, self._joint, self._scalar, self._win_sums)
@@ -108,6 +116,33 @@ class MetricsAccumulator:
             self._add_violations(piece)
         if piece.t.size or self._last is None:
             self._last = piece
+
+    def _add_window_torques(self, tau, k0: int) -> None:
+        """The windows' torque sums over run rows k0 .. k0 + len(tau) - 1, each added row by
+        row in order (element-wise operations and a sequential cumsum), so that any split of
+        the run into pieces gives the same bits."""
+        rows = tau.shape[0]
+        if not rows or not len(self.windows):
+            self._last_tau = tau[-1].copy() if rows else self._last_tau
+            return
+        sq, step, peak = tau[:, 0] * tau[:, 0], np.zeros(rows), np.abs(tau[:, 0])
+        prev = np.vstack([tau[:1] if self._last_tau is None else self._last_tau[None, :], tau[:-1]])
+        step += np.abs(tau[:, 0] - prev[:, 0])
+        for j in range(1, tau.shape[1]):
+            sq += tau[:, j] * tau[:, j]
+            step += np.abs(tau[:, j] - prev[:, j])
+            peak = np.maximum(peak, np.abs(tau[:, j]))
+        for w, (a, b) in enumerate(self._win):
+            i0, i1 = max(int(a), k0) - k0, min(int(b), k0 + rows) - k0
+            if i1 <= i0:
+                continue
+            acc = self._wtau[w]
+            acc[0] = np.cumsum(np.concatenate(([acc[0]], sq[i0:i1])))[-1]
+            j0 = max(i0, int(a) - k0 + 1)  # a step counts when its previous row is in the window too
+            if i1 > j0:
+                acc[1] = np.cumsum(np.concatenate(([acc[1]], step[j0:i1])))[-1]
+            acc[2] = max(acc[2], float(peak[i0:i1].max()))
+        self._last_tau = tau[-1].copy()
 
     def _add_violations(self, piece: Trajectory) -> None:
         lo, hi, vmax, effort = self._limits
@@ -164,6 +199,9 @@ class MetricsAccumulator:
                 "rms_error_per_joint": np.sqrt(ws[:n] / m).tolist() if m else [],
                 "iae": float(ws[n:2 * n].sum() * T) if m else nan,
                 "peak_error": float(ws[2 * n]) if m else nan,
+                "control_effort": float(self._wtau[w, 0] / m) if m else nan,
+                "chattering": float(self._wtau[w, 1] / (m * T)) if m else nan,
+                "peak_torque": float(self._wtau[w, 2]) if m else nan,
             }
         if self._limits is not None:
             out["limit_violations"] = {
