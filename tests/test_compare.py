@@ -230,7 +230,8 @@ def test_compare_file_resumes_from_its_records(tmp_path):
     assert "4 runs taken from" in again.stdout
     assert (out / "compare.jsonl").read_text().splitlines() == records  # nothing run twice
     assert (out / "compare.json").read_text() == data  # the same numbers from the records
-    assert json.loads(data)["seeds"] == 3
+    assert json.loads(data)["seeds"] == 3 and json.loads(data)["name"] == "cmp"
+    assert (out / "compare.md").read_text().startswith("# Comparison: cmp (fig3_alg2, fig3_asmc)\n")
 
 
 def test_compare_file_bad_key_exit_2(tmp_path):

@@ -735,7 +735,7 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
     _check_out(out)
     for line in [f"{e.path}: {w}" for e in entries for w in e.warnings] + notes:
         _warn(line)
-    result, written, resumed = _compare_run(C, entries, notes, settings, seeds, out, spec is not None, workers)
+    result, written, resumed = _compare_run(C, entries, notes, settings, seeds, out, spec, workers)
     _print_compare(result, written)
     if resumed:
         out_console.print(f"{resumed} runs taken from {out / C.CHECKPOINT} (recorded by an earlier call)",
@@ -747,7 +747,7 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
               + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); compare.md gives each config's status", 1)
 
 
-def _compare_run(C, entries, notes, settings, seeds, out: Path, resumable: bool, workers: int):
+def _compare_run(C, entries, notes, settings, seeds, out: Path, spec, workers: int):
     """Run and write a comparison; Ctrl-C or SIGTERM: nothing written (the folder removed when
     this call made it), except a comparison file's records (OUT/compare.jsonl), kept to resume."""
     created = not out.exists()
@@ -755,12 +755,13 @@ def _compare_run(C, entries, notes, settings, seeds, out: Path, resumable: bool,
     resumed: list = []
     try:
         checkpoint = None
-        if resumable and seeds:
+        if spec is not None and seeds:
             out.mkdir(parents=True, exist_ok=True)
             checkpoint = out / C.CHECKPOINT
         with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
             metrics, trajs = C.run_entries(entries, workers or None, prog, checkpoint, resumed)
-        result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs)
+        result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs,
+                                spec.name if spec is not None else None)
         written = C.write_outputs(result, entries, trajs, out)
     except KeyboardInterrupt:
         _ignore_signals()

@@ -308,7 +308,8 @@ def _keys(rows) -> list[str]:
     return list(dict.fromkeys(k for r in rows for k in r))
 
 
-def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None = None, trajectories=None) -> dict:
+def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None = None, trajectories=None,
+                 name: str | None = None) -> dict:
     """The comparison as JSON-ready data (compare.json); with ``trajectories`` (the first run of
     each config) also each config's reset log: time, source and target candidate."""
     configs = []
@@ -337,7 +338,7 @@ def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None =
                 {"t": float(r.t), "source": int(r.source), "target": int(r.target)} for r in tr.switches]
         configs.append(row)
     _add_ratios(configs, seeds is not None)
-    return {"kind": "compare", "seeds": seeds, "settings": list(settings or ()), "warnings": list(warnings),
+    return {"kind": "compare", "name": name, "seeds": seeds, "settings": list(settings or ()), "warnings": list(warnings),
             "keys": _keys([c["metrics"] for c in configs]), "units": _units(configs), "configs": configs}
 
 
@@ -441,7 +442,7 @@ def markdown(result) -> str:
     """compare.md: the gains table and the metrics table, with how to read them."""
     seeded = result["seeds"]
     names = ", ".join(c["name"] for c in result["configs"])
-    out = [f"# Comparison: {names}", ""]
+    out = [f"# Comparison: {result['name']} ({names})" if result.get("name") else f"# Comparison: {names}", ""]
     if result["settings"]:
         out += ["Settings applied to every config: " + ", ".join(f"`--set {s}`" for s in result["settings"]), ""]
     out += [f"- {c['name']}: `{c['path']}`, status {c['status'] if not seeded else _statuses(c['status'])}"

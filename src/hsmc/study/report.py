@@ -803,7 +803,7 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
                                                    f"{_e(_read_text(folder / 'compare.md'))}</pre></details>"))
     sections.append(("files", "Files", _files_table(folder)))
     names = ", ".join(str(c.get("name")) for c in data["configs"])
-    return f"Comparison: {names}", sections, notes
+    return f"Comparison: {data['name']} ({names})" if data.get("name") else f"Comparison: {names}", sections, notes
 
 
 # ----------------------------------------------------------------------------- entry points
