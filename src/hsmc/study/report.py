@@ -818,7 +818,7 @@ def build_report(folder) -> str:
 
 
 def write_report(folder, out=None) -> Path:
-    """Write the report of ``folder`` (a run, reproduce or sweep output folder) to ``out``
+    """Write the report of ``folder`` (a run, reproduce, sweep or compare output folder) to ``out``
     (default ``folder/report.html``) atomically; returns the path written.  ValueError for
     a folder that is none of these; OSError if ``out`` cannot be written."""
     folder = Path(folder)
