@@ -295,11 +295,21 @@ def test_the_documented_ur5_table_is_what_the_code_gives():
     for old, new in zip(doc["configs"], fresh["configs"]):
         assert new["metrics"] == old["metrics"] and new["ratio"] == old["ratio"], old["name"]
         assert new["controller"] == old["controller"] and new.get("resets_log") == old.get("resets_log")
+        assert new.get("reidentification") == old.get("reidentification")
     hybrid, asmc, paper = fresh["configs"]
     # what the docs say of it
     assert asmc["ratio"]["windows.after_pickup.rms_error"] > 4.5 and asmc["ratio"]["windows.after_drop.rms_error"] > 6
     assert paper["metrics"]["windows.after_pickup.rms_error"] > 10 * asmc["metrics"]["windows.after_pickup.rms_error"]
     assert hybrid["metrics"]["final_candidate"] == 5 and paper["metrics"]["final_candidate"] == 10
+    # re-identification: the hybrid's from its reset log (candidate i <-> 0.25 (i - 1) kg), the paper's never
+    for jump, mass in zip(hybrid["reidentification"], (3.0, 1.0)):
+        i = jump["candidate_then"]
+        assert abs(0.25 * (i - 1) - mass) <= 0.25 and 0 < jump["seconds"] < 0.5
+        assert any(r["target"] == i and abs(r["t"] - jump["time"] - jump["seconds"]) < 1e-9
+                   for r in hybrid["resets_log"])
+        later = [r for r in hybrid["resets_log"] if jump["time"] + jump["seconds"] < r["t"] < jump["time"] + 7]
+        assert all(abs(0.25 * (r["target"] - 1) - mass) <= 0.25 for r in later)
+    assert [j["seconds"] for j in paper["reidentification"]] == [None, None]
 
 
 def test_window_torque_metrics_are_numpys_and_piece_invariant():

@@ -334,12 +334,50 @@ def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None =
                               for k in _keys(flats)}
         tr = trajectories[i] if trajectories is not None else None
         if tr is not None and e.scenario.config.controller.kind == "hybrid":
-            row["resets_log" + ("_seed0" if seeds else "")] = [
+            tail = "_seed0" if seeds else ""
+            row["resets_log" + tail] = [
                 {"t": float(r.t), "source": int(r.source), "target": int(r.target)} for r in tr.switches]
+            row["reidentification" + tail] = reidentification(e.scenario, tr)
         configs.append(row)
     _add_ratios(configs, seeds is not None)
     return {"kind": "compare", "name": name, "seeds": seeds, "settings": list(settings or ()), "warnings": list(warnings),
             "keys": _keys([c["metrics"] for c in configs]), "units": _units(configs), "configs": configs}
+
+
+def _spacing(sc, thetas) -> np.ndarray:
+    """One candidate's spacing per parameter: the family's step (grid, diagonal), or for a
+    list the smallest max-norm distance between two distinct candidates."""
+    cc = sc.config.controller.candidates
+    p = thetas.shape[1]
+    if cc.kind in ("grid", "diagonal"):
+        return np.broadcast_to(np.asarray(cc.step, dtype=np.float64), (p,)).copy()
+    cand = thetas[1:]
+    d = np.abs(cand[:, None, :] - cand[None, :, :]).max(axis=2)
+    d = d[d > 0]
+    return np.full(p, d.min() if d.size else np.inf)
+
+
+def reidentification(sc, traj) -> list[dict]:
+    """Per parameter jump of the plant: the time after it from which the candidate in the loop
+    lies within one candidate spacing of the plant's new theta (every parameter) and stays
+    there until the next jump (or the end); None if it never does."""
+    thetas = np.asarray(sc.components().controller.thetas, dtype=np.float64)
+    tol = _spacing(sc, thetas)
+    events = sc.components().events
+    end = traj.t[-1] + traj.period if len(traj.t) else 0.0
+    out = []
+    for k, ev in enumerate(events):
+        stop = events[k + 1].time if k + 1 < len(events) else end
+        sl = traj.window_slice(ev.time, stop)
+        cand, t = traj.candidate[sl].astype(np.int64), traj.t[sl]
+        near = np.all(np.abs(thetas - np.asarray(ev.theta, dtype=np.float64)) <= tol * (1 + 1e-9), axis=1)
+        near[0] = False  # the initial controller is no candidate
+        bad = np.flatnonzero(~near[np.clip(cand, 0, len(near) - 1)])
+        first = 0 if bad.size == 0 else int(bad[-1]) + 1
+        out.append({"time": float(ev.time), "theta": [float(x) for x in ev.theta], "within": tol.tolist(),
+                    "seconds": float(t[first] - ev.time) if first < len(t) else None,
+                    "candidate_then": int(cand[first]) if first < len(t) else None})
+    return out
 
 
 def _candidate(sc, index) -> str:
@@ -431,6 +469,22 @@ def metric_rows(result) -> tuple[list, list]:
     return header, rows
 
 
+def reidentification_rows(result):
+    """(header, rows) of the re-identification table (a row per hybrid config), or None."""
+    tail = "_seed0" if result["seeds"] else ""
+    rows_in = [(c["name"], c.get("reidentification" + tail)) for c in result["configs"]]
+    rows_in = [(n, r) for n, r in rows_in if r]
+    if not rows_in:
+        return None
+    jumps = max(len(r) for _, r in rows_in)
+    first = rows_in[0][1]
+    header = ["config"] + [f"jump {k + 1} at {first[k]['time']:g} s to {_vec(first[k]['theta'])}"
+                           if k < len(first) else f"jump {k + 1}" for k in range(jumps)]
+    rows = [[n] + [("never" if x["seconds"] is None else f"{x['seconds']:.3g} s") for x in r]
+            + [""] * (jumps - len(r)) for n, r in rows_in]
+    return header, rows
+
+
 def _md_table(header, rows) -> str:
     esc = lambda s: str(s).replace("|", "\\|")  # noqa: E731
     lines = ["| " + " | ".join(map(esc, header)) + " |", "|" + "---|" * len(header)]
@@ -456,6 +510,12 @@ def markdown(result) -> str:
     out += ["In parentheses: the ratio to the first config's value" + (" (of the means)" if seeded else "") +
             " (below 1: smaller than the first). Window metrics are `windows.<name>.<metric>`.", "",
             _md_table(*metric_rows(result)), ""]
+    reid = reidentification_rows(result)
+    if reid is not None:
+        out += ["## Re-identification after each parameter jump" + (" (seed 0)" if seeded else ""), "",
+                "Seconds after the jump from which the candidate in the loop stays within one candidate spacing "
+                "of the plant's new parameters until the next jump (`never`: it does not); hybrid configs only.",
+                "", _md_table(*reid), ""]
     out += [f"Warning: {w}" for w in result["warnings"]]
     return "\n".join(out).rstrip() + "\n"
 

@@ -776,7 +776,7 @@ def _histogram(data, metric: str):
 def _compare_report(folder: Path) -> tuple[str, list, list]:
     """``hsmc compare``'s folder: the gains table, the metrics table (ratios to the first
     config; mean ± 95 % CI with seeds), compare.png and compare_box.png, compare.md."""
-    from .compare import gains_rows, metric_rows
+    from .compare import gains_rows, metric_rows, reidentification_rows
     data = _read_json(folder / "compare.json")
     if not isinstance(data, dict) or not isinstance(data.get("configs"), list) or not data["configs"]:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison (no configs)")
@@ -784,6 +784,7 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
     try:
         gh, gr = gains_rows(data)
         mh, mr = metric_rows(data)
+        reid = reidentification_rows(data)
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison this hsmc reads ({exc!r})") from None
     seeds = data.get("seeds")
@@ -795,6 +796,11 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
                                                                 "with (applied, per joint after scaling)",
                                                                 kind="compare_gains")),
                 ("comparison", "Comparison", _table(mh, mr, caption=caption, kind="compare"))]
+    if reid is not None:
+        sections.append(("reidentification", "Re-identification", _table(
+            *reid, caption="seconds after each parameter jump until the candidate in the loop stays within one "
+                           "candidate spacing of the plant's parameters" + (" (seed 0)" if seeds else ""),
+            kind="compare_reidentification")))
     pngs = [folder / n for n in ("compare.png", "compare_box.png") if _is_png(folder / n)]
     figs = "".join(_png_figure(p.read_bytes(), p.name, p.name) for p in pngs)
     sections.append(("figures", "Figures", figs or '<p class="note">No figures in this folder.</p>'))
