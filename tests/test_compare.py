@@ -7,7 +7,11 @@
   the per-seed values, each of which is the seed's own run; the same seeds give the same numbers;
 * a bad config (or fewer than 2, or --seeds without noise) is one line naming the file and
   field, exit 2, and nothing is written;
-* ``hsmc report`` renders the comparison.
+* ``hsmc report`` renders the comparison;
+* a comparison file's seeded runs are recorded and resumed (the same compare.json);
+  Ctrl-C writes nothing (the quick form) or keeps the records (a comparison file);
+* the per-window torque metrics of study.metrics are numpy's and the same bits in pieces;
+* the documented UR5 table (docs/comparison.md) reproduces, re-identification included.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from scipy import stats
 import hsmc
 from hsmc.study import compare as C
 
-from test_cli import CLI, PNG_SIGNATURE, cli
+from test_cli import PNG_SIGNATURE, cli
 
 CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
 HYBRID, ASMC = CONFIG_DIR / "fig3_alg2.toml", CONFIG_DIR / "fig3_asmc.toml"
@@ -142,7 +146,7 @@ def test_seeds_mean_and_interval_are_numpys(tmp_path):
     assert (tmp_path / "s" / "compare_box.png").read_bytes()[:8] == PNG_SIGNATURE
     md = (tmp_path / "s" / "compare.md").read_text()
     cell = second["metrics"]["rms_error"]
-    assert f"| rms_error | rad | " in md and f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in md
+    assert "| rms_error | rad | " in md and f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in md
     from hsmc.study.report import build_report
     html = build_report(tmp_path / "s")
     assert html.count("data:image/png;base64,") == 2  # the traces and the box plots
