@@ -150,7 +150,10 @@ def test_validate_accepts_bundled_config(name):
     cfg = hsmc.load_config(CONFIG_DIR / f"{name}.toml")
     proc = cli("validate", CONFIG_DIR / f"{name}.toml")
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.strip() == ""
+    # no warning, but the coupling the third arm's config is shipped to show (docs/robots.md)
+    expected = 2 if name == "xarm7_payload" else 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == expected and all("strongly coupled" in ln for ln in lines), proc.stderr
     said = " ".join(proc.stdout.split())  # rich wraps stdout at the terminal width
     assert f"valid ({cfg.controller.kind} controller, {cfg.simulation.duration:g} s)" in said
 

@@ -39,7 +39,7 @@ def test_shipped_real_arm_configs_use_the_criterion_that_works():
     """ur5_payload, panda_payload and the MuJoCo variant re-evaluate (the criterion that
     decides on real arms); the paper's criterion keeps its *_paper configs; the paper's
     figures stay the paper's; fig3.toml (a copy of fig3_alg2.toml) is gone."""
-    for name in ("ur5_payload", "panda_payload", "ur5_payload_mujoco"):
+    for name in ("ur5_payload", "panda_payload", "ur5_payload_mujoco", "xarm7_payload"):
         assert _toml(name)["controller"]["supervisor"]["reevaluate"] is True, name
     for name in ("ur5_payload_paper", "panda_payload_paper", "fig1_alg1", "fig1_alg2", "fig2_alg2", "fig3_alg2"):
         assert not _toml(name)["controller"]["supervisor"].get("reevaluate", False), name
@@ -60,12 +60,15 @@ def test_example_list_says_what_each_example_shows():
     assert all(len(ln.split()) > 3 for ln in lines.values())
 
 
-@pytest.mark.parametrize("robot", ["ur5", "panda"])
-def test_the_default_config_beats_its_baseline_after_each_jump(robot):
+@pytest.mark.parametrize("robot, shorter, factor", [("ur5", SHORT, 1.5), ("panda", SHORT, 1.5), ("xarm7", {}, 3.0)])
+def test_the_default_config_beats_its_baseline_after_each_jump(robot, shorter, factor):
     """The shipped default (re-evaluation) ends each jump's window below adaptive SMC with the
-    same gains (Scenario.baseline, which keeps the base controller's gains).  (The paper's
-    criterion on the full 20 s runs: docs/robots.md.)"""
-    sc = hsmc.Scenario.from_toml(CONFIGS / f"{robot}_payload.toml").with_overrides(SHORT)
+    same gains (Scenario.baseline, which keeps the base controller's gains), on the UR5, the
+    Panda and a third arm of example-robot-data (the xArm7, its coupled joints warned about).
+    The xArm7's own transient lasts longer than SHORT's first jump, so it runs its whole 20 s
+    (measured: 6.1x after the pick-up, 25.9x after the drop).  (The paper's criterion on the
+    full 20 s runs: docs/robots.md.)"""
+    sc = hsmc.Scenario.from_toml(CONFIGS / f"{robot}_payload.toml").with_overrides(shorter)
     base = sc.baseline()
     assert base.config.controller.kind == "adaptive_smc" and base.name == f"{robot}_payload_baseline"
     for name in ("lam", "kd", "k", "phi", "gamma", "lower", "upper", "delta", "theta_hat0"):
@@ -73,7 +76,7 @@ def test_the_default_config_beats_its_baseline_after_each_jump(robot):
                                       getattr(sc.components().controller.base, name))
     m, mb = sc.metrics(sc.run()), base.metrics(base.run())
     for w in ("after_pickup", "after_drop"):
-        assert mb["windows"][w]["rms_error"] > 1.5 * m["windows"][w]["rms_error"], (robot, w)
+        assert mb["windows"][w]["rms_error"] > factor * m["windows"][w]["rms_error"], (robot, w)
 
 
 
@@ -135,6 +138,13 @@ def test_scaled_gains_never_zero_and_say_which_model_they_use():
     assert any("largest model of Omega" in w for w in sc.warnings())
     given = hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml")
     assert not any("gains" in w for w in given.warnings())  # "given" gains: nothing is scaled
+
+
+def test_the_third_arm_s_coupled_joints_are_warned_about_by_name():
+    """xarm7_payload's q0 leaves joints 1 and 3 nearly coaxial: the warning names both."""
+    lines = hsmc.Scenario.from_toml(CONFIGS / "xarm7_payload.toml").warnings()
+    coupled = [ln for ln in lines if "strongly coupled" in ln]
+    assert len(coupled) == 2 and "'joint1'" in coupled[0] and "'joint3'" in coupled[0], lines
 
 
 def test_a_gain_design_too_fast_for_the_control_period_is_named():

@@ -41,7 +41,11 @@ def two_link() -> None:
     robot = PythonArm()
     robot.mass_matrix(comp.q0, comp.theta)
     robot.advance(comp.q0.copy(), comp.dq0.copy(), np.zeros(2), comp.theta, 1e-3)
-    sc.with_components(robot=robot).run(path="general")
+    ctrl = hsmc.HybridSMC(hsmc.AdaptiveSMC(robot, gamma=10.0),
+                          hsmc.CandidateFamily.diagonal(-10, 10, 0.5, p=2, n=2, k=15.0, phi=0.7),
+                          hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))
+    hsmc.simulate(robot, [8.0, 8.0], [2.0, 2.0], [0.0, 0.0], hsmc.PrefilteredSquareWave(), ctrl,
+                  hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))  # init_state, sliding, decide
 
 
 def chain() -> None:

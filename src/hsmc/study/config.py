@@ -18,7 +18,7 @@ from types import SimpleNamespace
 from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic resolves the aliases)
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._errors import ConfigError
 from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
@@ -266,13 +266,11 @@ class ScenarioConfig(_Strict):
     metrics: MetricsConfig = MetricsConfig()
     deploy: DeployConfig | None = None  # None: hsmc.deploy's defaults
 
-    @model_serializer(mode="wrap")
-    def _without_absent_deploy(self, handler):
-        # a config without [deploy] dumps as it did before the table existed (run ids, sweep identities)
-        data = handler(self)
-        if self.deploy is None:
-            data.pop("deploy", None)
-        return data
+    def to_data(self) -> dict:
+        """The config as JSON-able data; without a [deploy] table it dumps as it did before
+        the table existed (run ids, sweep identities).  No Python serializer runs inside
+        pydantic's (which would turn a Ctrl-C there into a PydanticSerializationError)."""
+        return self.model_dump(mode="json", exclude={"deploy"} if self.deploy is None else None)
 
 
 def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):

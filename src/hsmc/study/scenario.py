@@ -127,7 +127,7 @@ class Scenario:
 
     def to_dict(self) -> dict:
         """The validated config as plain data (JSON/TOML-ready), defaults filled in."""
-        return self.config.model_dump(mode="json")
+        return self.config.to_data()
 
     def with_components(self, **components) -> "Scenario":
         """A new scenario whose built components are replaced by the given objects, e.g.
