@@ -147,7 +147,7 @@ def test_seeds_mean_and_interval_are_numpys(tmp_path):
     md = (tmp_path / "s" / "compare.md").read_text()
     cell = second["metrics"]["rms_error"]
     assert "| rms_error | rad | " in md and f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in md
-    from hsmc.study.report import build_report
+    from hsmc.report import build_report
     html = build_report(tmp_path / "s")
     assert html.count("data:image/png;base64,") == 2  # the traces and the box plots
     assert f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in html and "over 3 seeds" in html

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from hsmc.deploy import rehearsal as R
-from hsmc.study.report import build_report, detect_kind
+from hsmc.report import build_report, detect_kind
 
 LOOSE = {"max_period_ratio": 200.0}  # a busy test machine is not the robot's timing
 

@@ -311,7 +311,7 @@ def test_the_sweep_report_plots_the_config_s_first_window(tmp_path):
     res = cli("sweep", CONFIGS / "fig3_asmc.toml", "--vary", "plant.theta=uniform:4:6", "--runs", "3",
               "--out", tmp_path / "s", "--set", "simulation.duration=17.0", "--set", "events.1.time=16.5")
     assert res.returncode == 0, res.stderr
-    from hsmc.study.report import _default_metric
+    from hsmc.report import _default_metric
     from hsmc.study.sweep_plots import load_sweep
     assert _default_metric(load_sweep(tmp_path / "s")) == "windows.before_jump.rms_error"  # the first window
 

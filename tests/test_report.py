@@ -1,4 +1,4 @@
-"""hsmc.study.report and hsmc.study.sweep_plots: one self-contained HTML report per output
+"""hsmc.report and hsmc.study.sweep_plots: one self-contained HTML report per output
 folder (run, reproduce, sweep), sweep curves and heat maps, and the report in a real
 headless browser (Debian's chromium, installed by the set-up when it is missing)."""
 
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import hsmc
-from hsmc.study.report import cli_report, detect_kind, write_report
+from hsmc.report import cli_report, detect_kind, write_report
 from hsmc.study.sweep_plots import cli_plot, load_sweep, plot_sweep
 
 from helpers import set_toml

@@ -208,7 +208,7 @@ def test_sensitivity_files(tmp_path):
 def test_report_shows_the_studies(tmp_path):
     """hsmc report on a reproduce folder with --sensitivity/--noise outputs: their claims as
     tables (with the hold counts) and their figures, the big JSON not dumped as text."""
-    from hsmc.study.report import write_report
+    from hsmc.report import write_report
 
     g = R.sensitivity("fig3_alg2_reeval", axes={"controller.criterion.forgetting": (0.2, 5.0),
                                                 "controller.criterion.filter_bandwidth": (5.0,),

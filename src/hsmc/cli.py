@@ -828,7 +828,7 @@ def _print_compare(result: dict, written: list) -> None:
 def report(folder: Path = typer.Argument(..., help="a run, reproduce, sweep or compare output folder"),
            out: Path = typer.Option(None, "--out", help="HTML file (default FOLDER/report.html)")):
     """Write one self-contained HTML report (config, metrics, claims, every figure) that opens offline."""
-    from .study.report import cli_report
+    from .report import cli_report
     raise typer.Exit(cli_report(folder, out))
 
 

@@ -125,23 +125,32 @@ class MetricsAccumulator:
         if not rows or not len(self.windows):
             self._last_tau = tau[-1].copy() if rows else self._last_tau
             return
-        sq, step, peak = tau[:, 0] * tau[:, 0], np.zeros(rows), np.abs(tau[:, 0])
-        prev = np.vstack([tau[:1] if self._last_tau is None else self._last_tau[None, :], tau[:-1]])
-        step += np.abs(tau[:, 0] - prev[:, 0])
+        spans = [(max(int(a), k0) - k0, min(int(b), k0 + rows) - k0) for a, b in self._win]
+        live = [(i0, i1) for i0, i1 in spans if i1 > i0]
+        if not live:
+            self._last_tau = tau[-1].copy()
+            return
+        # the rows some window covers, with the row before them (the first step's previous row)
+        lo, hi = min(i0 for i0, _ in live), max(i1 for _, i1 in live)
+        t = tau[lo:hi]
+        before = tau[lo - 1:lo] if lo > 0 else (tau[:1] if self._last_tau is None else self._last_tau[None, :])
+        prev = np.vstack([before, t[:-1]])
+        sq, step, peak = t[:, 0] * t[:, 0], np.zeros(hi - lo), np.abs(t[:, 0])
+        step += np.abs(t[:, 0] - prev[:, 0])
         for j in range(1, tau.shape[1]):
-            sq += tau[:, j] * tau[:, j]
-            step += np.abs(tau[:, j] - prev[:, j])
-            peak = np.maximum(peak, np.abs(tau[:, j]))
+            sq += t[:, j] * t[:, j]
+            step += np.abs(t[:, j] - prev[:, j])
+            peak = np.maximum(peak, np.abs(t[:, j]))
         for w, (a, b) in enumerate(self._win):
-            i0, i1 = max(int(a), k0) - k0, min(int(b), k0 + rows) - k0
+            i0, i1 = spans[w]
             if i1 <= i0:
                 continue
             acc = self._wtau[w]
-            acc[0] = np.cumsum(np.concatenate(([acc[0]], sq[i0:i1])))[-1]
+            acc[0] = np.cumsum(np.concatenate(([acc[0]], sq[i0 - lo:i1 - lo])))[-1]
             j0 = max(i0, int(a) - k0 + 1)  # a step counts when its previous row is in the window too
             if i1 > j0:
-                acc[1] = np.cumsum(np.concatenate(([acc[1]], step[j0:i1])))[-1]
-            acc[2] = max(acc[2], float(peak[i0:i1].max()))
+                acc[1] = np.cumsum(np.concatenate(([acc[1]], step[j0 - lo:i1 - lo])))[-1]
+            acc[2] = max(acc[2], float(peak[i0 - lo:i1 - lo].max()))
         self._last_tau = tau[-1].copy()
 
     def _add_violations(self, piece: Trajectory) -> None:

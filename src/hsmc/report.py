@@ -8,7 +8,8 @@ Figures are embedded as base64 PNG, the style sheet is inline and there is no sc
 no link, so the file opens offline, can be mailed, and shows the same everywhere.  All
 text from the folder is escaped; the file is written atomically.
 
-:func:`cli_report` is the body of ``hsmc report``.
+:func:`cli_report` is the body of ``hsmc report``.  It sits above ``study`` and ``paper``
+(a reproduction's report shows the bundled configs of its runs), below the CLI.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._io import atomic_open
+from ._io import atomic_open
 
 __all__ = ["detect_kind", "build_report", "write_report", "cli_report", "REPORT_NAME"]
 
@@ -446,7 +447,7 @@ def _provenance_section(folder: Path) -> str:
         path = Path(str(f.get("path", "")))
         now = None
         if path.is_file():
-            from .provenance import file_sha256
+            from .study.provenance import file_sha256
             try:
                 now = "unchanged" if file_sha256(path) == f.get("sha256") else "CHANGED since the run"
             except OSError:
@@ -604,7 +605,7 @@ def _bundled_configs(figure: str, runs: dict, variants: dict) -> str:
     """The bundled scenario files of the runs (the reproduction runs them unchanged) and the
     overrides of the variants."""
     try:
-        from ..paper import experiments as ex
+        from .paper import experiments as ex
     except Exception:  # noqa: BLE001
         return ""
     out = []
@@ -648,7 +649,7 @@ def _summary_rows(data) -> list:
 
 
 def _sweep_report(folder: Path) -> tuple[str, list, list]:
-    from .sweep_plots import default_plot_keys, load_sweep, plot_sweep
+    from .study.sweep_plots import default_plot_keys, load_sweep, plot_sweep
 
     notes: list = []
     data = load_sweep(folder)
@@ -776,7 +777,7 @@ def _histogram(data, metric: str):
 def _compare_report(folder: Path) -> tuple[str, list, list]:
     """``hsmc compare``'s folder: the gains table, the metrics table (ratios to the first
     config; mean ± 95 % CI with seeds), compare.png and compare_box.png, compare.md."""
-    from .compare import gains_rows, metric_rows, reidentification_rows
+    from .study.compare import gains_rows, metric_rows, reidentification_rows
     data = _read_json(folder / "compare.json")
     if not isinstance(data, dict) or not isinstance(data.get("configs"), list) or not data["configs"]:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison (no configs)")
