@@ -23,8 +23,8 @@ CONFIGS = Path(__file__).resolve().parents[1] / "src" / "hsmc" / "configs"
 
 def two_link() -> None:
     """The paper's arm: the loop's two-link specialisation, metrics, the control sample's start
-    for a compiled robot, and a Python robot's path through the control sample (init_state,
-    sliding, decide) with the two-link kernels' Python entry points."""
+    for a compiled robot, a Python robot's path through the control sample (init_state,
+    sliding, decide) with the two-link kernels' Python entry points, the deployed step."""
     import numpy as np
 
     import hsmc
@@ -40,31 +40,31 @@ def two_link() -> None:
 
     robot = PythonArm()
     robot.mass_matrix(comp.q0, comp.theta)
+    robot.coriolis_matrix(comp.q0, comp.dq0, comp.theta)
+    robot.forward_dynamics(comp.q0, comp.dq0, np.zeros(2), comp.theta)
     robot.advance(comp.q0.copy(), comp.dq0.copy(), np.zeros(2), comp.theta, 1e-3)
     ctrl = hsmc.HybridSMC(hsmc.AdaptiveSMC(robot, gamma=10.0),
                           hsmc.CandidateFamily.diagonal(-10, 10, 0.5, p=2, n=2, k=15.0, phi=0.7),
                           hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))
     hsmc.simulate(robot, [8.0, 8.0], [2.0, 2.0], [0.0, 0.0], hsmc.PrefilteredSquareWave(), ctrl,
                   hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))  # init_state, sliding, decide
+    from hsmc.deploy import RealtimeController  # the deployed step (one compiled signature for every robot)
+    rt = RealtimeController(sc)
+    rt.reset(comp.q0, comp.dq0)
+    for k in range(3):
+        rt.step(k * rt.period, comp.q0, comp.dq0)
 
 
 def chain() -> None:
     """A serial chain (the UR5): the generic loop, the control sample for a compiled robot
-    from Python (the general path), the chain kernels' Python entry points, the deployed
-    controller's compiled step."""
+    from Python (the general path), the chain kernels' Python entry points."""
     import hsmc
-    from hsmc.deploy import RealtimeController
     from hsmc.models.serial_chain import SerialChain
     from hsmc.testing import check_robot
     sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
     sc.run(path="general")
-    rt = RealtimeController(sc)
-    comp = sc.components()
-    rt.reset(comp.q0, comp.dq0)
-    for k in range(3):
-        rt.step(k * rt.period, comp.q0, comp.dq0)
     check_robot(SerialChain.example("ur5"), n_states=1)
 
 
