@@ -43,7 +43,7 @@ def test_a_rehearsal_runs_the_adapter_against_the_plant_process(ur5_second, tmp_
     assert rep["tracking"]["rehearsal"]["rms_error"] < 0.05 and rep["tracking"]["offline"]["rms_error"] < 0.01
     files = R.write(rep, tmp_path / "reh", ur5_second.scenario.base_dir / "ur5_payload.toml")
     names = sorted(f.name for f in files)
-    assert {"trajectory.csv", "trajectory.csv.json", "metrics.json", "rehearsal.json"} <= set(names)
+    assert {"trajectory.csv", "trajectory.csv.json", "metrics.json", "rehearsal.json", "trajectory.png"} <= set(names)
     assert detect_kind(tmp_path / "reh") == "run" and "rehearsal" in build_report(tmp_path / "reh")
 
 

@@ -622,8 +622,8 @@ def write(report: dict, out: Path, source: Path | None = None) -> list[Path]:
     _json(out / "rehearsal.json", {k: v for k, v in report.items() if k not in ("controller", "plant_log",
                                                                                   "trajectory")})
     files += [side, out / "metrics.json", out / "rehearsal.json"]
+    from ..sim.plots import plot_run, save_figure
     try:
-        from ..study.plots import plot_run, save_figure
         save_figure(plot_run(traj, title=f"{traj.title} (rehearsal)"), out / "trajectory.png")
         files.append(out / "trajectory.png")
     except Exception:  # noqa: BLE001 - a figure is not the record
