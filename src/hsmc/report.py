@@ -604,10 +604,7 @@ def _robustness_section(folder: Path, pngs: list, notes: list) -> tuple[str, set
 def _bundled_configs(figure: str, runs: dict, variants: dict) -> str:
     """The bundled scenario files of the runs (the reproduction runs them unchanged) and the
     overrides of the variants."""
-    try:
-        from .paper import experiments as ex
-    except Exception:  # noqa: BLE001
-        return ""
+    from .paper import experiments as ex
     out = []
     for run in runs:
         if figure in ex.FIGURES and run in ex.FIGURES[figure]:
