@@ -359,3 +359,24 @@ def _fast(robot, theta, q0, dq0, ref, ctrl, timing):
     from hsmc.study import Components
     return simulate_fast(Components(robot, np.asarray(theta, float), np.asarray(q0, float), np.asarray(dq0, float),
                                     ref, ctrl, timing, (), 1e3))
+
+
+def test_the_urdf_effort_limits_are_the_default_torque_limit():
+    """A URDF arm's effort limits saturate the built-in controllers' torque when the config
+    gives no tau_max: talos_arm with a 3 kg payload needs more than its joint 1's 22.3 N m;
+    by default the torque stays within every effort limit (no torque violation counted);
+    with tau_max given beyond them it is exceeded, and counted."""
+    q0 = [0.8, 0.4, -1.0, 0.0, 0.0, 0.0, -0.5]
+    over = {"plant.robot": {"example": "talos_arm"}, "plant.q0": q0, "reference.offset": q0,
+            "plant.theta": [3.0], "simulation.duration": 1.0, "events": [], "metrics.windows": {}}
+    sc = hsmc.Scenario.from_toml(CONFIGS / "xarm7_payload.toml").with_overrides(over)
+    effort = np.asarray(sc.components().robot.limits.effort)
+    np.testing.assert_array_equal(sc.components().controller.base.tau_max, effort)
+    m = sc.metrics(sc.run(raise_on_divergence=False))
+    assert np.all(np.asarray(m["peak_torque_per_joint"]) <= effort + 1e-12)
+    assert m["limit_violations"]["torque"]["samples"] == 0
+    free = sc.with_overrides({"controller.tau_max": 1000.0})
+    mf = free.metrics(free.run(raise_on_divergence=False))
+    assert mf["peak_torque_per_joint"][0] > effort[0] and mf["limit_violations"]["torque"]["samples"] > 0
+    # the paper's arm has no limits: no saturation unless the config gives one
+    assert np.all(np.isinf(hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml").components().controller.base.tau_max))

@@ -40,7 +40,7 @@ from ..registry import CONTROLLER, REFERENCE
 from ..sim.references import PrefilteredSquareWave, Sinusoid
 
 __all__ = ["REFERENCES", "CONTROLLERS", "apparent_inertia", "build_controller", "build_criterion", "build_family",
-           "build_supervisor", "design_model", "gain_warnings", "inertia_scale", "load_sampled_reference",
+           "build_supervisor", "default_torque_limit", "design_model", "gain_warnings", "inertia_scale", "load_sampled_reference",
            "point_to_point"]
 
 
@@ -295,12 +295,26 @@ def omega_upper(c, p):
     return None if up is None else np.broadcast_to(np.asarray(up, float), (p,))
 
 
+def default_torque_limit(robot):
+    """The torque limit a config without ``controller.tau_max`` gets: the robot's effort
+    limits (its URDF's, ``robot.limits.effort``) where they are finite and > 0, no limit
+    (inf) for the other joints and for robots without limits (the paper's arm).  It is the
+    outer Sat[.] of eq. (5), so the torque the plant receives from a built-in controller
+    stays within the arm's effort limits."""
+    lim = getattr(robot, "limits", None)
+    if lim is None:
+        return np.inf
+    effort = np.asarray(lim.effort, dtype=np.float64)
+    return np.where(np.isfinite(effort) & (effort > 0.0), effort, np.inf)
+
+
 def build_controller(cfg, robot, pv: dict):
     """The controller of a validated config for ``robot`` (plant values ``pv``: theta, q0),
     with ``gains = "scaled"`` applied; a component's bad parameter is a ConfigError naming
     the field (``controller.phi``, ``controller.candidates.k``, ...)."""
     c = cfg.controller
-    gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=np.inf if c.tau_max is None else c.tau_max)
+    tau_max = default_torque_limit(robot) if c.tau_max is None else c.tau_max
+    gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=tau_max)
     if c.gains == "scaled":
         with _field("controller.gains"):
             scale = inertia_scale(robot, pv["q0"], design_theta(c, pv), upper=omega_upper(c, robot.p))

@@ -169,7 +169,7 @@ class _Gains(_Strict):
     kd: Vector = 15.0
     k: Vector = 15.0
     phi: Vector = 0.7
-    tau_max: Vector | None = None
+    tau_max: Vector | None = None  # the outer Sat[.] of eq. (5); None: the URDF's effort limits, else none
 
 
 class ComputedTorqueConfig(_Gains):
