@@ -261,13 +261,6 @@ def _make_out(out: Path) -> bool:
     return created
 
 
-def _candidate_text(sc, index) -> str:
-    try:
-        return sc.candidate_label(int(index))
-    except (ValueError, TypeError, IndexError, AttributeError):
-        return str(index)
-
-
 def _write_outputs(sc, out: Path, done, fmt: str) -> dict:
     """metrics.json, trajectory.png, config.toml and provenance.json of a finished run."""
     from .paper.experiments import write_json
@@ -275,7 +268,7 @@ def _write_outputs(sc, out: Path, done, fmt: str) -> dict:
     from .study.provenance import write_run_record
     traj, m = done.plot, done.metrics
     m["switch_log"] = traj.switch_table()
-    m["final_candidate_label"] = _candidate_text(sc, m.get("final_candidate"))
+    m["final_candidate_label"] = sc.candidate_label(m.get("final_candidate"))
     try:
         write_json(out / "metrics.json", m)
         note = f", envelope of {done.rows:,} samples" if done.bucket else ""

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import gc
 import time
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,8 +65,10 @@ def require(module: str, extra: str, modules=None):
         raise MissingLibrary(f"{module} is not installed: pip install 'hsmc[{extra}]'") from None
 
 
-class Link:
-    """A robot's interface (module docstring); subclasses implement the five methods."""
+class Link(ABC):
+    """A robot's interface (module docstring): subclasses implement connect, read, write and
+    hold (abstract: a subclass without one cannot be built); close does nothing unless
+    overridden."""
 
     #: control rate (Hz)
     rate: float = 1000.0
@@ -77,17 +80,21 @@ class Link:
     theta_robot = None
     name = "robot"
 
+    @abstractmethod
     def connect(self) -> None:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def read(self):
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def write(self, command: np.ndarray) -> None:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def hold(self) -> None:
-        raise NotImplementedError
+        ...
 
     def close(self) -> None:
         pass

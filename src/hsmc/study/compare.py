@@ -327,7 +327,7 @@ def build_result(entries, metrics, settings=(), warnings=(), seeds: int | None =
         if seeds is None:
             row["metrics"] = flats[0]
             if hybrid and runs[0].get("status") != "error":
-                row["final_candidate_label"] = _candidate(e.scenario, runs[0].get("final_candidate"))
+                row["final_candidate_label"] = e.scenario.candidate_label(runs[0].get("final_candidate"))
         else:
             row["seeds"] = list(range(seeds))
             row["metrics"] = {k: {**confidence([f.get(k) for f in flats]), "values": [f.get(k) for f in flats]}
@@ -378,13 +378,6 @@ def reidentification(sc, traj) -> list[dict]:
                     "seconds": float(t[first] - ev.time) if first < len(t) else None,
                     "candidate_then": int(cand[first]) if first < len(t) else None})
     return out
-
-
-def _candidate(sc, index) -> str:
-    try:
-        return sc.candidate_label(int(index))
-    except (ValueError, TypeError, IndexError, AttributeError):
-        return str(index)
 
 
 def _value(cell, seeded: bool):

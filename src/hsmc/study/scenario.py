@@ -368,14 +368,19 @@ class Scenario:
 
     def candidate_label(self, index: int) -> str:
         """Candidate ``index`` (0: the initial controller) with its parameter values and units,
-        e.g. ``5 (payload_mass = 1 kg)`` or ``37 (theta = 8, 8 kg·m²)``."""
+        e.g. ``5 (payload_mass = 1 kg)`` or ``37 (theta = 8, 8 kg·m²)``; anything that is not a
+        candidate of this scenario (an index out of range, None) as its text."""
         from ..units import parameter_units
+        try:
+            index = int(index)
+        except (TypeError, ValueError):  # no candidate (None: a run without one): as it is
+            return str(index)
         ctrl = self.components().controller
         thetas = getattr(ctrl, "thetas", None)
-        if thetas is None or not 0 <= int(index) < len(thetas):
+        if thetas is None or not 0 <= index < len(thetas):
             return str(index)
         model = ctrl.model
-        th = [float(v) for v in thetas[int(index)]]
+        th = [float(v) for v in thetas[index]]
         units = parameter_units(model)
         names = getattr(model, "param_names", None)
         what = "initial estimate" if int(index) == 0 else ""
