@@ -37,6 +37,7 @@ from hsmc.paper.experiments import paper_scenario  # noqa: E402
 from hsmc.sim import _loop  # noqa: E402
 from hsmc.sim import compiled as fastpath  # noqa: E402
 from hsmc.sim.simulator import event_schedule  # noqa: E402
+from hsmc.sim.nonideal import NonIdealities  # noqa: E402
 
 
 def bare_calls(comp, ref):
@@ -56,7 +57,9 @@ def bare_calls(comp, ref):
     sw = _loop.Switches(*(np.zeros(N + 1, np.int64) for _ in range(3)), *(np.empty(N + 1) for _ in range(4)))
     sig = _loop.Signals(qd, dqd, ddqd, np.zeros((0, n)), np.zeros((0, n)))
     X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
-    args = (form.record, form.workspace(), params, X, W, B, plant, run, sig, log, sw)
+    ni = NonIdealities()  # none: the loop's stages are off (sim._loop contract 4)
+    stage = (ni.bundle(n, timing.control_period, timing.dt), ni.new_carry(n), next(ni.feed_segments(N, n, N))[1])
+    args = (form.record, form.workspace(), params, X, W, B, plant, run, sig, log, sw, *stage)
 
     old = legacy.flatten(comp, ref)
     old_log = dict(log_q=np.empty((N, n)), log_dq=np.empty((N, n)), log_e=np.empty((N, n)),

@@ -22,7 +22,8 @@ _NAMES = {
                      "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion", "PreRouted",
                      "SwitchRecord"], ".control"),
     **dict.fromkeys(["CompiledForm", "Robot", "TwoLinkPlanar"], ".models"),
-    **dict.fromkeys(["DivergenceError", "MeasurementNoise", "ParameterJump", "PointToPoint", "PrefilteredSquareWave",
+    **dict.fromkeys(["Actuator", "CommandTiming", "DivergenceError", "Friction", "MeasurementNoise", "NonIdealities",
+                     "ParameterJump", "PointToPoint", "PrefilteredSquareWave", "Sensors",
                      "Reference", "SampledTrajectory", "Sinusoid", "Timing", "Trajectory", "csv_columns", "simulate"],
                     ".sim"),
     **dict.fromkeys(["BatchResult", "Components", "ConfigError", "Scenario", "ScenarioConfig", "compute_metrics", "iae",
@@ -32,11 +33,11 @@ _NAMES = {
 __getattr__, __dir__ = attach(globals(), _NAMES)
 
 __all__ = [
-    "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CompiledForm", "Components", "ComputedTorque",
-    "ConfigError", "ControlOutput", "DivergenceError", "HybridSMC", "Instantaneous", "MeasuredCriterion",
-    "MeasurementNoise", "Observation", "OracleCriterion", "ParameterJump", "PointToPoint", "PreRouted",
+    "Actuator", "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CommandTiming", "CompiledForm", "Components", "ComputedTorque",
+    "ConfigError", "ControlOutput", "DivergenceError", "Friction", "HybridSMC", "Instantaneous", "MeasuredCriterion",
+    "MeasurementNoise", "NonIdealities", "Observation", "OracleCriterion", "ParameterJump", "PointToPoint", "PreRouted",
     "PrefilteredSquareWave",
-    "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sinusoid", "SwitchRecord", "Timing",
+    "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sensors", "Sinusoid", "SwitchRecord", "Timing",
     "Trajectory", "TwoLinkPlanar", "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch",
     "simulate", "testing",
 ]

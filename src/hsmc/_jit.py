@@ -38,6 +38,7 @@ COMPILED_MODULES = (
     "control/_laws.py",
     "control/_step.py",
     "sim/_loop.py",
+    "sim/_nonideal.py",
     "sim/references.py",
     "study/_metrics.py",
     "deploy/_rt.py",

@@ -340,6 +340,31 @@ def _ur5(rows, log, quick, rep):
     rows.append(_row("UR5 payload run: real-time factor", 20.0 / t_ur5, "x", 100.0, ">="))
 
 
+#: one non-ideality each (sim.nonideal), at the levels of docs/nonidealities.md, for their cost
+def _nonideal_levels():
+    from .sim.nonideal import Actuator, CommandTiming, Friction, NonIdealities, Sensors
+    return {"friction (ur_residual)": NonIdealities(friction=Friction.preset("ur_residual", 6)),
+            "actuator (limit, 1000 N m/s, 2 ms lag)": NonIdealities(actuator=Actuator(
+                torque_limit=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0), rate_limit=1000.0, lag=0.002)),
+            "timing (1 period delay, 1 % drops)": NonIdealities(timing=CommandTiming(1, 0.01)),
+            "sensors (2^18 counts, 50 Hz difference)": NonIdealities(sensors=Sensors(2 ** 18, "difference", 50.0)),
+            "all four": NonIdealities(Friction.preset("ur_residual", 6), Actuator(rate_limit=1000.0, lag=0.002),
+                                      CommandTiming(1, 0.01), Sensors(2 ** 18, "difference", 50.0))}
+
+
+def _nonideal_cost(rows, log, quick, rep):
+    """Each non-ideality's cost on the UR5 run (issue 16: at most 20 %), timed in turns with the ideal run."""
+    import dataclasses
+    from .sim import compiled as fastpath
+    log("UR5 payload run with each non-ideality against the ideal run ...")
+    ur5 = ur5_components(20.0)
+    for name, ni in _nonideal_levels().items():
+        comp = dataclasses.replace(ur5, nonideal=ni)
+        t0, t1 = _interleaved([lambda: fastpath.simulate_fast(ur5), lambda: fastpath.simulate_fast(comp)], rep)
+        rows.append(_row(f"UR5 run with {name} / ideal", t1 / t0, "x", 1.2, "<=",
+                         f"{t1 * 1e3:.1f} ms against {t0 * 1e3:.1f} ms"))
+
+
 def _ur5_peer(rows, log, quick, rep):
     from .sim import compiled as fastpath
     peer = _load("peer_pinocchio")
@@ -623,7 +648,7 @@ def _needs_pinocchio(section):
 
 #: the suite, in order; each section appends its rows
 SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
-            _needs_pinocchio(_ur5), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
+            _needs_pinocchio(_ur5), _needs_pinocchio(_nonideal_cost), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
             _needs_pinocchio(_ur5_batch), _process, _startup, _needs_pinocchio(_deploy_step),
             _needs_pinocchio(_rehearsal))
 
@@ -638,7 +663,8 @@ def run_suite(quick: bool = False, log=print) -> dict:
     load_before = _loadavg()
     for section in SECTIONS:
         try:
-            section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda") else (3 if quick else 9))
+            section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda", "_nonideal_cost")
+                    else (3 if quick else 9))
         except Exception as exc:  # noqa: BLE001 - reported, not hidden
             detail = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if getattr(exc, "stderr", None) \
                 else []

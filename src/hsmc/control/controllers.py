@@ -56,6 +56,9 @@ class Observation(NamedTuple):
     dqd: np.ndarray
     ddqd: np.ndarray
     theta_true: np.ndarray | None = None
+    #: the torque measured as applied over the last period (a real arm's joint torques, or the
+    #: simulated actuator's, ``sim.nonideal``); None: the controller's own last command
+    tau_measured: np.ndarray | None = None
 
 
 class SwitchRecord(NamedTuple):
@@ -164,6 +167,10 @@ class _Compiled(ABC):
         P = self.params(period)
         X = S.copy_state(state)
         W = S.new_work(m.n, m.p)
+        if obs.tau_measured is not None:  # what the measured criterion reads as applied (control._step contract 2)
+            tm = _f(obs.tau_measured)
+            _check_joint_vector(tm, m.n, "observation tau_measured")
+            X.tau_prev[:] = tm
         q, dq, qd, dqd, ddqd = (_f(x) for x in (obs.q, obs.dq, obs.qd, obs.dqd, obs.ddqd))
         for name, val in (("q", q), ("dq", dq), ("qd", qd), ("dqd", dqd), ("ddqd", ddqd)):
             _check_joint_vector(val, m.n, f"observation {name}")

@@ -8,9 +8,11 @@ with every component compiled:
     for k in 0..N-1:
         apply the events due at the sample's first integration step
         measure: q + n_q[k], q̇ + n_q̇[k] (or the true state without noise)
+        [non-idealities: the sensors; the criterion's applied torque]
         control_sample (sliding, robot arrays, decide): the torque held over [t_k, t_k + T)
+        [non-idealities: the command through delay, drops, rate limit, saturation]
         log row k (q, q̇, e = q - q_d and V are the plant's true values)
-        m RK4 steps of dt, applying the events due at each
+        m RK4 steps of dt, applying the events due at each [with the lag and friction]
         stop, marked diverged, when the state is non-finite or leaves the bound
 
 Contract:
@@ -39,6 +41,10 @@ Contract:
    q, q̇ and theta, the controller's state) instead of the initial state, and skips the
    events before step k0 m, which that call applied.  The same operations in
    the same order: the segments' rows are the whole run's, bit for bit.
+4. The plant's and sensors' non-idealities are the stages of ``sim._nonideal`` (its
+   contract 2 is their order), called only when ``st.on``: without them the loop runs
+   the operations it ran before they existed, so those runs are the same to the bit.
+   Their state (``c``) is carried across segments like B, X and W.
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from ..control import _laws as L
 from ..control import _step as S
 from ..models import _dynamics as D
 from ..registry import FORM_TWOLINK
+from . import _nonideal as NI
 
 
 class Plant(NamedTuple):
@@ -164,7 +171,7 @@ def _cols(a, c):
 
 
 @njit(**JIT)
-def sizes_are(n, p, P, X, W, B, plant, sig, log):
+def sizes_are(n, p, P, X, W, B, plant, sig, log, st, c, feed):
     """Every n- or p-sized dimension of the loop's arrays is n or p (leading dimensions that
     count samples, candidates or monitor slots are not checked)."""
     lw, cr = P.law, P.crit
@@ -185,19 +192,21 @@ def sizes_are(n, p, P, X, W, B, plant, sig, log):
             and _cols(sig.qd, n) and _cols(sig.dqd, n) and _cols(sig.ddqd, n) and _cols(sig.noise_q, n)
             and _cols(sig.noise_dq, n)
             and _cols(log.q, n) and _cols(log.dq, n) and _cols(log.e, n) and _cols(log.s, n) and _cols(log.tau, n)
-            and _cols(log.theta_hat, p) and _cols(log.theta, p) and _vec(log.q_end, n) and _vec(log.dq_end, n))
+            and _cols(log.theta_hat, p) and _cols(log.theta, p) and _vec(log.q_end, n) and _vec(log.dq_end, n)
+            and NI.sizes_are(n, st, c, feed))
 
 
 @njit(**LOOP)
-def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
+def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, st, c, feed, two_link=None):
     """The loop of the module docstring.  Returns (samples done, diverged, resets).
 
     ``two_link``: None (any robot) or True (the paper's arm, contract 2).
     """
     rob, rws, P, X, W, B = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W), borrowed(B)
     plant, sig, log, sw = borrowed(plant), borrowed(sig), borrowed(log), borrowed(sw)
+    st, c, feed = borrowed(st), borrowed(c), borrowed(feed)
     if isinstance(two_link, bool):  # decided when numba compiles: only one branch is compiled
-        if not (rob[0] == FORM_TWOLINK and sizes_are(2, 2, P, X, W, B, plant, sig, log)):
+        if not (rob[0] == FORM_TWOLINK and sizes_are(2, 2, P, X, W, B, plant, sig, log, st, c, feed)):
             return -1, False, 0
         n = 2
         p = 2
@@ -206,6 +215,8 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
         p = plant.theta0.shape[0]
     n_samples = sig.qd.shape[0]
     noisy = run_.noisy
+    staged = st.on
+    exact_q = not noisy and not (staged and st.quant_on)  # the controller measures the plant's own q
     q, dq, theta_now, qm, dqm, tau = B.q, B.dq, B.theta_now, B.qm, B.dqm, B.tau
     m = run_.substeps
     k0 = run_.k0
@@ -214,8 +225,10 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
         copy_into(plant.dq0, dq)
         copy_into(plant.theta0, theta_now)
         measure(q, dq, noisy, sig.noise_q, sig.noise_dq, 0, qm, dqm)
+        if staged:
+            NI.sense(st, c, qm, dqm, 0)
         S.start(rob, rws, P, X, W, qm, dqm)
-    log_v = run_.full_log and not noisy
+    log_v = run_.full_log and exact_q
     next_ev = 0
     while next_ev < plant.ev_steps.shape[0] and plant.ev_steps[next_ev] < k0 * m:  # applied before (contract 3)
         next_ev += 1
@@ -224,9 +237,14 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
         step0 = (k0 + k) * m
         next_ev = apply_events(plant, next_ev, step0, theta_now)
         measure(q, dq, noisy, sig.noise_q, sig.noise_dq, k, qm, dqm)
-        kin_at_q = not noisy  # the sample's kinematics are the plant's own q
+        if staged:
+            NI.sense(st, c, qm, dqm, k0 + k)
+            NI.feedback(st, c, feed, X.tau_prev, k0 + k, k)
+        kin_at_q = exact_q  # the sample's kinematics are the plant's own q
         rec = S.control_sample(rob, rws, P, X, W, k0 + k, qm, dqm, sig.qd[k], sig.dqd[k], sig.ddqd[k], theta_now, tau,
                                log_v)
+        if staged:
+            NI.command(st, c, feed, tau, k0 + k, k)
         if rec[0] == 1:
             sw.k[n_sw] = k0 + k
             sw.source[n_sw] = rec[1]
@@ -237,7 +255,7 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
             sw.score_to[n_sw] = rec[6]
             n_sw += 1
         for j in range(n):
-            log.e[k, j] = q[j] - sig.qd[k, j] if noisy else W.e[j]  # the true tracking error
+            log.e[k, j] = W.e[j] if exact_q else q[j] - sig.qd[k, j]  # the true tracking error
             log.tau[k, j] = tau[j]
         for i in range(p):
             log.theta_hat[k, i] = W.th_used[i]
@@ -249,7 +267,7 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
                 log.s[k, j] = W.s[j]
             for i in range(p):
                 log.theta[k, i] = theta_now[i]
-            if noisy:  # V with the plant's own q
+            if not exact_q:  # V with the plant's own q
                 D.kinematics(rob, rws, q)
                 kin_at_q = True
                 D.momentum(rob, rws, W.s, B.wv, B.wv0)
@@ -258,7 +276,12 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, two_link=None):
                 log.v[k] = L.lyapunov_value(W.s, W.wsm, W.wsm0, theta_now)
         for j in range(m):
             next_ev = apply_events(plant, next_ev, step0 + j, theta_now)
-            D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk, kin_at_q and j == 0)
+            if staged:
+                NI.substep(rob, rws, q, dq, theta_now, run_.dt, st, c, B.rk, kin_at_q and j == 0)
+            else:
+                D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk, kin_at_q and j == 0)
+        if staged:
+            NI.end_period(st, c, feed, q, dq, qm, dqm, m, k)
         if out_of_bounds(q, dq, run_.state_bound):
             copy_into(q, log.q_end)
             copy_into(dq, log.dq_end)

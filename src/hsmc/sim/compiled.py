@@ -29,6 +29,7 @@ import numpy as np
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, SwitchRecord
 from ..registry import FORM_TWOLINK
 from . import _loop
+from .nonideal import NonIdealities, extras_of
 from .results import Trajectory
 from .._errors import whole_count
 from .simulator import (DivergenceError, check_initial_state, divergence_message, event_schedule,
@@ -161,7 +162,12 @@ def _segments(comp, segment, reference_samples, metrics_only):
     X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
     rec, rws = form.record, form.workspace()
     two_link = form.record[0] == FORM_TWOLINK and n == 2 and p == 2  # contract 3: the loop compiled for these sizes
-    for k0, ref, (nq, ndq) in signal_segments(comp.reference, comp.noise, T, N, n, segment, reference_samples):
+    ni = getattr(comp, "nonideal", None) or NonIdealities()
+    ni.check_run(N)
+    st, carry = ni.bundle(n, T, timing.dt), ni.new_carry(n)
+    feeds = ni.feed_segments(N, n, segment, log=not metrics_only)
+    for (k0, ref, (nq, ndq)), (_, feed) in zip(signal_segments(comp.reference, comp.noise, T, N, n, segment,
+                                                               reference_samples), feeds):
         qd, dqd, ddqd = (f(x) for x in ref)
         nq, ndq = (no_noise, no_noise) if nq is None else (f(nq), f(ndq))
         rows = qd.shape[0]
@@ -175,7 +181,7 @@ def _segments(comp, segment, reference_samples, metrics_only):
         max_sw = rows + 1
         sw = _loop.Switches(np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64), np.zeros(max_sw, np.int64),
                             np.empty(max_sw), np.empty(max_sw), np.empty(max_sw), np.empty(max_sw))
-        args = (rec, rws, params, X, W, B, plant, run, _loop.Signals(qd, dqd, ddqd, nq, ndq), log, sw)
+        args = (rec, rws, params, X, W, B, plant, run, _loop.Signals(qd, dqd, ddqd, nq, ndq), log, sw, st, carry, feed)
         done = -1
         if two_link:
             done, diverged, n_sw = _loop.run(*args, True)
@@ -193,7 +199,8 @@ def _segments(comp, segment, reference_samples, metrics_only):
         traj = Trajectory(t=t[d], q=log.q[d], dq=log.dq[d], q_des=q_des, dq_des=dq_des,
                           ddq_des=ddq_des, e=log.e[d], s=log.s[d], tau=log.tau[d],
                           theta_hat=log.theta_hat[d], theta=log.theta[d], candidate=log.candidate[d], V=log.v[d],
-                          switches=switches, status="diverged" if diverged else "ok", path="fast", period=T)
+                          switches=switches, status="diverged" if diverged else "ok", path="fast", period=T,
+                          extras=extras_of(feed, d))
         if diverged:
             traj.message = divergence_message(t[done - 1] + T, log.q_end, log.dq_end, comp.state_bound)
         yield traj

@@ -36,10 +36,12 @@ FORMATS = {"csv": 14, "parquet": 8}
 _CSV_BLOCK = 1024  # rows per formatting operation
 
 
-def csv_columns(n: int, p: int, param_names=None) -> list[str]:
+def csv_columns(n: int, p: int, param_names=None, extras=()) -> list[str]:
     """t, q{j}, dq{j}, q_des{j}, dq_des{j}, ddq_des{j}, e{j}, s{j}, tau{j},
     theta_hat{k}, theta{k}, candidate, V (j = 1..n, k = 1..p); with ``param_names`` the
-    parameter columns are theta_hat_{name}, theta_{name} (e.g. theta_payload_mass)."""
+    parameter columns are theta_hat_{name}, theta_{name} (e.g. theta_payload_mass); then
+    {name}{j} for each of ``extras`` (the non-idealities' signals: tau_applied, tau_friction,
+    q_meas, dq_meas; ``sim.nonideal``)."""
     cols = ["t"]
     for name in _SIGNALS:
         cols += [f"{name}{j}" for j in range(1, n + 1)]
@@ -50,7 +52,10 @@ def csv_columns(n: int, p: int, param_names=None) -> list[str]:
             cols += [f"{name}{k}" for k in range(1, p + 1)]
         else:
             cols += [f"{name}_{k}" for k in param_names]
-    return cols + ["candidate", "V"]
+    cols += ["candidate", "V"]
+    for name in extras:
+        cols += [f"{name}{j}" for j in range(1, n + 1)]
+    return cols
 
 
 def output_size(n: int, p: int, samples: int, fmt: str = "csv") -> int:
@@ -182,6 +187,10 @@ class Trajectory:
     event_times: list[float] = field(default_factory=list)
     #: a one-line description of the run (plot titles)
     title: str = ""
+    #: per-sample signals of the non-idealities where they act (``sim.nonideal``): name -> N x n
+    #: (tau_applied: the actuator's mean output over the period; tau_friction: the plant's
+    #: friction torque, mean; q_meas, dq_meas: what the controller measured)
+    extras: dict = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -201,11 +210,12 @@ class Trajectory:
         r = slice(None) if rows is None else rows
         parts = [self.t[r, None]] + [getattr(self, name)[r] for name in _SIGNALS]
         parts += [self.theta_hat[r], self.theta[r], self.candidate[r, None].astype(float), self.V[r, None]]
+        parts += [self.extras[name][r] for name in self.extras]
         return np.hstack(parts)
 
     def columns(self) -> list[str]:
         """The CSV's column names (parameters by name when ``param_names`` is set)."""
-        return csv_columns(self.n, self.p, self.param_names)
+        return csv_columns(self.n, self.p, self.param_names, tuple(self.extras))
 
     def plot(self, **kw):
         """The run's figure (``hsmc.sim.plots.plot_run``): errors per joint, torques, the
@@ -251,9 +261,11 @@ class Trajectory:
             return first
         d = {name: np.concatenate([getattr(x, name) for x in pieces])
              for name in ("t",) + _SAMPLED}
+        extras = {name: np.concatenate([x.extras[name] for x in pieces]) for name in first.extras}
         return cls(**d, switches=[r for x in pieces for r in x.switches], status=last.status, message=last.message,
                    path=first.path, period=first.period, param_names=first.param_names,
-                   joint_names=first.joint_names, event_times=list(first.event_times), title=first.title)
+                   joint_names=first.joint_names, event_times=list(first.event_times), title=first.title,
+                   extras=extras)
 
     def decimated(self, max_rows: int) -> "Trajectory":
         """A lighter trajectory for plots: at most ``max_rows`` rows, each pair of rows the
@@ -290,7 +302,8 @@ class Trajectory:
         d = {name: env(getattr(self, name)) for name in _SAMPLED}
         return Trajectory(t=t, **d, switches=list(self.switches), status=self.status, message=self.message,
                           path=self.path, period=self.period, param_names=self.param_names,
-                          joint_names=self.joint_names, event_times=list(self.event_times), title=self.title)
+                          joint_names=self.joint_names, event_times=list(self.event_times), title=self.title,
+                          extras={name: env(a) for name, a in self.extras.items()})
 
     def switch_table(self) -> list[dict]:
         """The switch log as a list of dicts (time, from, to and the deciding values)."""

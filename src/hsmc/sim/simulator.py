@@ -13,6 +13,11 @@ The loop below is the whole algorithm; each line calls one component:
         log row k
         m RK4 steps of the plant with out.tau and the scheduled theta
         stop, marked diverged, if the state is non-finite or leaves the bound
+
+With ``nonideal`` (``sim.nonideal.NonIdealities``) the stages of ``sim._nonideal`` act where
+its contract 2 puts them (the sensors on obs; the criterion's torque reading as
+``Observation.tau_measured``; the command through the actuator; friction in each RK4 stage),
+by the same compiled kernels as the compiled loop.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from .._errors import whole_count
 from ..control import _laws
 from ..control.controllers import Observation
 from ..models.robot import Robot, advance
+from . import _nonideal as NI
+from .nonideal import NonIdealities, extras_of
 from .results import Trajectory
 
 __all__ = ["ParameterJump", "MeasurementNoise", "simulate", "simulate_segments", "DivergenceError", "Timing"]
@@ -143,23 +150,25 @@ def _new_log(n_samples, n, p):
 
 def simulate(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing, events=(),
              state_bound: float = 1e3, raise_on_divergence: bool = True,
-             noise: MeasurementNoise | None = None) -> Trajectory:
+             noise: MeasurementNoise | None = None, nonideal: NonIdealities | None = None) -> Trajectory:
     """Run the closed loop on the general (Python) path and return the trajectory.
 
     ``theta`` is the plant's true parameter vector at t = 0, ``events`` a sequence of
-    :class:`ParameterJump`, ``noise`` an optional :class:`MeasurementNoise` on q, q̇.  On
+    :class:`ParameterJump`, ``noise`` an optional :class:`MeasurementNoise` on q, q̇,
+    ``nonideal`` the plant's and sensors' non-idealities (``sim.nonideal``).  On
     divergence raises :class:`DivergenceError` (carrying the partial trajectory) unless
     ``raise_on_divergence`` is False.
     """
     (traj,) = simulate_segments(plant, theta, q0, dq0, reference, controller, timing, events, state_bound, noise,
-                                segment=timing.n_samples)
+                                segment=timing.n_samples, nonideal=nonideal)
     if traj.diverged and raise_on_divergence:
         raise DivergenceError(traj.message, traj)
     return traj
 
 
 def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timing: Timing, events=(),
-                      state_bound: float = 1e3, noise: MeasurementNoise | None = None, segment: int = 65536):
+                      state_bound: float = 1e3, noise: MeasurementNoise | None = None, segment: int = 65536,
+                      nonideal: NonIdealities | None = None):
     """:func:`simulate` in pieces of at most ``segment`` control samples: a generator of
     :class:`Trajectory` pieces (rows k0 .. k1 - 1 of the whole run, t on the run's grid),
     each computed when asked for, so a long run needs one segment's memory; the pieces are
@@ -177,7 +186,12 @@ def simulate_segments(plant: Robot, theta, q0, dq0, reference, controller, timin
     plant.validate_theta(np.asarray(theta, float))
     ev = event_schedule(theta, events, timing)
     signals = signal_segments(reference, noise, T, N, plant.n, segment)
-    return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals)
+    stage = None
+    if nonideal is not None and nonideal.active:
+        nonideal.check_run(N)
+        stage = _Stage(nonideal.bundle(plant.n, T, timing.dt), nonideal.new_carry(plant.n),
+                       nonideal.feed_segments(N, plant.n, segment))
+    return _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals, stage)
 
 
 def check_initial_state(theta, q0, dq0, n: int, p: int, what: str = "the plant") -> None:
@@ -207,17 +221,70 @@ def signal_segments(reference, noise, period: float, n_samples: int, n: int, seg
         yield k0, ref, pair
 
 
-def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals):
+@dataclass
+class _Stage:
+    """The general path's non-idealities: constants, carried state, the segments' feeds."""
+
+    st: object
+    c: object
+    feeds: object
+
+    def sense(self, q, dq, k):
+        qm, dqm = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
+        NI.sense_py(self.st, self.c, qm, dqm, k)
+        return qm, dqm
+
+    def tau_measured(self, feed, last_tau, k, i):
+        if k == 0 or not self.st.feedback:
+            return None
+        tp = np.array(last_tau, dtype=np.float64)
+        NI.feedback_py(self.st, self.c, feed, tp, k, i)
+        return tp
+
+    def advance(self, plant, q, dq, theta, h):
+        NI.lag_step_py(self.st, self.c)
+        tau = self.c.out.copy()
+        if not self.st.friction:
+            return advance(plant, q, dq, tau, theta, h)
+        return _rk4_friction(plant, q, dq, tau, theta, h, self.st, self.c)
+
+
+def _rk4_friction(plant, q, dq, tau, theta, h, st, c):
+    """RK4 of the plant with tau minus the friction of each stage's q̇ (``_nonideal.rk4_friction``)."""
+    f, te = plant.forward_dynamics, np.empty(q.shape[0])
+
+    def acc(qs, vs, first=False):
+        NI.stage_torque_py(st, c, tau, np.ascontiguousarray(vs, dtype=np.float64), te, first)
+        return f(qs, vs, te.copy(), theta)
+
+    a1 = acc(q, dq, True)
+    q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
+    a2 = acc(q2, v2)
+    q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
+    a3 = acc(q3, v3)
+    q4, v4 = q + h * v3, dq + h * a3
+    a4 = acc(q4, v4)
+    return q + h / 6.0 * (dq + 2.0 * v2 + 2.0 * v3 + v4), dq + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+
+
+def _measure(q, dq, nq, ndq, i, stage, k):
+    """What the controller measures at sample k (row i of the segment)."""
+    qm, dqm = (q, dq) if nq is None else (q + nq[i], dq + ndq[i])
+    return (qm, dqm) if stage is None else stage.sense(qm, dqm, k)
+
+
+def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals, stage=None):
     T, m = timing.control_period, timing.substeps
     ev_steps, ev_thetas = ev
     theta_now = np.array(theta, dtype=np.float64)
     q, dq = np.array(q0, dtype=np.float64), np.array(dq0, dtype=np.float64)
     truth = controller.requires_plant_truth
-    state, next_ev = None, 0
+    state, next_ev, last_tau = None, 0, None
     for k0, (qd, dqd, ddqd), (nq, ndq) in signals:
         rows = qd.shape[0]
+        feed = next(stage.feeds)[1] if stage is not None else None
         if state is None:
-            state = controller.init(q, dq, T) if nq is None else controller.init(q + nq[0], dq + ndq[0], T)
+            state = controller.init(*_measure(q, dq, nq, ndq, 0, stage, 0), T)
         t_grid = np.arange(k0, k0 + rows) * T
         log, switches = _new_log(rows, plant.n, plant.p), []
         status, message, done = "ok", "", rows
@@ -227,24 +294,34 @@ def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals)
             while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0:
                 theta_now = ev_thetas[next_ev].copy()
                 next_ev += 1
-            qm, dqm = (q, dq) if nq is None else (q + nq[i], dq + ndq[i])  # what the controller measures
-            obs = _observation(k, t_grid[i], qm, dqm, qd[i], dqd[i], ddqd[i], theta_now if truth else None)
+            qm, dqm = _measure(q, dq, nq, ndq, i, stage, k)
+            tau_meas = None if stage is None else stage.tau_measured(feed, last_tau, k, i)
+            obs = _observation(k, t_grid[i], qm, dqm, qd[i], dqd[i], ddqd[i], theta_now if truth else None, tau_meas)
             out, state = controller.step(state, obs, T)
+            last_tau = out.tau
             _record(log, i, obs, out, q, dq, theta_now, plant)
             if out.switch is not None:
                 switches.append(out.switch)
+            if stage is not None:
+                NI.command_py(stage.st, stage.c, feed, np.ascontiguousarray(out.tau, dtype=np.float64), k, i)
             for j in range(m):
                 while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
                     theta_now = ev_thetas[next_ev].copy()
                     next_ev += 1
-                q, dq = advance(plant, q, dq, out.tau, theta_now, timing.dt)
+                if stage is None:
+                    q, dq = advance(plant, q, dq, out.tau, theta_now, timing.dt)
+                else:
+                    q, dq = stage.advance(plant, q, dq, theta_now, timing.dt)
+            if stage is not None:
+                NI.end_period_py(stage.st, stage.c, feed, q, dq, qm, dqm, m, i)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
                     and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
                 status, done = "diverged", i + 1
                 message = divergence_message(t_grid[i] + T, q, dq, state_bound)
                 break
+        extras = {} if stage is None else extras_of(feed, slice(0, done))
         yield Trajectory(**{key: val[:done] for key, val in log.items()}, switches=switches,
-                         status=status, message=message, path="general", period=T)
+                         status=status, message=message, path="general", period=T, extras=extras)
         if status != "ok":
             return
 
@@ -255,8 +332,9 @@ def divergence_message(t, q, dq, bound) -> str:
             f"{bound:g}); the samples up to then are kept")
 
 
-def _observation(k, t, q, dq, qd, dqd, ddqd, theta_true):
-    return Observation(k, float(t), q, dq, qd, dqd, ddqd, None if theta_true is None else theta_true.copy())
+def _observation(k, t, q, dq, qd, dqd, ddqd, theta_true, tau_measured=None):
+    return Observation(k, float(t), q, dq, qd, dqd, ddqd, None if theta_true is None else theta_true.copy(),
+                       tau_measured)
 
 
 def _record(log, k, obs, out, q, dq, theta_now, plant):

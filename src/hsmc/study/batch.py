@@ -365,7 +365,8 @@ def _run_one(scenario, cache, keep):
                                       reference_samples=cache.get(comp.reference, comp.timing))
     else:
         traj = simulate(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller, comp.timing,
-                        comp.events, comp.state_bound, raise_on_divergence=False, noise=comp.noise)
+                        comp.events, comp.state_bound, raise_on_divergence=False, noise=comp.noise,
+                        nonideal=comp.nonideal)
     if keep:
         scenario.describe(traj, comp)
     return scenario.metrics(traj), (traj if keep else None), traj.path

@@ -23,6 +23,7 @@ they import neither.  Contract:
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import threading
 from collections import OrderedDict
@@ -358,3 +359,60 @@ def build_criterion(c, p):
     lo = tuple(np.broadcast_to(np.asarray(c.lower, float), (p,)).tolist())
     hi = tuple(np.broadcast_to(np.asarray(c.upper, float), (p,)).tolist())
     return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization, cr.filter_order)
+
+
+def build_nonideal(cfg, robot):
+    """The plant's non-idealities of a validated config (``plant.friction``, ``.actuator``,
+    ``.timing``, ``.sensors``; ``sim.nonideal``), None when it has none; a bad value is a
+    ConfigError naming the field.  Their random parts take ``simulation.noise.seed``."""
+    from ..sim.nonideal import Actuator, CommandTiming, Friction, NonIdealities, Sensors
+    pc, n, sim = cfg.plant, robot.n, cfg.simulation
+    if pc.friction is None and pc.actuator is None and pc.timing is None and pc.sensors is None:
+        return None
+    fr = act = tm = sn = None
+    if pc.friction is not None:
+        if pc.engine == "mujoco":
+            raise ConfigError("plant.friction", "is hsmc's plant model: with engine = \"mujoco\" give the MJCF's "
+                                                "damping and frictionloss instead")
+        with _field("plant.friction"):
+            fr = _friction(pc.friction, n, Friction)
+    if pc.actuator is not None:
+        a = pc.actuator
+        limit = a.torque_limit
+        if isinstance(limit, str):  # "urdf"
+            limit = default_torque_limit(robot)
+            if np.all(np.isinf(limit)):
+                raise ConfigError("plant.actuator.torque_limit", f"\"urdf\": {robot.name} has no effort limits")
+        with _field("plant.actuator", rename={"lag": "lag_ms"}):
+            act = Actuator(torque_limit=limit, rate_limit=a.rate_limit, lag=a.lag_ms / 1000.0)
+    if pc.timing is not None:
+        with _field("plant.timing"):
+            tm = CommandTiming(pc.timing.delay, pc.timing.drop_rate)
+    if pc.sensors is not None:
+        s = pc.sensors
+        with _field("plant.sensors"):
+            sn = Sensors(s.encoder_counts, s.velocity, s.velocity_cutoff, s.torque_noise, s.torque_feedback)
+    ni = NonIdealities(fr, act, tm, sn, seed=int(sim.noise.seed))
+    with _field("plant.timing"):
+        ni.check_run(int(round(sim.duration / sim.control_period)))
+    prefix = {"torque_limit": "actuator", "rate_limit": "actuator", "encoder_counts": "sensors",
+              "velocity_cutoff": "sensors", "torque_noise": "sensors"}
+    try:
+        ni.bundle(n, sim.control_period, sim.dt)
+    except ParameterError as exc:
+        raise ConfigError(f"plant.{prefix.get(exc.name, 'friction')}.{exc.name}", exc.problem) from None
+    return ni
+
+
+def _friction(fc, n, Friction):
+    """A Friction from its config table: the preset's fields, each given one replacing it."""
+    base = Friction.preset(fc.preset, n) if fc.preset is not None else Friction()
+    given = {k: getattr(fc, k) for k in ("viscous", "coulomb", "epsilon", "stribeck", "stribeck_velocity")
+             if getattr(fc, k) is not None}
+    if fc.preset is None and "epsilon" not in given:
+        given["epsilon"] = 0.05
+    if fc.sigmoid is not None:
+        given["sigmoid"] = tuple(fc.sigmoid)
+    out = dataclasses.replace(base, scale=fc.scale, **given)
+    out.tables(n)  # lengths against the joints, naming the field
+    return out

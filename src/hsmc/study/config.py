@@ -79,6 +79,37 @@ class PayloadConfig(_Strict):
     com: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]  # m, in frame (mass only)
 
 
+class FrictionConfig(_Strict):
+    """Joint friction in the plant (sim.nonideal.Friction); a preset's tables, any given field replacing its own."""
+    preset: Literal["panda_gaz2019", "ur_residual"] | None = None
+    scale: NonNegFloat = 1.0  # every friction torque times this (levels of one model)
+    viscous: Vector | None = None  # N m s/rad
+    coulomb: Vector | None = None  # N m, with the smooth sign tanh(dq / epsilon)
+    epsilon: Vector | None = None  # rad/s, > 0 (default 0.05)
+    stribeck: Vector | None = None  # N m, the static excess over coulomb
+    stribeck_velocity: Vector | None = None  # rad/s, > 0 (default 0.1)
+    sigmoid: list[Vector] | None = None  # [phi1 (N m), phi2 (s/rad), phi3 (rad/s)], Gaz et al. 2019
+
+
+class ActuatorConfig(_Strict):
+    torque_limit: Union[Vector, Literal["urdf"], None] = None  # N m; "urdf": the URDF's effort limits
+    rate_limit: Vector | None = None  # N m/s on the command
+    lag_ms: NonNegFloat = 0.0  # ms, the first-order actuator's time constant
+
+
+class TimingConfig(_Strict):
+    delay: Annotated[int, Field(ge=0)] = 0  # control periods: the torque of t_k acts from t_{k+d}
+    drop_rate: Annotated[float, Field(ge=0, lt=1)] = 0.0  # the share of commands lost (seeded)
+
+
+class SensorsConfig(_Strict):
+    encoder_counts: Union[Annotated[int, Field(ge=1)], list[Annotated[int, Field(ge=1)]], None] = None  # per revolution
+    velocity: Literal["measured", "difference"] = "measured"  # "difference": filtered difference of the measured q
+    velocity_cutoff: PositiveFloat | None = None  # Hz, the difference's low-pass (None: unfiltered)
+    torque_noise: Vector = 0.0  # N m, std, on the torque the measured criterion reads
+    torque_feedback: Literal["commanded", "applied"] = "commanded"  # what that torque is
+
+
 class PlantConfig(_Strict):
     robot: Union[_Robot, URDFRobotConfig, ExampleRobotConfig] = "two_link_planar"
     engine: _PlantEngine = "analytic"  # who integrates the plant: hsmc's compiled dynamics or MuJoCo
@@ -89,6 +120,11 @@ class PlantConfig(_Strict):
     dq0: Vector | None = None
     # "error": q0 or the reference beyond the URDF's position or velocity limits is refused; "warn": a warning
     limits: Literal["error", "warn"] = "error"
+    # real-arm non-idealities (sim.nonideal, docs/nonidealities.md), each off when absent
+    friction: FrictionConfig | None = None
+    actuator: ActuatorConfig | None = None
+    timing: TimingConfig | None = None
+    sensors: SensorsConfig | None = None
 
 
 class SquareReference(_Strict):
@@ -514,9 +550,10 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> Scenar
     _check_family_and_supervision(cfg.controller, p, sim, source)
     # build the controller: its objects own their defaults and invariants (control/*), and
     # their errors name the parameter, to which the builder adds the field path
-    from .build import build_controller
+    from .build import build_controller, build_nonideal
     try:
         build_controller(cfg, robot, pl).params(sim.control_period)
+        build_nonideal(cfg, robot)
     except ConfigError as exc:
         raise ConfigError(exc.field, exc.problem, source) from None
     for name, (a, b) in cfg.metrics.windows.items():

@@ -27,7 +27,7 @@ from ..sim.simulator import DivergenceError, MeasurementNoise, ParameterJump, Ti
 from ..registry import PATH
 from .build import (REFERENCES, apparent_inertia, build_controller, design_model, gain_warnings,  # noqa: F401
                     inertia_scale)
-from .build import design_theta, omega_upper
+from .build import build_nonideal, design_theta, omega_upper
 from .config import ConfigError, ScenarioConfig, build_plant_robot, load_config, parse_config, plant_values
 from .metrics import compute_metrics
 
@@ -91,6 +91,7 @@ class Components:
     events: tuple
     state_bound: float
     noise: MeasurementNoise | None = None
+    nonideal: object = None  # sim.nonideal.NonIdealities, or None: an ideal plant and sensors
 
 
 class Scenario:
@@ -226,7 +227,7 @@ class Scenario:
                                      tuple(np.broadcast_to(np.asarray(nz.dq, float), (n,)).tolist()), nz.seed)
         comp = Components(plant, np.asarray(pv["theta"], float), np.asarray(pv["q0"], float),
                           np.asarray(pv["dq0"], float), reference, controller, timing, events, sim.state_bound,
-                          noise)
+                          noise, build_nonideal(cfg, robot))
         return dataclasses.replace(comp, **self._replaced) if self._replaced else comp
 
 
@@ -271,7 +272,8 @@ class Scenario:
                                                      self._reference_samples(comp) if cached else None)
         else:
             pieces = simulate_segments(comp.robot, comp.theta, comp.q0, comp.dq0, comp.reference, comp.controller,
-                                       comp.timing, comp.events, comp.state_bound, comp.noise, segment)
+                                       comp.timing, comp.events, comp.state_bound, comp.noise, segment,
+                                       comp.nonideal)
         return (self.describe(piece, comp) for piece in pieces)
 
     def stream(self, file, fmt: str = "csv", path: str | None = None, plot_rows: int = PLOT_MAX_ROWS,
@@ -363,8 +365,26 @@ class Scenario:
             out += gain_warnings(model, comp.q0, design_theta(c, pv), eff, comp.timing.control_period, upper,
                                  scaled=c.gains == "scaled", plant_theta=comp.theta if model.p == len(comp.theta)
                                  else None)
+        out += self._friction_warnings(comp)
         self._warnings = tuple(out)
         return out
+
+    def _friction_warnings(self, comp) -> list:
+        """Friction too stiff for the integration step: the slope d tau_f/d q̇ over the joint's
+        apparent inertia at q0, times dt, beyond 1 (explicit RK4 is unstable near 2.8)."""
+        ni = comp.nonideal
+        if ni is None or ni.friction is None:
+            return []
+        n = comp.robot.n
+        inertia = apparent_inertia(comp.robot.mass_matrix(comp.q0, comp.theta))
+        ratio = ni.friction.stiffness(n) / inertia * comp.timing.dt
+        bad = [j for j in range(n) if ratio[j] > 1.0]
+        if not bad:
+            return []
+        worst = max(bad, key=lambda j: ratio[j])
+        return [f"plant.friction: too stiff for simulation.dt = {comp.timing.dt:g} s on joint(s) "
+                f"{', '.join(str(j + 1) for j in bad)} (slope x dt / inertia = {ratio[worst]:.2g} on joint {worst + 1}; "
+                f"RK4 needs well under 2.8): raise plant.friction.epsilon or lower simulation.dt"]
 
     def candidate_label(self, index: int) -> str:
         """Candidate ``index`` (0: the initial controller) with its parameter values and units,
