@@ -554,7 +554,9 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
       an exception instead of a scenario (a draw the config rejected): that run's error;
     * ``drawn``: per run, the values a sweep drew (recorded as ``x``); ``keep``: run
       indices whose trajectories are kept even with a checkpoint, handed to
-      ``on_trajectory(index, trajectory)`` before the run is recorded;
+      ``on_trajectory(index, trajectory)`` before the run is recorded; a dict it returns
+      (scalar metrics computed from the trajectory) is merged into the run's metrics, so
+      the record holds them;
     * ``hold=False`` (with a checkpoint): the result keeps of each run only its outcome
       (status, diverged, error) and its id, not its metrics or drawn values, so the
       memory of a long sweep does not grow with its runs; the table and the summary are
@@ -606,17 +608,16 @@ class _Batch:
     def finish(self, i, result):
         """Run i ended: record it (checkpoint), keep what the caller asked for."""
         m, traj, path = result
+        extra = self.on_trajectory(i, traj) if traj is not None and self.on_trajectory is not None else None
+        if extra:  # metrics computed from the trajectory by the caller: recorded with the run's
+            m = {**m, **extra}
         if self.appender is not None:
             m = strict_json(m)
-            if traj is not None and self.on_trajectory is not None:
-                self.on_trajectory(i, traj)
             rec = {"index": i, "id": self.ids[i], "status": m.get("status", "ok"), "error": m.get("error"),
                    "path": path, "x": strict_json(self.xs[i]), "metrics": m}
             self.appender.write(rec if self.tag is None else {"sweep": self.tag, **rec})
             if not self.hold:
                 m, self.xs[i] = _slim(m), _NO_VALUES
-        elif traj is not None and self.on_trajectory is not None:
-            self.on_trajectory(i, traj)
         self.metrics[i], self.paths[i] = m, path
         self.trajs[i] = traj if self.keep_trajectories else None
         self.done += 1

@@ -617,3 +617,560 @@ def write_outputs(result, entries, trajectories, out) -> list[Path]:
     if "compare_box.png" not in files and stale.is_file():
         os.unlink(stale)  # from an earlier comparison with seeds into the same folder
     return written
+
+
+# ============================================================================ the grid
+# A comparison file with ``scenarios``: scenarios x controllers x conditions x seeds (contract 6-12).
+
+#: the keys of a grid comparison file, and of each of its controllers and conditions
+GRID_KEYS = ("name", "description", "seeds", "scenarios", "set", "controllers", "conditions")
+ARM_KEYS = ("description", "set")
+#: the grid's own files in OUT (besides the figures); the folder's identity and records
+GRID_OUTPUTS = ("compare.json", "compare.md", "results.parquet")
+GRID_IDENTITY, GRID_RECORDS = "compare_grid.json", "compare.jsonl"
+#: the per-run metrics a grid adds, computed from each run's trajectory (``run_extras``)
+EXTRA_UNITS = {"effort_integral": "(N m)^2 s", "peak_error": "rad", "reidentification": "s"}
+#: the grid's table rows, in order (``windows.*`` and ``change_*`` are expanded per scenario)
+GRID_ROWS = ("rms_error", "windows.*.rms_error", "change_*.peak_error", "change_*.reidentification",
+             "effort_integral", "chattering", "peak_torque", "limit_violations.*", "resets")
+#: the gains every controller should share for a fair comparison (``tuning``)
+SHARED_GAINS = ("lam", "kd", "phi")
+
+
+@dataclass
+class Arm:
+    """A controller or a condition of a grid: its name, description and settings (``KEY=VALUE``)."""
+
+    name: str
+    description: str = ""
+    settings: tuple = ()
+
+
+@dataclass
+class Cell:
+    """One (scenario, controller, condition) of a grid, validated, with seed 0 set (``scenario``)."""
+
+    scenario_label: str
+    path: Path
+    controller: str
+    condition: str
+    scenario: Scenario
+
+
+@dataclass
+class Grid:
+    """A validated grid comparison file: every cell built, runs numbered cell-major, seed inner."""
+
+    path: Path
+    name: str
+    description: str
+    seeds: int
+    settings: tuple
+    scenario_labels: list
+    controllers: list
+    conditions: list
+    cells: list
+
+    @property
+    def total(self) -> int:
+        return len(self.cells) * self.seeds
+
+    def points(self):
+        """(scenario, drawn) per run in run order; drawn names the run's cell and seed (Parquet ``x.*``)."""
+        for cell in self.cells:
+            for s in range(self.seeds):
+                sc = cell.scenario if s == 0 else cell.scenario.with_overrides({"simulation.noise.seed": s})
+                yield sc, {"scenario": cell.scenario_label, "controller": cell.controller,
+                           "condition": cell.condition, "seed": s}
+
+    def identity(self) -> dict:
+        """What makes two grids the same: every cell's resolved config (seed 0) and the seeds."""
+        from .batch import strict_json
+        return {"format": "hsmc-compare-grid/1", "seeds": self.seeds,
+                "cells": [[c.scenario_label, c.controller, c.condition, strict_json(c.scenario.to_dict())]
+                          for c in self.cells]}
+
+
+def is_grid_file(path) -> bool:
+    """Whether ``path`` is a grid comparison file (a top-level ``scenarios`` list)."""
+    try:
+        return isinstance(read_toml(path).get("scenarios"), list)
+    except (ConfigError, OSError):
+        return False
+
+
+def toml_value(v) -> str:
+    """A TOML value as the text ``--set`` parses back to it (``parse_setting``)."""
+    import json
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {toml_value(x)}" for k, x in v.items()) + "}"
+    return json.dumps(str(v))  # a TOML date or time: as text (the schema has none)
+
+
+def _settings_of(value, where: str, src: str) -> tuple:
+    """A ``set``: a table of dotted keys (``{"controller.kind" = "smc"}``) or a list of
+    ``"KEY=VALUE"`` strings, as ``KEY=VALUE`` strings; ConfigError naming ``where``."""
+    if value is None:
+        return ()
+    if isinstance(value, dict):
+        return tuple(f"{k}={toml_value(v)}" for k, v in value.items())
+    if isinstance(value, list) and all(isinstance(x, str) for x in value):
+        return tuple(value)
+    raise ConfigError(where, 'must be a table of dotted keys, { "controller.kind" = "smc" }, or a list of '
+                             '"KEY=VALUE" strings', src)
+
+
+def _arms(data, key: str, src: str) -> list:
+    """The controllers or conditions of a grid file (default: one, ``configured``, with no settings)."""
+    table = data.get(key)
+    if table is None:
+        return [Arm("configured")]
+    if not isinstance(table, dict) or not table:
+        raise ConfigError(key, f"must be tables [{key}.NAME] (at least one)", src)
+    out = []
+    for name, spec in table.items():
+        if not isinstance(spec, dict):
+            raise ConfigError(f"{key}.{name}", f"must be a table [{key}.{name}] with {', '.join(ARM_KEYS)}", src)
+        for field_name in spec:
+            if field_name not in ARM_KEYS:
+                raise ConfigError(f"{key}.{name}.{field_name}", f"unknown field (a {key[:-1]} has "
+                                                                f"{', '.join(ARM_KEYS)})", src)
+        desc = spec.get("description", "")
+        if not isinstance(desc, str):
+            raise ConfigError(f"{key}.{name}.description", "must be a string", src)
+        out.append(Arm(name, desc, _settings_of(spec.get("set"), f"{key}.{name}.set", src)))
+    return out
+
+
+def _grid_header(path: Path, data: dict, seeds) -> tuple:
+    """name, description, seeds, scenario paths and top-level settings of a grid file."""
+    src = str(path)
+    for key in data:
+        if key not in GRID_KEYS:
+            raise ConfigError(key, f"unknown key in a comparison file with scenarios (expected "
+                                   f"{', '.join(GRID_KEYS)})", src)
+    scs = data.get("scenarios")
+    if not scs or not all(isinstance(c, str) and c for c in scs):
+        raise ConfigError("scenarios", "must be a non-empty list of scenario file paths (relative to this file)", src)
+    n = data.get("seeds", 1) if seeds is None else seeds
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_SEEDS:
+        raise ConfigError("--seeds" if seeds is not None else "seeds",
+                          f"must be a whole number of seeds, 1 to {MAX_SEEDS} (got {n!r})", src)
+    name, desc = data.get("name", path.stem), data.get("description", "")
+    for key, v in (("name", name), ("description", desc)):
+        if not isinstance(v, str):
+            raise ConfigError(key, "must be a string", src)
+    return name, desc, n, [path.parent / c for c in scs], _settings_of(data.get("set"), "set", src)
+
+
+def _apply(base: dict, settings, kinds: dict) -> dict:
+    """``base`` (copied) with ``settings`` applied as ``--set`` applies them; a ``SECTION.kind``
+    set also drops the keys the new kind does not take (as a sweep's grid over it does)."""
+    from .config import parse_setting
+    from .sweep import _copy, _prune_for_kind
+    data = apply_settings(_copy(base), settings)
+    own = []
+    for text in settings:
+        key, value = parse_setting(text)
+        if key.endswith(".kind") and isinstance(value, str):
+            kinds[key] = value
+        else:
+            own.append(text)
+    for key, value in kinds.items():
+        _prune_for_kind(data, key, value)
+    return apply_settings(data, own)  # a key set here and dropped with the old kind: the schema names it
+
+
+def _build(data: dict, path: Path, where: str, grid_src: str) -> Scenario:
+    """The scenario of config ``data`` with its components built; CompareError naming the grid
+    file, the part of it responsible (``where``) and the config's field."""
+    from .config import parse_config
+    try:
+        sc = Scenario(parse_config(data, str(path), path.parent), path.parent)
+        sc.components()
+        return sc
+    except (ConfigError, ValueError, OSError) as exc:
+        field_text = (f"{exc.field}: {exc.problem}" if isinstance(exc, ConfigError) else
+                      " ".join(str(exc).split()).removeprefix(f"{path}: "))
+        raise CompareError(f"{grid_src}: {where} (on {path.name}): {field_text}") from None
+
+
+def load_grid(path, settings=(), seeds: int | None = None) -> Grid:
+    """Read a grid comparison file and validate every (scenario, controller, condition) before
+    anything runs: CompareError, one line naming the file and the field.  ``settings``
+    (--set) come after the file's top-level ``set``; ``seeds`` (--seeds) replaces its ``seeds``."""
+    path = Path(path)
+    src = str(path)
+    try:
+        data = read_toml(path)
+        name, desc, n, paths, top = _grid_header(path, data, seeds)
+        controllers, conditions = _arms(data, "controllers", src), _arms(data, "conditions", src)
+        top = top + tuple(settings or ())
+    except ConfigError as exc:
+        raise CompareError(" ".join(str(exc).split())) from None
+    cells, labels = [], []
+    for p in paths:
+        try:
+            raw = read_toml(p)
+        except ConfigError as exc:
+            raise CompareError(f"{src}: scenarios: {' '.join(str(exc).split())}") from None
+        kinds: dict = {}
+        base = _apply_or_fail(raw, top, kinds, "set", p, src)
+        labels.append(_build(_copy_data(base), p, "set", src).name)
+        for ct in controllers:
+            ck = dict(kinds)
+            with_ct = _apply_or_fail(base, ct.settings, ck, f"controllers.{ct.name}.set", p, src)
+            _build(_copy_data(with_ct), p, f"controllers.{ct.name}.set", src)
+            for cd in conditions:
+                where = f"conditions.{cd.name}.set (with controllers.{ct.name})"
+                full = _apply_or_fail(with_ct, cd.settings + ("simulation.noise.seed=0",), dict(ck), where, p, src)
+                cells.append(Cell("", p, ct.name, cd.name, _build(full, p, where, src)))
+    labels = _unique(labels)
+    per = len(controllers) * len(conditions)
+    for i, cell in enumerate(cells):
+        cell.scenario_label = labels[i // per]
+    return Grid(path, name, desc, n, top, labels, controllers, conditions, cells)
+
+
+def _copy_data(data):
+    from .sweep import _copy
+    return _copy(data)
+
+
+def _apply_or_fail(base, settings, kinds, where, path, src):
+    try:
+        return _apply(base, settings, kinds)
+    except ConfigError as exc:
+        raise CompareError(f"{src}: {where} (on {path.name}): {exc.field}: {exc.problem}") from None
+
+
+def _unique(names) -> list:
+    seen: dict = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}#{seen[n]}")
+    return out
+
+
+# ----------------------------------------------------------------------------- running a grid
+
+def run_extras(sc: Scenario, traj) -> dict:
+    """The per-run metrics a grid adds, from the trajectory: ``effort_integral`` = Σ_k τ_kᵀτ_k T
+    (∫τᵀτ dt), and per parameter jump k (1-based) of the plant ``change_k.peak_error`` = max |e|
+    over [t_k, t_{k+1}) (the next jump or the end) and, for a hybrid controller,
+    ``change_k.reidentification`` (:func:`reidentification`'s seconds; None: never)."""
+    tau, e = np.asarray(traj.tau, dtype=np.float64), np.asarray(traj.e, dtype=np.float64)
+    out = {"effort_integral": float(np.sum(tau * tau) * traj.period)}
+    events = sc.components().events
+    end = traj.t[-1] + traj.period if len(traj.t) else 0.0
+    for k, ev in enumerate(events):
+        sl = traj.window_slice(ev.time, events[k + 1].time if k + 1 < len(events) else end)
+        part = np.abs(e[sl])
+        out[f"change_{k + 1}.peak_error"] = float(part.max()) if part.size else None
+    if sc.config.controller.kind == "hybrid" and len(traj.t):
+        for k, r in enumerate(reidentification(sc, traj)):
+            out[f"change_{k + 1}.reidentification"] = r["seconds"]
+    return out
+
+
+def _grid_folder_class():
+    from .sweep import SweepFolder
+
+    class GridFolder(SweepFolder):
+        """A grid's output folder: the sweep's identity, lock and refusal, with the grid's files."""
+
+        IDENTITY, RECORDS, WHAT = GRID_IDENTITY, GRID_RECORDS, "comparison"
+        OUTPUTS = (GRID_RECORDS, GRID_IDENTITY) + GRID_OUTPUTS
+        DIFFERENT = "other scenarios, controllers, conditions, settings or seeds"
+    return GridFolder
+
+
+def run_grid(grid: Grid, out, *, workers=None, client=None, stop=None, progress=None, force_new: bool = False,
+             warn=None):
+    """Run every run of ``grid`` on the sweep machinery (``run_batch`` with OUT/compare.jsonl as
+    its checkpoint, tagged with the grid's identity; a Dask ``client``; ``stop``) and return
+    ``(batch, records, traces)``: the records of the runs in run order (None when the batch was
+    interrupted) and seed 0's trajectory per cell.  A seed-0 run taken from the records is
+    rerun for its trace (the same numbers: the runs are deterministic).  SweepFolderError for
+    a folder holding another comparison (unless ``force_new``) or locked by another process."""
+    from .batch import checkpoint_records, run_batch
+    seeds = grid.seeds
+    traces: dict = {}
+
+    def on_trajectory(i, traj):
+        cell = grid.cells[i // seeds]
+        if i % seeds == 0:
+            traces[i // seeds] = traj
+        return run_extras(cell.scenario, traj)
+
+    with _grid_folder_class()(out, grid.identity(), force_new) as folder:
+        res = run_batch(grid.points(), total=grid.total, workers=workers, client=client, tag=folder.tag,
+                        checkpoint=folder.records, progress=progress, stop=stop, keep=range(grid.total),
+                        on_trajectory=on_trajectory, warn=warn, hold=False)
+        if res.interrupted:
+            return res, None, traces
+        records = list(checkpoint_records(folder.records, res.ids, folder.tag))
+    missing = [c for c in range(len(grid.cells)) if c not in traces]
+    if missing:
+        again = run_batch([grid.cells[c].scenario for c in missing], workers=workers, client=client,
+                          keep_trajectories=True, stop=stop)
+        traces.update(zip(missing, again.trajectories))
+    return res, records, traces
+
+
+# ----------------------------------------------------------------------------- a grid's result
+
+def _grid_flat(m: dict, hybrid: bool) -> dict:
+    """:func:`flat_metrics` of one run with the grid's extras (``run_extras``)."""
+    out = flat_metrics(m, hybrid)
+    if out:
+        out.update({k: v for k, v in m.items() if k == "effort_integral" or k.startswith("change_")})
+    return out
+
+
+def _unit(key: str) -> str:
+    last = key.rsplit(".", 1)[-1]
+    if key.startswith("change_") or key == "effort_integral":
+        return EXTRA_UNITS.get(last if key.startswith("change_") else key, "")
+    if key.startswith("windows."):
+        return WINDOW_METRICS.get(last, "")
+    return METRICS.get(last, "samples")
+
+
+def grid_rows(keys) -> list:
+    """The table's rows (``GRID_ROWS``) among ``keys``, in that order."""
+    import fnmatch
+    out = []
+    for pattern in GRID_ROWS:
+        out += [k for k in keys if fnmatch.fnmatchcase(k, pattern) and k not in out and
+                (pattern != "windows.*.rms_error" or k.count(".") == 2)]
+    return out
+
+
+def _cell_result(grid: Grid, cell: Cell, recs: list) -> dict:
+    sc = cell.scenario
+    hybrid = sc.config.controller.kind == "hybrid"
+    flats = [_grid_flat(r["metrics"], hybrid) for r in recs]
+    row = {"scenario": cell.scenario_label, "controller": cell.controller, "condition": cell.condition,
+           "path": str(cell.path), "gains": gains_of(sc), "status": [r["status"] for r in recs],
+           "run_ids": [r["id"] for r in recs], "duration": sc.config.simulation.duration,
+           "events": [{"time": float(ev.time), "theta": _vector(ev.theta)} for ev in sc.components().events],
+           "metrics": {k: {**confidence([f.get(k) for f in flats]), "values": [f.get(k) for f in flats]}
+                       for k in _keys(flats)}}
+    errors = [r["metrics"].get("error") for r in recs if r["status"] == "error"]
+    if errors:
+        row["errors"] = errors
+    return row
+
+
+def tuning(grid: Grid) -> dict:
+    """The fair-tuning statement: per scenario, whether every controller (in every condition)
+    runs the same applied λ, K_d and φ, and which differ."""
+    out = {}
+    for label in grid.scenario_labels:
+        cells = [c for c in grid.cells if c.scenario_label == label]
+        applied = {g: {f"{c.controller}/{c.condition}": gains_of(c.scenario)["applied"].get(g) for c in cells}
+                   for g in SHARED_GAINS}
+        differ = [g for g, v in applied.items() if len({json_key(x) for x in v.values()}) > 1]
+        out[label] = {"same": not differ, "differ": differ}
+    return out
+
+
+def json_key(x) -> str:
+    import json
+    return json.dumps(x, sort_keys=True)
+
+
+def build_grid_result(grid: Grid, records: list) -> dict:
+    """compare.json of a grid: per cell the per-seed values and mean ± 95 % CI of every metric,
+    its gains and the ratio of each mean to the first controller's in the same scenario and
+    condition; the rows of the table per scenario; the tuning statement."""
+    cells = [_cell_result(grid, c, records[i * grid.seeds:(i + 1) * grid.seeds]) for i, c in enumerate(grid.cells)]
+    for c in cells:
+        ref = next(r for r in cells if r["scenario"] == c["scenario"] and r["condition"] == c["condition"])
+        c["ratio"] = {k: (None if k.rsplit(".", 1)[-1] in NO_RATIO else
+                          _ratio(v.get("mean"), (ref["metrics"].get(k) or {}).get("mean")))
+                      for k, v in c["metrics"].items()}
+    rows = {s: grid_rows(_keys([c["metrics"] for c in cells if c["scenario"] == s])) for s in grid.scenario_labels}
+    units = {k: _unit(k) for c in cells for k in c["metrics"]}
+    arm = lambda a: {"name": a.name, "description": a.description, "set": list(a.settings)}  # noqa: E731
+    return {"kind": "compare_grid", "name": grid.name, "description": grid.description, "file": str(grid.path),
+            "seeds": grid.seeds, "settings": list(grid.settings), "scenarios": list(grid.scenario_labels),
+            "controllers": [arm(a) for a in grid.controllers], "conditions": [arm(a) for a in grid.conditions],
+            "runs": grid.total, "tuning": tuning(grid), "rows": rows, "units": units, "cells": cells}
+
+
+# ----------------------------------------------------------------------------- a grid's tables
+
+def _row_label(key: str, events) -> str:
+    """``change_2.peak_error`` -> ``peak_error after change 2 (t = 30 s)``."""
+    if key.startswith("change_"):
+        head, metric = key.split(".", 1)
+        k = int(head.split("_")[1])
+        when = f" (t = {events[k - 1]['time']:g} s)" if k <= len(events) else ""
+        return f"{metric} after change {k}{when}"
+    return key
+
+
+def _grid_cell_text(c, key: str, seeds: int, first: bool) -> str:
+    v = c["metrics"].get(key)
+    if not v or (v.get("n") == 0 and not key.endswith(".reidentification")):
+        return "–"
+    if v.get("n") == 0:
+        return f"never (0/{seeds})"
+    text = _num(v["mean"]) + ("" if v.get("ci95") is None else f" ± {_num(v['ci95'])}")
+    if v["n"] < seeds:
+        text += f" ({v['n']}/{seeds} seeds)"
+    r = c["ratio"].get(key)
+    return text if first or r is None else f"{text} ({r:.3g}x)"
+
+
+def grid_table(result, scenario: str, condition: str) -> tuple[list, list]:
+    """(header, rows) of one scenario and condition: a row per metric, a column per controller."""
+    cells = [c for c in result["cells"] if c["scenario"] == scenario and c["condition"] == condition]
+    events = cells[0]["events"] if cells else []
+    header = ["metric", "unit"] + [c["controller"] for c in cells]
+    rows = [[_row_label(k, events), result["units"].get(k, "")] +
+            [_grid_cell_text(c, k, result["seeds"], i == 0) for i, c in enumerate(cells)]
+            for k in result["rows"][scenario]]
+    return header, rows
+
+
+def grid_gains_rows(result) -> tuple[list, list]:
+    """(header, rows) of the gains table: per scenario and controller the gains it ran with
+    (one row for all conditions when they leave the gains alone, else one per condition)."""
+    header = ["scenario", "controller", "conditions", "kind", "gains", *GAINS]
+    rows = []
+    for s in result["scenarios"]:
+        for ct in result["controllers"]:
+            cells = [c for c in result["cells"] if c["scenario"] == s and c["controller"] == ct["name"]]
+            same = len({json_key(c["gains"]) for c in cells}) == 1
+            for c in cells[:1] if same else cells:
+                g = gains_rows({"configs": [{"name": "", "controller": c["gains"]}]})[1][0]
+                rows.append([s, ct["name"], "all" if same else c["condition"], *g[1:]])
+    return header, rows
+
+
+def _arms_rows(result) -> list:
+    rows = [["controller", a["name"], a["description"], "; ".join(f"`{x}`" for x in a["set"]) or "(as configured)"]
+            for a in result["controllers"]]
+    return rows + [["condition", a["name"], a["description"], "; ".join(f"`{x}`" for x in a["set"]) or "(none)"]
+                   for a in result["conditions"]]
+
+
+def tuning_lines(result) -> list:
+    """The fair-tuning procedure, stated, with what this grid's controllers actually ran."""
+    lines = ["Tuning procedure (the same for every controller, nothing auto-tuned): every controller runs each "
+             "scenario's own λ (`lam`), K_d (`kd`) and boundary layer φ (`phi`), and its own gains (K, Γ, the "
+             "candidates') as the scenario configures them, unless its `set` above changes them; the gains table "
+             "gives what each ran with."]
+    for s, t in result["tuning"].items():
+        lines.append(f"- {s}: " + ("the same applied λ, K_d and φ for every controller and condition" if t["same"]
+                                   else "λ, K_d, φ differ between controllers or conditions: "
+                                        + ", ".join(t["differ"]) + " (see the gains table)"))
+    return lines
+
+
+def grid_figure_names(result) -> dict:
+    """{(scenario, condition): (box plot file, traces file)}."""
+    import re
+    slug = lambda x: re.sub(r"[^A-Za-z0-9_.-]+", "_", x)  # noqa: E731
+    return {(s, k["name"]): (f"box_{slug(s)}_{slug(k['name'])}.png", f"traces_{slug(s)}_{slug(k['name'])}.png")
+            for s in result["scenarios"] for k in result["conditions"]}
+
+
+def grid_markdown(result) -> str:
+    """compare.md of a grid: the runs, the controllers and conditions, the tuning statement,
+    the gains table and per scenario and condition the metrics table and its figures."""
+    r = result
+    n_s, n_c, n_k = len(r["scenarios"]), len(r["controllers"]), len(r["conditions"])
+    out = [f"# Comparison: {r['name']}", ""] + ([r["description"], ""] if r["description"] else [])
+    out += [f"`{r['file']}`: {n_s} scenario(s) × {n_c} controllers × {n_k} conditions × {r['seeds']} seeds "
+            f"(simulation.noise.seed = 0 .. {r['seeds'] - 1}) = {r['runs']} runs.", ""]
+    if r["settings"]:
+        out += ["Settings applied to every run: " + ", ".join(f"`{x}`" for x in r["settings"]), ""]
+    out += ["## Controllers and conditions", "", _md_table(["", "name", "description", "set"], _arms_rows(r)), "",
+            "## Tuning and gains", ""] + tuning_lines(r) + ["", _md_table(*grid_gains_rows(r)), ""]
+    figs = grid_figure_names(r)
+    for s in r["scenarios"]:
+        for k in r["conditions"]:
+            out += [f"## {s}, {k['name']}", "",
+                    f"Mean ± half-width of the 95 % confidence interval over {r['seeds']} seeds (Student t; "
+                    "over the seeds with a finite value, their count shown when fewer); in parentheses the ratio "
+                    f"to {r['controllers'][0]['name']}'s mean.", "", _md_table(*grid_table(r, s, k["name"])), "",
+                    f"![box plots]({figs[s, k['name']][0]}) ![error traces, seed 0]({figs[s, k['name']][1]})", ""]
+    out += ["Rows: `rms_error` whole run and per metrics window; `peak_error after change k`: max |e| from the "
+            "k-th parameter jump to the next (or the end); `reidentification after change k`: seconds until the "
+            "candidate in the loop stays within one candidate spacing of the plant's parameters (hybrid only; "
+            "`never (0/N)`: on no seed); `effort_integral` = ∫τᵀτ dt; `chattering`: total variation of τ per "
+            "second; `peak_torque`: max |τ_j|; `limit_violations.*`: samples beyond the robot's limits; `resets`.",
+            ""]
+    return "\n".join(out).rstrip() + "\n"
+
+
+# ----------------------------------------------------------------------------- a grid's figures and files
+
+def plot_grid_boxes(result, scenario: str, condition: str):
+    """One panel per table row (a metric with a finite value), a box per controller over the seeds."""
+    from matplotlib.figure import Figure
+
+    from ..sim.plots import DPI
+    cells = [c for c in result["cells"] if c["scenario"] == scenario and c["condition"] == condition]
+    keys = [k for k in result["rows"][scenario]
+            if any(_finite(x) for c in cells for x in (c["metrics"].get(k) or {}).get("values", []))]
+    ncols = 4
+    nrows = max(1, math.ceil(len(keys) / ncols))
+    fig = Figure(figsize=(3.2 * ncols, 2.5 * nrows), layout="constrained", dpi=DPI)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    names = [c["controller"] for c in cells]
+    for ax, k in zip(axes, keys):
+        data = [np.array([float(x) for x in (c["metrics"].get(k) or {}).get("values", []) if _finite(x)])
+                for c in cells]
+        ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
+        ax.set_title(f"{_row_label(k, cells[0]['events'])} [{result['units'].get(k) or '-'}]", fontsize=7)
+        ax.tick_params(labelsize=7)
+        ax.tick_params(axis="x", labelrotation=20)
+        ax.grid(True, axis="y", linewidth=0.4, alpha=0.4)
+    for ax in axes[len(keys):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{scenario}, {condition}: {result['seeds']} seeds per controller", fontsize=10)
+    return fig
+
+
+@dataclass
+class _Label:
+    label: str
+
+
+def write_grid_outputs(result, grid: Grid, traces: dict, out, records_path, ids) -> list[Path]:
+    """Render the figures and tables in memory, then write each file atomically into ``out``:
+    results.parquet (streamed from the records), the box plots and traces per scenario and
+    condition, compare.md and, last, compare.json.  Returns the paths."""
+    import json
+
+    from .batch import strict_json, write_checkpoint_parquet
+    out = Path(out)
+    files = {}
+    for (s, k), (box, tr) in grid_figure_names(result).items():
+        idx = [i for i, c in enumerate(grid.cells) if c.scenario_label == s and c.condition == k]
+        files[box] = _png(plot_grid_boxes(result, s, k))
+        files[tr] = _png(plot_traces([_Label(grid.cells[i].controller) for i in idx], [traces.get(i) for i in idx],
+                                     seeded=True))
+    files["compare.md"] = grid_markdown(result).encode()
+    files["compare.json"] = (json.dumps(strict_json(result), indent=1, allow_nan=False) + "\n").encode()
+    written = [out / "results.parquet"]
+    write_checkpoint_parquet(records_path, out / "results.parquet", ids)
+    for name, data in files.items():
+        with atomic_open(out / name, "wb") as fh:
+            fh.write(data)
+        written.append(out / name)
+    return written

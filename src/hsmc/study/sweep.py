@@ -551,7 +551,11 @@ _OUTPUTS = ("sweep.jsonl", "summary.json", "results.parquet", "sweep.json")
 class SweepFolder:
     """An output folder with an identity (``sweep.json``) and an exclusive lock (``.lock``,
     ``fcntl.flock``) held while the sweep runs: a different sweep is refused (unless
-    ``force_new``: its outputs are removed first) and so is a second process."""
+    ``force_new``: its outputs are removed first) and so is a second process.  A subclass
+    names its own files (``hsmc compare``'s grid: ``study.compare.GridFolder``)."""
+
+    IDENTITY, RECORDS, OUTPUTS, WHAT = "sweep.json", "sweep.jsonl", _OUTPUTS, "sweep"
+    DIFFERENT = "other base, axes, runs or seed"
 
     def __init__(self, out, identity: dict, force_new: bool = False):
         self.out = Path(out)
@@ -561,7 +565,7 @@ class SweepFolder:
 
     @property
     def records(self) -> Path:
-        return self.out / "sweep.jsonl"
+        return self.out / self.RECORDS
 
     def __enter__(self):
         import fcntl
@@ -577,7 +581,7 @@ class SweepFolder:
             os.close(self._fd)
             self._fd = None
             if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise SweepFolderError(f"--out: another hsmc sweep is running in {self.out} (it holds {self.out / '.lock'})") from None
+                raise SweepFolderError(f"--out: another hsmc {self.WHAT} is running in {self.out} (it holds {self.out / '.lock'})") from None
             raise SweepFolderError(f"--out: cannot lock {self.out / '.lock'} ({exc.strerror})") from None
         try:
             self._check_identity(atomic_open)
@@ -587,7 +591,7 @@ class SweepFolder:
         return self
 
     def _check_identity(self, atomic_open):
-        ident_file = self.out / "sweep.json"
+        ident_file = self.out / self.IDENTITY
         mine = json.dumps(self.identity, sort_keys=True)
         if ident_file.exists() and not self.force_new:
             try:
@@ -596,15 +600,15 @@ class SweepFolder:
             except (OSError, ValueError, UnicodeDecodeError, AttributeError):
                 theirs = None
             if theirs != mine:
-                raise SweepFolderError(f"--out: {self.out} holds a different sweep (other base, axes, runs or seed); "
+                raise SweepFolderError(f"--out: {self.out} holds a different {self.WHAT} ({self.DIFFERENT}); "
                                        "use another folder, or --force-new to discard it and start over")
             return
         if not ident_file.exists() and self.records.exists() and not self.force_new:
-            raise SweepFolderError(f"--out: {self.out} has a sweep.jsonl without sweep.json (not made by this "
+            raise SweepFolderError(f"--out: {self.out} has a {self.RECORDS} without {self.IDENTITY} (not made by this "
                                    "version); use another folder, or --force-new to discard it")
         try:
             if self.force_new:
-                for name in _OUTPUTS:
+                for name in self.OUTPUTS:
                     (self.out / name).unlink(missing_ok=True)
                 shutil.rmtree(self.out / "trajectories", ignore_errors=True)
             with atomic_open(ident_file, "w") as fh:
