@@ -709,14 +709,24 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
             settings: list[str] = _SET_OPTION,
             seeds: int = typer.Option(None, "--seeds", help="run each config with simulation.noise.seed = 0 .. N-1: "
                                                            "mean and 95 % confidence interval per metric (N >= 2)"),
-            workers: int = typer.Option(0, "--workers", help="threads (0: all cores)")):
+            workers: int = typer.Option(0, "--workers", help="threads (0: all cores)"),
+            scheduler: str = typer.Option(None, "--scheduler", help="a Dask scheduler ADDRESS (tcp://host:port): "
+                                                                   "run a grid comparison file on that cluster"),
+            force_new: bool = typer.Option(False, "--force-new", help="a grid comparison file: discard another "
+                                                                     "comparison found in OUT")):
     """Compare configs side by side: each runs its own scenario; their controllers and gains, metrics
     (whole run and per metrics window) and ratios to the first config, error and torque norms overlaid
-    (docs/comparison.md).  --set applies to every config."""
+    (docs/comparison.md).  --set applies to every config.  One COMPARE.toml with ``scenarios``:
+    scenarios x controllers x conditions x seeds, resumable (rerun the same command)."""
     from .study import compare as C
 
     if workers < 0 or workers > 4096:
         _fail(f"--workers: must be 0 (all cores) or a thread count up to 4096 (got {workers})")
+    if len(configs) == 1 and C.is_grid_file(configs[0]):
+        raise typer.Exit(_compare_grid(C, configs[0], out, settings, seeds, workers, scheduler, force_new))
+    for flag, given in (("--scheduler", scheduler), ("--force-new", force_new)):
+        if given:
+            _fail(f"{flag}: only for a comparison file with scenarios (the grid form, docs/comparison.md)")
     spec = None
     try:
         if len(configs) == 1 and C.is_compare_file(configs[0]):
@@ -738,6 +748,63 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
     if bad:
         _fail(f"{len(bad)} of {sum(len(e.scenarios) for e in entries)} runs did not end ok ("
               + ", ".join(sorted({f'{n}: {s}' for n, s in bad})) + "); compare.md gives each config's status", 1)
+
+
+def _compare_grid(C, spec: Path, out: Path, settings, seeds, workers: int, scheduler, force_new: bool) -> int:
+    """``hsmc compare COMPARE.toml`` with scenarios: validate every cell (exit 2, nothing written),
+    run on the sweep machinery (resumable; Ctrl-C keeps the records, exit 130), write the outputs;
+    exit 1 when some run did not end ok."""
+    from .study.sweep import SweepFolderError
+    try:
+        grid = C.load_grid(spec, settings or (), seeds)
+    except C.CompareError as exc:
+        _fail(str(exc))
+    _check_out(out)
+    client = _dask_client(scheduler) if scheduler else None
+    stop, restore = _stop_on_signals()
+    try:
+        with _CompareProgress(grid.total) as prog:
+            res, records, traces = C.run_grid(grid, out, workers=workers or None, client=client, stop=stop,
+                                              progress=prog, force_new=force_new, warn=_warn)
+        if records is None or stop.is_set():
+            _ignore_signals()
+            _interrupted(f"interrupted: {res.done} of {grid.total} runs done, kept in {out / C.GRID_RECORDS}; "
+                         "rerun to resume")
+        result = C.build_grid_result(grid, records)
+        written = C.write_grid_outputs(result, grid, traces, out, out / C.GRID_RECORDS, res.ids)
+    except SweepFolderError as exc:
+        _fail(str(exc))
+    except OSError as exc:
+        _fail(f"--out: cannot write to {out} ({exc.strerror or exc}); the runs recorded so far are kept")
+    finally:
+        if client is not None:
+            client.close()
+        restore()
+    _print_grid(C, result, written, res.resumed)
+    bad = [(c["controller"], c["condition"], s) for c in result["cells"] for s in c["status"] if s != "ok"]
+    if bad:
+        _fail(f"{len(bad)} of {grid.total} runs did not end ok (" + ", ".join(sorted({f"{a}/{b}: {s}" for a, b, s
+                                                                                      in bad}))
+              + "); compare.md gives the metrics of the others", 1)
+    return 0
+
+
+def _print_grid(C, result: dict, written: list, resumed: int) -> None:
+    from rich.text import Text
+    for s in result["scenarios"]:
+        for k in result["conditions"]:
+            header, rows = C.grid_table(result, s, k["name"])
+            table = Table(title=Text(f"{s}, {k['name']}: mean ± 95 % CI over {result['seeds']} seeds; "
+                                     f"(ratio to {result['controllers'][0]['name']})"))
+            for col in header:
+                table.add_column(Text(col), justify="right")
+            for r in rows:
+                table.add_row(*(Text(str(x)) for x in r))
+            out_console.print(table)
+    if resumed:
+        out_console.print(f"{resumed} of {result['runs']} runs taken from the records (an earlier call)",
+                          markup=False, emoji=False, highlight=False)
+    out_console.print("outputs: " + ", ".join(map(str, written)), markup=False, emoji=False, highlight=False)
 
 
 def _compare_run(C, entries, notes, settings, seeds, out: Path, spec, workers: int):
