@@ -335,3 +335,154 @@ def test_window_torque_metrics_are_numpys_and_piece_invariant():
                                                 rel=1e-13)
         assert w["peak_torque"] == np.abs(tau).max()
     assert whole["windows"]["early"]["control_effort"] != whole["windows"]["late"]["control_effort"]
+
+
+# ----------------------------------------------------------------------------- the grid form
+
+def _grid_file(tmp_path, body: str = "", seeds: int = 2, name: str = "grid.toml", head: str = "") -> Path:
+    """A grid comparison file: fig3_alg2 shortened, hybrid and adaptive SMC, ideal and noisy (``head``:
+    top-level keys, ``body``: tables after them)."""
+    short = ", ".join(f'"{k}" = {v}' for k, v in (s.split("=", 1) for s in SHORT))
+    text = (head + f'name = "g"\nseeds = {seeds}\nscenarios = ["{HYBRID}"]\nset = {{ {short} }}\n'
+            '[controllers.hybrid]\n[controllers.asmc]\nset = { "controller.kind" = "adaptive_smc" }\n'
+            '[conditions.ideal]\n[conditions.noisy]\n'
+            'set = { "simulation.noise.q" = 1e-3, "simulation.noise.dq" = 1e-2 }\n' + body)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def grid_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("grid")
+    spec = _grid_file(tmp)
+    res = cli("compare", spec, "--out", tmp / "out")
+    assert res.returncode == 0, res.stderr
+    return spec, tmp / "out", json.loads((tmp / "out" / "compare.json").read_text()), res
+
+
+def test_grid_is_every_cell_and_seed_each_its_own_run(grid_run):
+    import pandas as pd
+    spec, out, data, res = grid_run
+    assert data["kind"] == "compare_grid" and data["runs"] == 8 and data["seeds"] == 2
+    assert [(c["controller"], c["condition"]) for c in data["cells"]] == [
+        ("hybrid", "ideal"), ("hybrid", "noisy"), ("asmc", "ideal"), ("asmc", "noisy")]
+    assert all(c["status"] == ["ok", "ok"] for c in data["cells"])
+    # seed 1 of adaptive SMC under noise is that seed's own run, to the bit
+    sc = hsmc.Scenario.from_toml(ASMC, SHORT + ("simulation.noise={q=1e-3,dq=1e-2,seed=1}",))
+    m = sc.metrics(sc.run())
+    cell = data["cells"][3]
+    assert cell["gains"]["kind"] == "adaptive_smc"
+    for k in ("rms_error", "chattering", "peak_torque", "resets"):
+        assert cell["metrics"][k]["values"][1] == m[k], k
+    assert cell["metrics"]["windows.late.rms_error"]["values"][1] == m["windows"]["late"]["rms_error"]
+    v = np.array(cell["metrics"]["rms_error"]["values"])
+    assert cell["metrics"]["rms_error"]["mean"] == float(np.mean(v))
+    assert cell["metrics"]["rms_error"]["ci95"] == pytest.approx(stats.t.ppf(0.975, 1) * np.std(v, ddof=1) /
+                                                                 math.sqrt(2), rel=1e-12)
+    assert np.std(v) > 0  # the noise acts, seed by seed
+    # the extras: ∫τᵀτ dt, the peak error after each change, re-identification (hybrid only)
+    hyb = data["cells"][0]["metrics"]
+    assert {"effort_integral", "change_1.peak_error", "change_2.peak_error", "change_1.reidentification"} <= set(hyb)
+    assert "change_1.reidentification" not in cell["metrics"]
+    assert cell["ratio"]["rms_error"] == cell["metrics"]["rms_error"]["mean"] / \
+        data["cells"][1]["metrics"]["rms_error"]["mean"]
+    table = pd.read_parquet(out / "results.parquet")
+    assert len(table) == 8 and list(table["x.controller"]) == ["hybrid"] * 4 + ["asmc"] * 4
+    assert list(table["x.seed"]) == [0, 1] * 4 and table["m.effort_integral"].dtype == np.float64
+    assert table["m.rms_error"].tolist()[7] == cell["metrics"]["rms_error"]["values"][1]
+    for cond in ("ideal", "noisy"):
+        for fig in ("box", "traces"):
+            assert (out / f"{fig}_fig3_alg2_{cond}.png").read_bytes()[:8] == PNG_SIGNATURE
+    md = (out / "compare.md").read_text()
+    assert "| fig3_alg2 | asmc | all | adaptive_smc | given | 2 | 15 | 125 | 0.7 | 10 |" in md
+    assert "the same applied λ, K_d and φ for every controller and condition" in md
+    assert "## fig3_alg2, noisy" in md and "peak_error after change 1 (t = 0.1 s)" in md
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != ".lock"]
+
+
+def test_grid_report_section(grid_run):
+    _, out, data, _ = grid_run
+    from hsmc.report import build_report
+    html = build_report(out)
+    assert 'data-table="compare_grid_arms"' in html and 'data-table="compare_gains"' in html
+    assert html.count('data-table="compare"') == 2 and html.count("data:image/png;base64,") == 4
+    cell = data["cells"][3]["metrics"]["rms_error"]
+    assert f"{cell['mean']:.4g} ± {cell['ci95']:.4g}" in html
+
+
+def test_grid_resumes_after_an_interruption_with_the_same_records(grid_run, tmp_path):
+    import threading
+    from hsmc.study.batch import strict_json
+    from hsmc.study.sweep import SweepFolderError
+    spec, _, data, _ = grid_run
+    grid = C.load_grid(spec)
+    stop = threading.Event()
+    out = tmp_path / "out"
+    res, records, _ = C.run_grid(grid, out, workers=1, stop=stop,
+                                 progress=lambda done, total: stop.set() if done >= 3 else None)
+    assert res.interrupted and records is None
+    kept = (out / C.GRID_RECORDS).read_text().splitlines()
+    assert 3 <= len(kept) < 8
+    res, records, traces = C.run_grid(grid, out, workers=1)
+    assert res.resumed == len(kept) and len(records) == 8 and sorted(traces) == [0, 1, 2, 3]
+    assert (out / C.GRID_RECORDS).read_text().splitlines()[:len(kept)] == kept  # nothing rerun, appended
+    result = json.loads(json.dumps(strict_json(C.build_grid_result(grid, records))))
+    assert result == data  # the same numbers as the uninterrupted run
+    # a changed file is refused (or starts fresh with force_new)
+    other = C.load_grid(spec, seeds=3)
+    with pytest.raises(SweepFolderError, match="holds a different comparison"):
+        C.run_grid(other, out)
+    assert (out / C.GRID_RECORDS).read_text().splitlines()[:len(kept)] == kept
+
+
+def test_grid_bad_field_one_line_exit_2_nothing_written(tmp_path):
+    out = tmp_path / "out"
+    bad = _grid_file(tmp_path, '[controllers.smc]\nset = { "controller.kind" = "smc", "controller.k" = -1.0 }\n')
+    res = cli("compare", bad, "--out", out)
+    _one_error_line(res, str(bad), "controllers.smc.set", "controller.k")
+    assert not out.exists()
+    for body, words in [
+            ('[controllers.x]\ngains = 1\n', ["controllers.x.gains", "unknown field"]),
+            ('[conditions.x]\nset = { "simulation.nois.q" = 1e-3 }\n', ["conditions.x.set", "simulation.nois"]),
+            ('[conditions.x]\nset = { "controller.nope" = 1.0 }\n', ["conditions.x.set", "controller.nope",
+                                                                       "unknown key"]),
+            ('[controllers.x]\nset = { "controller.kind" = "no_such_kind" }\n', ["controllers.x.set",
+                                                                                 "controller.kind", "no_such_kind"]),
+            ('[conditions.x]\nset = { "simulation.control_period" = -0.001 }\n', ["conditions.x.set",
+                                                                                   "simulation.control_period"]),
+            ('[conditions.x]\nset = { "events.5.time" = 1.0 }\n', ["conditions.x.set", "events"]),
+            ('', ["extra", "unknown key"]),
+            ('[conditions.x]\nset = 3\n', ["conditions.x.set", "must be a table"])]:
+        path = _grid_file(tmp_path, body, name="bad.toml", head="" if body else "extra = 1\n")
+        with pytest.raises(C.CompareError) as exc:
+            C.load_grid(path)
+        text = str(exc.value)
+        assert "\n" not in text and text.startswith(str(path)), text
+        for w in words:
+            assert w in text, (w, text)
+    with pytest.raises(C.CompareError, match="seeds"):
+        C.load_grid(_grid_file(tmp_path, seeds=0, name="bad.toml"))
+
+
+def test_grid_takes_any_dotted_override_as_set_does(tmp_path):
+    from hsmc.study.config import apply_settings, read_toml
+    body = ('[controllers.hybrid_paper]\nset = { "controller.criterion.kind" = "oracle", "controller.k" = 60.0 }\n'
+            '[conditions.slow]\nset = { "simulation.control_period" = 0.002, "simulation.noise" = { q = 1e-4 } }\n')
+    grid = C.load_grid(_grid_file(tmp_path, body, seeds=3))
+    assert grid.total == 3 * 3 * 3
+    cell = next(c for c in grid.cells if (c.controller, c.condition) == ("hybrid_paper", "slow"))
+    cfg = cell.scenario.config
+    assert cfg.controller.criterion.kind == "oracle" and cfg.controller.k == 60.0
+    assert cfg.simulation.control_period == 0.002 and cfg.simulation.noise.q == 1e-4
+    asmc = next(c for c in grid.cells if (c.controller, c.condition) == ("asmc", "noisy")).scenario.config
+    assert asmc.controller.kind == "adaptive_smc" and asmc.simulation.noise.dq == 1e-2
+    # the settings are --set's: the same text gives the same config
+    text = SHORT + ("controller.criterion.kind=oracle", "controller.k=60.0", "simulation.control_period=0.002",
+                    "simulation.noise={q=1e-4}", "simulation.noise.seed=0")
+    from hsmc.study.config import parse_config
+    want = parse_config(apply_settings(read_toml(HYBRID), text), str(HYBRID), HYBRID.parent)
+    assert want.to_data() == cfg.to_data()
+    seeds = [sc.config.simulation.noise.seed for sc, x in grid.points() if x["controller"] == "hybrid_paper"
+             and x["condition"] == "slow"]
+    assert seeds == [0, 1, 2]

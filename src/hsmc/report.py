@@ -776,6 +776,8 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
     config; mean ± 95 % CI with seeds), compare.png and compare_box.png, compare.md."""
     from .study.compare import gains_rows, metric_rows, reidentification_rows
     data = _read_json(folder / "compare.json")
+    if isinstance(data, dict) and data.get("kind") == "compare_grid":
+        return _compare_grid_report(folder, data)
     if not isinstance(data, dict) or not isinstance(data.get("configs"), list) or not data["configs"]:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison (no configs)")
     notes = [f"warning: {w}" for w in data.get("warnings") or []]
@@ -808,6 +810,40 @@ def _compare_report(folder: Path) -> tuple[str, list, list]:
     sections.append(("files", "Files", _files_table(folder)))
     names = ", ".join(str(c.get("name")) for c in data["configs"])
     return f"Comparison: {data['name']} ({names})" if data.get("name") else f"Comparison: {names}", sections, notes
+
+
+def _compare_grid_report(folder: Path, data: dict) -> tuple[str, list, list]:
+    """A grid comparison's folder (scenarios x controllers x conditions x seeds): the controllers
+    and conditions, the tuning statement and gains, per scenario and condition the table of
+    mean ± 95 % CI and its box plots and traces, compare.md."""
+    from .study.compare import _arms_rows, grid_figure_names, grid_gains_rows, grid_table, tuning_lines
+    try:
+        arms = _arms_rows(data)
+        gh, gr = grid_gains_rows(data)
+        tables = {(s, k["name"]): grid_table(data, s, k["name"]) for s in data["scenarios"]
+                  for k in data["conditions"]}
+        figs = grid_figure_names(data)
+        tune = tuning_lines(data)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{folder / 'compare.json'}: not a comparison this hsmc reads ({exc!r})") from None
+    runs = (f"{len(data['scenarios'])} scenario(s) × {len(data['controllers'])} controllers × "
+            f"{len(data['conditions'])} conditions × {data['seeds']} seeds = {data['runs']} runs ({data['file']})")
+    sections = [("grid", "Runs", f"<p>{_e(runs)}</p>" + _table(["", "name", "description", "set"], arms,
+                                                                 kind="compare_grid_arms")),
+                ("gains", "Tuning and gains", "".join(f"<p>{_e(x)}</p>" for x in tune)
+                 + _table(gh, gr, caption="the gains each controller ran with (applied, per joint after scaling)",
+                          kind="compare_gains"))]
+    for (s, k), (header, rows) in tables.items():
+        body = _table(header, rows, kind="compare", caption=f"mean ± half-width of the 95 % confidence interval "
+                      f"over {data['seeds']} seeds (Student t); in parentheses the ratio to "
+                      f"{data['controllers'][0]['name']}'s mean")
+        body += "".join(_png_figure((folder / n).read_bytes(), n, n) for n in figs[s, k] if _is_png(folder / n))
+        sections.append((f"cell-{s}-{k}", f"{s}, {k}", body))
+    if (folder / "compare.md").is_file():
+        sections.append(("markdown", "compare.md", f"<details><summary>compare.md</summary><pre>"
+                                                   f"{_e(_read_text(folder / 'compare.md'))}</pre></details>"))
+    sections.append(("files", "Files", _files_table(folder)))
+    return f"Comparison: {data.get('name')} ({runs.split(' (')[0]})", sections, []
 
 
 # ----------------------------------------------------------------------------- entry points
