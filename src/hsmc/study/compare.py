@@ -768,7 +768,8 @@ def _grid_header(path: Path, data: dict, seeds) -> tuple:
     for key, v in (("name", name), ("description", desc)):
         if not isinstance(v, str):
             raise ConfigError(key, "must be a string", src)
-    return name, desc, n, [path.parent / c for c in scs], _settings_of(data.get("set"), "set", src)
+    paths = [Path(os.path.normpath(path.parent / c)) for c in scs]
+    return name, desc, n, paths, _settings_of(data.get("set"), "set", src)
 
 
 def _apply(base: dict, settings, kinds: dict) -> dict:
