@@ -286,12 +286,14 @@ def _finite(x) -> bool:
 
 
 def confidence(values) -> dict:
-    """Mean, std (ddof 1), n and the 95 % CI half-width (Student t) of the finite values."""
+    """Mean, std (ddof 1; exactly 0 when the values are equal), n and the 95 % CI half-width
+    (Student t) of the finite values."""
     from scipy.stats import t as student_t
     v = np.array([float(x) for x in values if _finite(x)], dtype=np.float64)
     n = int(v.size)
     mean = float(v.mean()) if n else None
-    std = float(v.std(ddof=1)) if n > 1 else None
+    # equal values (seeds that do not change the run): 0, not the rounding of their mean (1e-17)
+    std = (0.0 if np.all(v == v[0]) else float(v.std(ddof=1))) if n > 1 else None
     ci = float(student_t.ppf(0.975, n - 1) * std / math.sqrt(n)) if n > 1 else None
     return {"mean": mean, "ci95": ci, "std": std, "n": n,
             "low": None if ci is None else mean - ci, "high": None if ci is None else mean + ci}
