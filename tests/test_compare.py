@@ -486,3 +486,25 @@ def test_grid_takes_any_dotted_override_as_set_does(tmp_path):
     seeds = [sc.config.simulation.noise.seed for sc, x in grid.points() if x["controller"] == "hybrid_paper"
              and x["condition"] == "slow"]
     assert seeds == [0, 1, 2]
+
+
+@pytest.mark.slow
+def test_the_documented_paper_grid_is_what_the_code_gives(tmp_path):
+    """docs/comparison.md's Fig. 3 grid (docs/results/compare_paper/compare.json) reproduces."""
+    root = Path(__file__).resolve().parents[1]
+    doc = json.loads((root / "docs" / "results" / "compare_paper" / "compare.json").read_text())
+    grid = C.load_grid(CONFIG_DIR / "compare" / "paper.toml")
+    res, records, _ = C.run_grid(grid, tmp_path / "out")
+    fresh = C.build_grid_result(grid, records)
+    from hsmc.study.batch import strict_json
+    fresh = json.loads(json.dumps(strict_json(fresh)))
+    for old, new in zip(doc["cells"], fresh["cells"], strict=True):
+        assert new["metrics"] == old["metrics"] and new["gains"] == old["gains"], (old["controller"], old["condition"])
+    assert fresh["tuning"] == {"fig3_alg2": {"same": True, "differ": []}}
+    by = {(c["controller"], c["condition"]): c["metrics"] for c in fresh["cells"]}
+    # what the docs say of it
+    h, a = by["hybrid", "ideal"], by["adaptive_smc", "ideal"]
+    assert a["windows.before_jump.rms_error"]["mean"] > 200 * h["windows.before_jump.rms_error"]["mean"]
+    assert h["change_1.peak_error"]["mean"] < a["change_1.peak_error"]["mean"]
+    assert h["change_2.peak_error"]["mean"] > a["change_2.peak_error"]["mean"]  # where the hybrid loses
+    assert h["change_2.reidentification"]["values"] == pytest.approx([2.087] * 5, abs=1e-9)

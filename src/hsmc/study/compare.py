@@ -1,18 +1,45 @@
-"""``hsmc compare``: existing configs side by side on their own scenarios (issue 16, item 4, the quick form).
+"""``hsmc compare``: controllers side by side (issue 16, item 4).  The contract:
 
-:func:`load_entries` validates every config first (``Scenario.from_toml``: ``load_config`` and
-``check_consistency``; then its components are built, so a bad gain is refused here too) and
-says in one warning line when their durations or metrics windows differ.  :func:`run_entries`
-runs them (``run_batch``, all cores) and :func:`build_result` gathers, per config, its controller
-kind and the gains it ran with, its metrics (``study.metrics``, the numbers ``hsmc run`` writes into
-metrics.json, to the bit) and the ratio of each to the first config's.  :func:`write_outputs`
-writes ``compare.json``, ``compare.md``, ``compare.png`` (the error and torque norms overlaid)
-and, with seeds, ``compare_box.png``; each atomically, all of them only once every run is done.
-
-With ``seeds = N`` every config runs with ``simulation.noise.seed = 0 .. N-1`` (a config must
-have a ``[simulation.noise]`` table with some noise); each metric is then the mean over the
-seeds with the half-width of its 95 % confidence interval, Student's t:
-``t.ppf(0.975, n - 1) * std(ddof=1) / sqrt(n)`` over the n seeds whose value is finite.
+1. **The quick form** (configs on the command line, or a comparison file with ``configs``):
+   :func:`load_entries` validates every config first (``Scenario.from_toml``: ``load_config`` and
+   ``check_consistency``; then its components are built, so a bad gain is refused here too) and
+   says in one warning line when their durations or metrics windows differ.
+2. :func:`run_entries` runs them (``run_batch``, all cores) and :func:`build_result` gathers, per
+   config, its controller kind and the gains it ran with (:func:`gains_of`), its metrics
+   (``study.metrics``, the numbers ``hsmc run`` writes into metrics.json, to the bit) and the
+   ratio of each to the first config's.
+3. :func:`write_outputs` writes ``compare.json``, ``compare.md``, ``compare.png`` (the error and
+   torque norms overlaid) and, with seeds, ``compare_box.png``; each atomically, all of them only
+   once every run is done.
+4. With ``seeds = N`` every config runs with ``simulation.noise.seed = 0 .. N-1``; each metric is
+   then the mean over the seeds with the half-width of its 95 % confidence interval, Student's t:
+   ``t.ppf(0.975, n - 1) * std(ddof=1) / sqrt(n)`` over the n seeds whose value is finite
+   (:func:`confidence`; std is exactly 0 when the values are equal).
+5. Bad input is :class:`CompareError`, one line naming the file and the field.
+6. **The grid** (a comparison file with ``scenarios``, :func:`load_grid`): each (scenario,
+   controller, condition, seed) is one run; a controller's or condition's ``set`` (dotted keys)
+   applies on top of the scenario exactly as ``--set`` does (``apply_settings``), in the order
+   file, top-level ``set``, ``--set``, controller, condition, ``simulation.noise.seed``; a changed
+   ``SECTION.kind`` drops the keys the new kind does not take.  Any key the config schema accepts
+   works: nothing here knows the fields.
+7. Every cell is validated (schema, consistency, components) before any run and before OUT is
+   made; a bad field is one line naming the comparison file, the part of it responsible and the
+   config's field.
+8. :func:`run_grid` runs on the sweep machinery: ``run_batch`` with OUT/compare.jsonl as its
+   checkpoint (strict records, tagged), a ``SweepFolder`` identity and lock (a changed grid is
+   refused, ``force_new`` starts fresh), the ``stop`` event, a Dask client, a progress callback.
+   The same file gives the same numbers, resumed or not (the runs are deterministic; records are
+   strict JSON float64).
+9. :func:`run_extras` adds, per run, from its trajectory: ∫τᵀτ dt, the peak error after each
+   parameter jump and the time to re-identify within one candidate (:func:`reidentification`);
+   they are recorded with the run's metrics.
+10. :func:`build_grid_result` gives per cell the mean and 95 % CI over seeds of every metric, the
+    gains (:func:`gains_of`), the ratio to the first controller in the same scenario and
+    condition, and the fair-tuning statement (:func:`tuning`: are λ, K_d, φ shared?).
+11. :func:`write_grid_outputs` writes results.parquet (one row per run, from the records), per
+    scenario and condition the box plots and the traces (seed 0), compare.md, and compare.json
+    last; each atomically, all after every run has ended.
+12. float64 throughout; functions of at most 100 lines.
 """
 
 from __future__ import annotations
@@ -29,8 +56,10 @@ from .._io import atomic_open
 from .config import ConfigError, apply_settings, read_toml
 from .scenario import Scenario
 
-__all__ = ["CompareError", "Entry", "CompareFile", "is_compare_file", "load_compare_file", "load_entries", "run_entries", "build_result", "write_outputs", "markdown",
-           "confidence", "METRICS", "WINDOW_METRICS", "GAINS", "OUTPUTS", "MAX_SEEDS"]
+__all__ = ["CompareError", "Entry", "CompareFile", "is_compare_file", "load_compare_file", "load_entries",
+           "run_entries", "build_result", "write_outputs", "markdown", "confidence", "METRICS", "WINDOW_METRICS",
+           "GAINS", "OUTPUTS", "MAX_SEEDS", "Grid", "Cell", "Arm", "is_grid_file", "load_grid", "run_grid",
+           "run_extras", "build_grid_result", "grid_table", "grid_markdown", "write_grid_outputs"]
 
 #: whole-run metrics of ``study.metrics`` shown, with their units
 METRICS = {"rms_error": "rad", "peak_error": "rad", "iae": "rad s", "control_effort": "(N m)^2",
