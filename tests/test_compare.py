@@ -508,3 +508,16 @@ def test_the_documented_paper_grid_is_what_the_code_gives(tmp_path):
     assert h["change_1.peak_error"]["mean"] < a["change_1.peak_error"]["mean"]
     assert h["change_2.peak_error"]["mean"] > a["change_2.peak_error"]["mean"]  # where the hybrid loses
     assert h["change_2.reidentification"]["values"] == pytest.approx([2.087] * 5, abs=1e-9)
+
+
+@pytest.mark.slow
+def test_grid_on_a_dask_cluster_gives_the_same_result(grid_run, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from hsmc.study.batch import strict_json
+    spec, _, data, _ = grid_run
+    grid = C.load_grid(spec)
+    with distributed.LocalCluster(host="127.0.0.1", protocol="tcp", processes=False, n_workers=1, threads_per_worker=2,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        res, records, traces = C.run_grid(grid, tmp_path / "out", client=client)
+    assert res.done == 8 and sorted(traces) == [0, 1, 2, 3]
+    assert json.loads(json.dumps(strict_json(C.build_grid_result(grid, records)))) == data
