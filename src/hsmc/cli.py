@@ -703,12 +703,14 @@ def plot(folder: Path = typer.Argument(..., help="sweep folder (results.parquet,
 @app.command()
 def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario TOML files (the first is the "
                                                           "reference of the ratios), or one comparison file "
-                                                          "(COMPARE.toml: configs, seeds, set; resumable)"),
+                                                          "(COMPARE.toml: configs, seeds, set; or the grid: "
+                                                          "scenarios, controllers, conditions, seeds; resumable)"),
             out: Path = typer.Option(..., "--out", help="output folder: compare.json, compare.md, compare.png "
                                                         "(and compare_box.png with --seeds)"),
             settings: list[str] = _SET_OPTION,
             seeds: int = typer.Option(None, "--seeds", help="run each config with simulation.noise.seed = 0 .. N-1: "
-                                                           "mean and 95 % confidence interval per metric (N >= 2)"),
+                                                           "mean and 95 % confidence interval per metric (N >= 2; "
+                                                           "a grid file: replaces its seeds, N >= 1)"),
             workers: int = typer.Option(0, "--workers", help="threads (0: all cores)"),
             scheduler: str = typer.Option(None, "--scheduler", help="a Dask scheduler ADDRESS (tcp://host:port): "
                                                                    "run a grid comparison file on that cluster"),
