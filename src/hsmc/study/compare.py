@@ -1168,6 +1168,9 @@ def plot_grid_boxes(result, scenario: str, condition: str):
         data = [np.array([float(x) for x in (c["metrics"].get(k) or {}).get("values", []) if _finite(x)])
                 for c in cells]
         ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
+        every = np.concatenate(data)
+        if every.size and every.min() > 0 and every.max() > 20 * every.min():  # controllers orders apart
+            ax.set_yscale("log")
         ax.set_title(f"{_row_label(k, cells[0]['events'])} [{result['units'].get(k) or '-'}]", fontsize=7)
         ax.tick_params(labelsize=7)
         ax.tick_params(axis="x", labelrotation=20)
