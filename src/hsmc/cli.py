@@ -724,6 +724,11 @@ def compare(configs: list[Path] = typer.Argument(..., help="two or more scenario
 
     if workers < 0 or workers > 4096:
         _fail(f"--workers: must be 0 (all cores) or a thread count up to 4096 (got {workers})")
+    if len(configs) == 1:  # a comparison file: a file that is not TOML is its own one-line error
+        try:
+            C.read_toml(configs[0])
+        except C.ConfigError as exc:
+            _fail(" ".join(str(exc).split()))
     if len(configs) == 1 and C.is_grid_file(configs[0]):
         raise typer.Exit(_compare_grid(C, configs[0], out, settings, seeds, workers, scheduler, force_new))
     for flag, given in (("--scheduler", scheduler), ("--force-new", force_new)):
