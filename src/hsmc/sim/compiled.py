@@ -50,7 +50,9 @@ def unsupported_reason(comp) -> str | None:
         return f"the plant {type(comp.robot).__name__} has no compiled form"
     c = comp.controller
     if type(c) not in BUILT_IN_CONTROLLERS:
-        return f"controller {type(c).__name__} is not built in"
+        why = getattr(c, "compiled_reason", None)  # the baselines say why (control._baseline, contract 3)
+        return f"controller {type(c).__name__} {why}" if isinstance(why, str) else \
+            f"controller {type(c).__name__} is not built in"
     model_form = c.model.compiled()
     if model_form is None:
         return f"the controller's model {type(c.model).__name__} has no compiled form"

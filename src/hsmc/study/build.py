@@ -28,12 +28,17 @@ import threading
 from collections import OrderedDict
 from contextlib import contextmanager
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from .._errors import ConfigError, ParameterError
 from ..control.candidates import CandidateFamily
-from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC
+from ..control.computed_torque_nominal import NominalComputedTorque
+from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, vector
+from ..control.pd_gravity import PDGravity
+from ..control.super_twisting import SuperTwisting
+from ..control.switching_tuning import SwitchingTuning
 from ..control.criteria import MeasuredCriterion, OracleCriterion
 from ..control.supervisors import Instantaneous, PreRouted
 from ..registry import CONTROLLER, REFERENCE
@@ -280,14 +285,47 @@ def _smc(c, robot, gains):
                            upper=np.inf, **gains)
 
 
+def _pd_gravity(c, robot, gains):
+    with _field("controller"):
+        return PDGravity(robot, theta_hat=c.theta_hat, **gains)
+
+
+def _computed_torque_nominal(c, robot, gains):
+    with _field("controller", {"theta_hat0": "theta_hat"}):
+        return NominalComputedTorque(robot, theta_hat=c.theta_hat, **gains)
+
+
+def _super_twisting(c, robot, gains):
+    with _field("controller"):
+        return SuperTwisting(robot, theta_hat=c.theta_hat, **gains)
+
+
+def _switching_tuning(c, robot, gains):
+    n = robot.n
+    with _field("controller"):
+        own = SimpleNamespace(model=robot, k=vector(gains["k"], n, "k"), phi=vector(gains["phi"], n, "phi"))
+    with _field("controller.candidates"):
+        family = build_family(c, own)
+    with _field("controller"):
+        return SwitchingTuning(robot, candidates=family, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0,
+                               lower=c.lower, upper=c.upper, delta=c.delta, filter_bandwidth=c.filter_bandwidth,
+                               alpha=c.alpha, beta=c.beta, forgetting=c.forgetting, hysteresis=c.hysteresis,
+                               dwell=c.dwell, free_running=c.free_running, **gains)
+
+
 #: one builder per registry.CONTROLLER name
-CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid}
+CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid,
+               "pd_gravity": _pd_gravity, "computed_torque_nominal": _computed_torque_nominal,
+               "super_twisting": _super_twisting, "switching_tuning": _switching_tuning}
 
 
 def design_theta(c, pv):
     """The estimate the gains are designed for: the plant's theta for computed torque, the
-    fixed estimate of classical SMC, theta_hat0 otherwise."""
-    return {"computed_torque": lambda: pv["theta"], "smc": lambda: c.theta_hat}.get(c.kind, lambda: c.theta_hat0)()
+    fixed estimate of the laws with one (classical SMC, the baselines' nominal model),
+    theta_hat0 otherwise."""
+    if c.kind == "computed_torque":
+        return pv["theta"]
+    return c.theta_hat if hasattr(c, "theta_hat") else c.theta_hat0
 
 
 def omega_upper(c, p):
@@ -314,12 +352,16 @@ def build_controller(cfg, robot, pv: dict):
     the field (``controller.phi``, ``controller.candidates.k``, ...)."""
     c = cfg.controller
     tau_max = default_torque_limit(robot) if c.tau_max is None else c.tau_max
-    gains = dict(lam=c.lam, kd=c.kd, k=c.k, phi=c.phi, tau_max=tau_max)
+    # the shared gains the kind has (pd_gravity has no k, phi; super-twisting adds k1, k2)
+    gains = {g: getattr(c, g) for g in ("lam", "kd", "k", "phi", "k1", "k2") if getattr(c, g, None) is not None}
+    gains["tau_max"] = tau_max
     if c.gains == "scaled":
         with _field("controller.gains"):
             scale = inertia_scale(robot, pv["q0"], design_theta(c, pv), upper=omega_upper(c, robot.p))
-        gains["kd"] = np.broadcast_to(np.asarray(c.kd, float), scale.shape) * scale
-        gains["k"] = np.broadcast_to(np.asarray(c.k, float), scale.shape) * scale
+        for g in ("kd", "k", "k1", "k2"):  # torques per unit of apparent inertia
+            if g in gains:
+                with _field("controller"):
+                    gains[g] = vector(gains[g], robot.n, g) * scale
     return CONTROLLERS[c.kind](c, robot, gains)
 assert set(REFERENCES) == set(REFERENCE.names) and set(CONTROLLERS) == set(CONTROLLER.names)
 

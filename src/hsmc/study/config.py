@@ -43,6 +43,10 @@ _Controller_AdaptiveSmc = CONTROLLER.literal("adaptive_smc")
 _Controller_ComputedTorque = CONTROLLER.literal("computed_torque")
 _Controller_Hybrid = CONTROLLER.literal("hybrid")
 _Controller_Smc = CONTROLLER.literal("smc")
+_Controller_PdGravity = CONTROLLER.literal("pd_gravity")
+_Controller_ComputedTorqueNominal = CONTROLLER.literal("computed_torque_nominal")
+_Controller_SuperTwisting = CONTROLLER.literal("super_twisting")
+_Controller_SwitchingTuning = CONTROLLER.literal("switching_tuning")
 _Criterion = CRITERION.literal()
 _Judge = JUDGE.literal()
 _Path = PATH.literal()
@@ -200,7 +204,56 @@ class HybridConfig(AdaptiveConfig):
     criterion: CriterionConfig = CriterionConfig()
 
 
-ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConfig, HybridConfig],
+# ----- the baselines (docs/method.md "Baselines"; control/pd_gravity.py, ...) -----------------------
+class PDGravityConfig(_Strict):
+    """PD plus gravity compensation with the nominal model: tau = g(q; theta_hat) - lam kd e - kd ė."""
+
+    kind: _Controller_PdGravity
+    gains: _GainsMode = "given"
+    lam: Vector = 2.0  # Kp = lam Kd
+    kd: Vector = 15.0
+    tau_max: Vector | None = None
+    theta_hat: Vector = 0.0  # the nominal model
+
+
+class ComputedTorqueNominalConfig(_Gains):
+    """computed_torque's law with the nominal model theta_hat in place of the plant's theta."""
+
+    kind: _Controller_ComputedTorqueNominal
+    theta_hat: Vector = 0.0
+
+
+class SuperTwistingConfig(_Gains):
+    """Super-twisting SMC with the nominal model; k1, k2 None: k1 = k / sqrt(phi), k2 = lam k."""
+
+    kind: _Controller_SuperTwisting
+    theta_hat: Vector = 0.0
+    k1: Vector | None = None  # N m (s/rad)^(1/2)
+    k2: Vector | None = None  # N m / s
+
+
+class SwitchingTuningConfig(_Gains):
+    """Narendra & Balakrishnan's switching and tuning over the hybrid's candidate table."""
+
+    kind: _Controller_SwitchingTuning
+    boundary: _Boundary_Sat_Sign = "sat"
+    gamma: Vector = 10.0  # the adaptive models' (normalised) identification gain
+    theta_hat0: Vector = 0.0
+    lower: Vector = -10.0
+    upper: Vector = 10.0
+    delta: Vector = 0.5
+    candidates: CandidatesConfig = CandidatesConfig()
+    filter_bandwidth: PositiveFloat = 20.0  # rad/s, the measured criterion's filters
+    alpha: NonNegFloat = 0.0  # weight of the instantaneous |e_i|^2 in J_i
+    beta: NonNegFloat = 1.0  # weight of the forgotten integral
+    forgetting: NonNegFloat = 1.0  # 1/s, the integral's forgetting rate
+    hysteresis: NonNegFloat = 0.1  # switch when (1 + h) J_best < J_current
+    dwell: NonNegFloat = 0.03  # s between switches
+    free_running: bool = False  # add an adaptive model that is never re-initialised
+
+
+ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConfig, HybridConfig, PDGravityConfig,
+                                   ComputedTorqueNominalConfig, SuperTwistingConfig, SwitchingTuningConfig],
                              Field(discriminator="kind")]
 
 
@@ -795,34 +848,40 @@ def _probe_reference(ref, n, sim, source) -> None:
         raise ConfigError("reference", f"its samples overflow float64 ({exc}); give smaller values", source) from None
 
 
+def _check_family(cc, p, source) -> None:
+    """A candidate table's shape and size (the hybrid's and switching and tuning's)."""
+    if cc.kind == "list":
+        if not cc.thetas:
+            raise ConfigError("controller.candidates.thetas", "a 'list' family needs at least one theta", source)
+        for i, th in enumerate(cc.thetas):
+            if len(th) != p:
+                raise ConfigError(f"controller.candidates.thetas[{i}]", f"must have {p} values (got {len(th)})", source)
+    else:
+        if cc.kind == "diagonal":
+            for name in ("lower", "upper", "step"):
+                if isinstance(getattr(cc, name), list):
+                    raise ConfigError(f"controller.candidates.{name}", "a 'diagonal' family takes a scalar", source)
+        else:
+            for name in ("lower", "upper", "step"):
+                _length(f"controller.candidates.{name}", getattr(cc, name), p, source, "parameter")
+        clo, chi, st = (np.broadcast_to(np.asarray(getattr(cc, x), float), (p,)) for x in ("lower", "upper", "step"))
+        if np.all(st > 0) and np.all(chi >= clo):
+            n_cand = float(np.prod(np.round((chi - clo) / st) + 1)) if cc.kind == "grid" else \
+                float(round((cc.upper - cc.lower) / cc.step) + 1)
+            if n_cand > MAX_CANDIDATES:
+                raise ConfigError("controller.candidates", f"{n_cand:.3g} candidates is more than "
+                                  f"{MAX_CANDIDATES:g}", source)
+
+
 def _check_family_and_supervision(c, p, sim, source) -> None:
     """The candidate family's shape and size and the supervisor's relation to the timing;
     the values themselves are the objects' to check (``build_controller``)."""
+    if c.kind == "switching_tuning":  # the hybrid's candidate table, without a supervisor
+        _check_family(c.candidates, p, source)
     if c.kind == "hybrid":
         # the family's shape, its size and the supervisor's relation to the timing are the
         # config's own business; every value is checked once, by the objects (below)
-        cc = c.candidates
-        if cc.kind == "list":
-            if not cc.thetas:
-                raise ConfigError("controller.candidates.thetas", "a 'list' family needs at least one theta", source)
-            for i, th in enumerate(cc.thetas):
-                if len(th) != p:
-                    raise ConfigError(f"controller.candidates.thetas[{i}]", f"must have {p} values (got {len(th)})", source)
-        else:
-            if cc.kind == "diagonal":
-                for name in ("lower", "upper", "step"):
-                    if isinstance(getattr(cc, name), list):
-                        raise ConfigError(f"controller.candidates.{name}", "a 'diagonal' family takes a scalar", source)
-            else:
-                for name in ("lower", "upper", "step"):
-                    _length(f"controller.candidates.{name}", getattr(cc, name), p, source, "parameter")
-            clo, chi, st = (np.broadcast_to(np.asarray(getattr(cc, x), float), (p,)) for x in ("lower", "upper", "step"))
-            if np.all(st > 0) and np.all(chi >= clo):
-                n_cand = float(np.prod(np.round((chi - clo) / st) + 1)) if cc.kind == "grid" else \
-                    float(round((cc.upper - cc.lower) / cc.step) + 1)
-                if n_cand > MAX_CANDIDATES:
-                    raise ConfigError("controller.candidates", f"{n_cand:.3g} candidates is more than "
-                                      f"{MAX_CANDIDATES:g}", source)
+        _check_family(c.candidates, p, source)
         if c.supervisor.dwell / sim.control_period > 2**40:
             raise ConfigError("controller.supervisor.dwell", f"{c.supervisor.dwell:g} s is more than 2**40 control "
                               "periods", source)
