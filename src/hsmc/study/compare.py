@@ -39,7 +39,7 @@ METRICS = {"rms_error": "rad", "peak_error": "rad", "iae": "rad s", "control_eff
 WINDOW_METRICS = {"rms_error": "rad", "iae": "rad s", "peak_error": "rad", "control_effort": "(N m)^2",
                   "chattering": "N m/s", "peak_torque": "N m"}
 #: the gains reported per controller, where the controller has them (config key: controller attribute)
-GAINS = ("lam", "kd", "k", "phi", "gamma")
+GAINS = ("lam", "kd", "k", "phi", "gamma", "kp", "k1", "k2")
 #: no ratio for these (an index, not an amount)
 NO_RATIO = ("final_candidate",)
 OUTPUTS = ("compare.json", "compare.md", "compare.png")

@@ -1,0 +1,267 @@
+"""The baseline controllers (issue 16 item 3; docs/method.md "Baselines"): each one's defining
+property on the paper's two-link arm and on the UR5, each test failing if the mechanism
+it credits is removed; their configs (``hsmc validate`` / ``run``, one-line errors) and
+the path they run on.
+
+* PD + gravity: holds a pose exactly with the true model; with a wrong payload it settles
+  at the offset Kp e = g(q; theta_hat) - g(q; theta) (UR5); gravity-free arm: the nominal
+  model does not enter at all.
+* computed torque with the nominal model: the computed_torque law with theta_hat in place
+  of the plant's theta (bit-identical with theta_hat = theta).
+* super-twisting: a continuous torque (max |Δtau| per sample a small fraction of the
+  discontinuous SMC's with the same K).
+* switching and tuning: hysteresis prevents chattering between models (switch counts with
+  and without it) while the adaptive model still identifies the plant.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hsmc.study.config import ConfigError, parse_config
+from hsmc.study.scenario import Scenario
+
+Q0 = [0.0, -1.2, 1.2, -1.57, -1.57, 0.0]
+UR5_SINE = {"kind": "sinusoid", "amplitude": [0.5, 0.4, 0.4, 0.5, 0.5, 0.5], "omega": [1.0, 0.8, 1.2, 1.5, 1.1, 0.9],
+            "phase": 0.0, "offset": Q0}
+SQUARE = {"kind": "square_prefilter", "amplitude": 1.0, "period": 8.0, "wn": 2.0}
+
+
+def paper(ctrl, dur=3.0, ref=None, q0=(2.0, 2.0), events=(), noise=None) -> dict:
+    d = {"name": "paper", "plant": {"robot": "two_link_planar", "theta": [8.0, 8.0], "q0": list(q0)},
+         "reference": ref or SQUARE, "controller": ctrl, "simulation": {"duration": dur}, "events": list(events)}
+    if noise:
+        d["simulation"]["noise"] = noise
+    return d
+
+
+def ur5(ctrl, dur=2.0, theta=3.0, ref=None, events=(), noise=None) -> dict:
+    d = {"name": "ur5", "plant": {"robot": "ur5", "payload": {"frame": "tool0", "parameters": "mass",
+                                                             "com": [0.0, 0.0, 0.05]}, "theta": [theta], "q0": Q0},
+         "reference": ref or UR5_SINE, "controller": {"gains": "scaled", "lam": 5.0, "kd": 20.0, **ctrl},
+         "simulation": {"duration": dur}, "events": list(events)}
+    if noise:
+        d["simulation"]["noise"] = noise
+    return d
+
+
+def run(data, path=None):
+    sc = Scenario(parse_config(data))
+    return sc, sc.run(path=path)
+
+
+def max_step(tau, after: int) -> float:
+    """max |tau_{k+1} - tau_k| over joints and samples k >= after."""
+    return float(np.abs(np.diff(tau[after:], axis=0)).max())
+
+
+# ----------------------------------------------------------------------------- PD + gravity
+
+def test_pd_gravity_ur5_exact_hold_with_true_model_and_predicted_offset_with_wrong_payload():
+    hold = {"kind": "sinusoid", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "offset": Q0}
+    sc, tr = run(ur5({"kind": "pd_gravity", "theta_hat": [3.0]}, ref=hold, dur=1.0))
+    assert tr.path == "general"
+    # the true model's gravity balances the plant at rest: the pose is held to rounding
+    assert np.abs(tr.e).max() < 1e-12
+    sc, tr = run(ur5({"kind": "pd_gravity", "theta_hat": [0.0]}, ref=hold, dur=4.0))
+    robot, ctrl = sc.components().robot, sc.components().controller
+    np.testing.assert_allclose(ctrl.kp, ctrl.lam * ctrl.kd)
+    # the equilibrium of the closed loop: Kp e = g(q; 0) - g(q; 3 kg), q = q_d + e (fixed point)
+    qd, e = np.array(Q0), np.zeros(6)
+    for _ in range(50):
+        e = (robot.gravity(qd + e, [0.0]) - robot.gravity(qd + e, [3.0])) / ctrl.kp
+    assert abs(e[2]) > 0.3  # the elbow sags by 0.33 rad: the payload is not compensated
+    np.testing.assert_allclose(tr.e[-1], e, rtol=0.02, atol=2e-4)
+    assert np.abs(tr.e[-200:] - tr.e[-1]).max() < 1e-3  # settled
+
+
+def test_pd_gravity_paper_arm_regulates_whatever_the_nominal_model():
+    # the paper's arm moves in the horizontal plane: g = 0, so PD + gravity is PD and the
+    # nominal model does not enter (Takegaki & Arimoto: e -> 0 for a constant q_d)
+    hold = {"kind": "sinusoid", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "offset": [0.5, -0.5]}
+    runs = [run(paper({"kind": "pd_gravity", "theta_hat": th, "lam": 2.0, "kd": 200.0}, dur=3.0, ref=hold,
+                      q0=(0.7, -0.3)))[1] for th in ([8.0, 8.0], [0.0, 0.0])]
+    np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
+    assert np.abs(runs[0].e[0]).max() == pytest.approx(0.2)
+    assert np.abs(runs[0].e[-1]).max() < 2e-3
+
+
+# ----------------------------------------------------------------------------- computed torque, nominal
+
+def test_computed_torque_nominal_is_computed_torque_with_the_nominal_model():
+    ct = run(paper({"kind": "computed_torque"}, dur=1.0))[1]
+    same = run(paper({"kind": "computed_torque_nominal", "theta_hat": [8.0, 8.0]}, dur=1.0))[1]
+    wrong = run(paper({"kind": "computed_torque_nominal", "theta_hat": [4.0, 4.0]}, dur=1.0))[1]
+    np.testing.assert_array_equal(same.tau, ct.tau)  # the plant's theta as the nominal model: the reference
+    assert not np.allclose(wrong.tau, ct.tau)
+    assert np.allclose(wrong.theta_hat, 4.0)  # no adaptation
+    sc, tr = run(ur5({"kind": "computed_torque_nominal", "theta_hat": [0.0], "k": 5.0, "phi": 0.05}, dur=0.5))
+    ref = run(ur5({"kind": "computed_torque", "k": 5.0, "phi": 0.05}, dur=0.5))[1]
+    assert np.sqrt(np.mean(tr.e ** 2)) > 1.5 * np.sqrt(np.mean(ref.e ** 2))  # the 3 kg it does not know
+
+
+# ----------------------------------------------------------------------------- super-twisting
+
+@pytest.mark.parametrize("arm", ["paper", "ur5"])
+def test_super_twisting_torque_is_continuous(arm):
+    if arm == "paper":  # Fig. 3's K = 125, phi = 0.7, a wrong nominal model (4, 4) for the plant (8, 8)
+        make, gains, dur = paper, {"theta_hat": [4.0, 4.0], "k": 125.0, "phi": 0.7}, 3.0
+    else:  # ur5_payload.toml's K, phi; nominal payload 0 for the plant's 3 kg
+        make, gains, dur = ur5, {"theta_hat": [0.0], "k": 5.0, "phi": 0.05}, 2.0
+    sta = run(make({"kind": "super_twisting", **gains}, dur=dur))[1]
+    smc = run(make({"kind": "smc", "boundary": "sign", **gains}, dur=dur))[1]
+    k = np.asarray(Scenario(parse_config(make({"kind": "smc", "boundary": "sign", **gains}))).components()
+                   .controller.k)
+    after = 500  # past the reaching phase
+    jump_sta, jump_smc = max_step(sta.tau, after), max_step(smc.tau, after)
+    assert jump_smc > 1.5 * k.max()  # sgn(S) flips: |Δtau| near 2 K
+    assert jump_sta < 0.06 * jump_smc  # measured: 8.75 vs 251 N m (paper), 0.81 vs 16.8 N m (UR5)
+    rms = lambda tr: float(np.sqrt(np.mean(tr.e[after:] ** 2)))  # noqa: E731
+    assert rms(sta) < rms(smc)  # and it tracks at least as well
+
+
+# ----------------------------------------------------------------------------- switching and tuning
+
+def _switches(data):
+    sc, tr = run(data)
+    return tr, len(tr.switches)
+
+
+@pytest.mark.parametrize("arm", ["paper", "ur5"])
+def test_switching_tuning_hysteresis_prevents_chattering_between_models(arm):
+    counts, final = {}, {}
+    for h in (0.1, 0.0):
+        if arm == "paper":  # the hybrid's 41 diagonal candidates; the plant jumps to (5.2, 5.2), between two
+            data = paper({"kind": "switching_tuning", "k": 125.0, "hysteresis": h, "dwell": 0.001}, dur=5.0,
+                         events=[{"time": 3.0, "theta": [5.2, 5.2]}], noise={"q": 1e-4, "dq": 1e-2, "seed": 1})
+        else:  # ur5_payload.toml's 21 mass candidates; the plant picks up 3.1 kg, between two
+            data = ur5({"kind": "switching_tuning", "k": 5.0, "phi": 0.05, "gamma": 2.0, "lower": 0.0, "upper": 5.0,
+                        "delta": 0.25, "forgetting": 5.0, "hysteresis": h, "dwell": 0.002,
+                        "candidates": {"kind": "grid", "lower": 0.0, "upper": 5.0, "step": 0.25}},
+                       dur=3.0, theta=0.0, events=[{"time": 1.0, "theta": [3.1]}], noise={"dq": 1e-3, "seed": 1})
+        tr, counts[h] = _switches(data)
+        final[h] = tr
+    # measured: 12 vs 192 switches (paper), 8 vs 74 (UR5)
+    assert counts[0.0] > 6 * counts[0.1], counts
+    assert counts[0.1] <= 15, counts
+    tr = final[0.1]
+    truth = tr.theta[-1]
+    assert tr.candidate[-1] == 0  # the adaptive model is in the loop at the end ...
+    assert np.abs(tr.theta_hat[-1] - truth).max() < 0.1 * np.abs(truth).max() + 0.05  # ... near the plant
+    sw = tr.switches[-1]
+    assert np.isnan(sw.vdot) and sw.score_to * 1.1 < sw.score_from  # a switch passed the hysteresis test
+
+
+def test_switching_tuning_reinitialises_the_adaptive_model_from_the_winner():
+    from hsmc.control.controllers import Observation
+    sc = Scenario(parse_config(paper({"kind": "switching_tuning", "k": 125.0, "gamma": 0.0}, dur=0.3)))
+    tr = sc.run()
+    ctrl, T = sc.components().controller, tr.period
+    assert ctrl.thetas.shape == (42, 2)  # the adaptive model and the 41 candidates of the hybrid's table
+    # replay the run through the controller's pure step and look at its state at the first switch
+    state, seen = ctrl.init(tr.q[0], tr.dq[0], T), 0
+    for k in range(len(tr.t)):
+        obs = Observation(k, float(tr.t[k]), tr.q[k], tr.dq[k], tr.q_des[k], tr.dq_des[k], tr.ddq_des[k])
+        again, _ = ctrl.step(state, obs, T)  # pure: the same state gives the same sample
+        out, state = ctrl.step(state, obs, T)
+        np.testing.assert_array_equal(out.tau, again.tau)
+        np.testing.assert_array_equal(out.tau, tr.tau[k])
+        if out.switch is not None and out.switch.target >= 1:
+            # Gamma = 0: the adaptive model moves only by re-initialisation, to the winner's theta
+            np.testing.assert_array_equal(state.theta_a, ctrl.thetas[out.switch.target])
+            assert state.integral[0] == state.integral[out.switch.target]
+            seen += 1
+    assert seen >= 1
+
+
+# ----------------------------------------------------------------------------- configs, paths, errors
+
+KINDS = {"pd_gravity": {"kind": "pd_gravity"},
+         "computed_torque_nominal": {"kind": "computed_torque_nominal", "theta_hat": [4.0, 4.0]},
+         "super_twisting": {"kind": "super_twisting", "theta_hat": [4.0, 4.0]},
+         "switching_tuning": {"kind": "switching_tuning"}}
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_baseline_paths(kind):
+    sc = Scenario(parse_config(paper(KINDS[kind], dur=0.05)))
+    if kind == "computed_torque_nominal":  # the built-in law with a fixed estimate: compiled
+        assert sc.run().path == "fast"
+        return
+    assert sc.run().path == "general"  # "auto" picks the general path
+    with pytest.raises(ValueError) as info:
+        sc.run(path="fast")
+    msg = str(info.value)
+    assert "\n" not in msg and "is a Python controller" in msg, msg
+
+
+@pytest.mark.parametrize("change, field, words", [
+    ({"kind": "super_twisting", "k1": -1.0}, "controller.k1", ">= 0"),
+    ({"kind": "super_twisting", "k2": [1.0, 2.0, 3.0]}, "controller.k2", "2 values"),
+    ({"kind": "pd_gravity", "kd": -1.0}, "controller.kd", ">= 0"),
+    ({"kind": "pd_gravity", "k": 5.0}, "controller.kind", "does not take k"),
+    ({"kind": "switching_tuning", "hysteresis": -0.1}, "controller.hysteresis", "greater than or equal"),
+    ({"kind": "switching_tuning", "alpha": 0.0, "beta": 0.0}, "controller.beta", "both be 0"),
+    ({"kind": "switching_tuning", "candidates": {"kind": "list", "thetas": [[1.0]]}},
+     "controller.candidates.thetas[0]", "2 values"),
+    ({"kind": "switching_tuning", "candidates": {"kind": "diagonal", "lower": -20.0, "upper": 10.0, "step": 0.5}},
+     "controller.candidates", "Omega_delta"),
+    ({"kind": "switching_tuning", "theta_hat0": 20.0}, "controller.theta_hat0", "Omega_delta"),
+])
+def test_bad_baseline_config_names_the_field(change, field, words):
+    with pytest.raises(ConfigError) as info:
+        parse_config(paper(change))
+    assert info.value.field == field, str(info.value)
+    assert words in str(info.value)
+
+
+def _toml(kind: str) -> str:
+    extra = {"super_twisting": 'theta_hat = [4.0, 4.0]\n', "switching_tuning": 'k = 125.0\n'}.get(kind, "")
+    return ('name = "b"\n[plant]\nrobot = "two_link_planar"\ntheta = [8.0, 8.0]\nq0 = [2.0, 2.0]\n'
+            f'[controller]\nkind = "{kind}"\n{extra}[simulation]\nduration = 0.2\n')
+
+
+def _cli(*args):
+    env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
+    return subprocess.run([sys.executable, "-m", "hsmc.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=300, env=env)
+
+
+def test_cli_runs_a_baseline_and_rejects_a_bad_one_in_one_line(tmp_path):
+    good = tmp_path / "sta.toml"
+    good.write_text(_toml("super_twisting"))
+    proc = _cli("run", good, "--out", tmp_path / "out")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "trajectory.csv").is_file()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(_toml("switching_tuning").replace("k = 125.0", "k = 125.0\nhysteresis = -1.0"))
+    proc = _cli("validate", bad)
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "controller.hysteresis" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_baseline_toml_validates(tmp_path, kind):
+    from hsmc.study.config import load_config
+    f = tmp_path / f"{kind}.toml"
+    f.write_text(_toml(kind))
+    assert load_config(f).controller.kind == kind
+
+
+def test_compare_reports_the_baselines_gains():
+    from hsmc.study.compare import gains_of
+    sc = Scenario(parse_config(paper({"kind": "super_twisting", "k": 125.0}, dur=0.05)))
+    g = gains_of(sc)
+    assert g["kind"] == "super_twisting"
+    np.testing.assert_allclose(g["applied"]["k1"], 125.0 / np.sqrt(0.7))
+    np.testing.assert_allclose(g["applied"]["k2"], 2.0 * 125.0)
+    g = gains_of(Scenario(parse_config(paper({"kind": "pd_gravity"}, dur=0.05))))
+    np.testing.assert_allclose(g["applied"]["kp"], 30.0)
+    assert "k" not in g["applied"]
+
