@@ -179,12 +179,77 @@ def test_switching_tuning_reinitialises_the_adaptive_model_from_the_winner():
     assert seen >= 1
 
 
+# ----------------------------------------------------------------------------- composite adaptation
+
+def prediction_errors(sc, tr, bandwidth=20.0) -> np.ndarray:
+    """|tau_f - Yf theta_hat - yf0| per sample, replayed from the logged run with the measured
+    criterion's filters (NaN at sample 0)."""
+    from hsmc.control._baseline import filter_coefficients, filter_start, filter_update
+    model, c = sc.components().controller.model, filter_coefficients(bandwidth, tr.period)
+    fs, out = filter_start(model, tr.q[0], tr.dq[0]), [np.nan]
+    for k in range(1, len(tr.t)):
+        fs, yf, yf0, tauf = filter_update(model, fs, tr.q[k], tr.dq[k], tr.tau[k - 1], c)
+        out.append(np.linalg.norm(tauf - yf @ tr.theta_hat[k] - yf0))
+    return np.array(out)
+
+
+def _rms(x):
+    return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
+
+
+@pytest.mark.parametrize("arm", ["paper", "ur5"])
+def test_composite_adaptation_prediction_error_converges(arm):
+    runs = {}
+    for w in (1.0, 0.0):  # w = 0: tracking-error adaptation only (adaptive SMC, to the bit)
+        if arm == "paper":  # a sinusoid excites both parameters; theta_hat0 = 0 for the plant (8, 8)
+            ref = {"kind": "sinusoid", "amplitude": [1.0, 1.0], "omega": [1.0, 1.7], "phase": 0.0, "offset": 0.0}
+            data = paper({"kind": "composite_adaptive", "prediction_weight": w}, dur=3.0, ref=ref, q0=(1.0, 1.0))
+        else:  # ur5_payload.toml's gains, 3 kg unknown
+            data = ur5({"kind": "composite_adaptive", "prediction_weight": w, "k": 5.0, "phi": 0.05, "gamma": 2.0,
+                        "lower": 0.0, "upper": 5.0, "delta": 0.25}, dur=2.0)
+        sc, tr = run(data)
+        runs[w] = (tr, prediction_errors(sc, tr))
+    (tr, pe), (tr0, pe0) = runs[1.0], runs[0.0]
+    first, last = slice(100, 300), slice(len(pe) - 500, None)
+    # measured: 6.0 -> 0.043 N m against 4.7 (paper, last 0.5 s); 2.9 -> 0.066 against 0.20 (UR5)
+    assert _rms(pe[last]) < 0.05 * _rms(pe[first])
+    assert _rms(pe[last]) < 0.4 * _rms(pe0[last])
+    truth = tr.theta[-1]
+    assert np.abs(tr.theta_hat[-1] - truth).max() < np.abs(tr0.theta_hat[-1] - truth).max()
+    # without the prediction term (and P at its start) the law is adaptive SMC's
+    data["controller"] = {k: v for k, v in data["controller"].items() if k != "prediction_weight"}
+    data["controller"]["kind"] = "adaptive_smc"
+    np.testing.assert_allclose(run(data)[1].tau, tr0.tau, rtol=1e-9, atol=1e-9)
+
+
+def test_composite_gain_stays_bounded_without_excitation():
+    # after a short excitation the arm rests at its pose: with a constant forgetting rate P^-1 would decay to
+    # 0 and P blow up; bounded-gain forgetting keeps |P| <= k0 = max(gamma) (Slotine & Li 1989)
+    from hsmc.control.controllers import Observation
+    hold = {"kind": "sinusoid", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "offset": [0.5, -0.5]}
+    sc = Scenario(parse_config(paper({"kind": "composite_adaptive", "forgetting": 5.0, "theta_hat0": [7.0, 7.0]},
+                                     dur=2.0, ref=hold, q0=(1.5, 0.5))))
+    tr = sc.run()
+    ctrl, T = sc.components().controller, tr.period
+    state, norms, smallest = ctrl.init(tr.q[0], tr.dq[0], T), [], np.inf
+    for k in range(len(tr.t)):
+        obs = Observation(k, float(tr.t[k]), tr.q[k], tr.dq[k], tr.q_des[k], tr.dq_des[k], tr.ddq_des[k])
+        out, state = ctrl.step(state, obs, T)
+        norms.append(np.linalg.eigvalsh(np.linalg.inv(state.p_inv))[[0, -1]])
+    low, norms = np.array(norms).T
+    assert ctrl.gain_bound == 10.0
+    assert low.min() < 0.1 * ctrl.gain_bound  # the excitation at the start shrank P ...
+    assert norms.max() <= ctrl.gain_bound * (1 + 1e-9)  # ... and without excitation it recovers, bounded
+    assert norms[-1] > 0.9 * ctrl.gain_bound
+
+
 # ----------------------------------------------------------------------------- configs, paths, errors
 
 KINDS = {"pd_gravity": {"kind": "pd_gravity"},
          "computed_torque_nominal": {"kind": "computed_torque_nominal", "theta_hat": [4.0, 4.0]},
          "super_twisting": {"kind": "super_twisting", "theta_hat": [4.0, 4.0]},
-         "switching_tuning": {"kind": "switching_tuning"}}
+         "switching_tuning": {"kind": "switching_tuning"},
+         "composite_adaptive": {"kind": "composite_adaptive"}}
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
@@ -212,6 +277,9 @@ def test_baseline_paths(kind):
     ({"kind": "switching_tuning", "candidates": {"kind": "diagonal", "lower": -20.0, "upper": 10.0, "step": 0.5}},
      "controller.candidates", "Omega_delta"),
     ({"kind": "switching_tuning", "theta_hat0": 20.0}, "controller.theta_hat0", "Omega_delta"),
+    ({"kind": "composite_adaptive", "gain_bound": 5.0}, "controller.gain_bound", ">= |P(0)|"),
+    ({"kind": "composite_adaptive", "prediction_weight": -1.0}, "controller.prediction_weight", "greater than"),
+    ({"kind": "composite_adaptive", "gamma": 0.0}, "controller.gamma", "> 0"),
 ])
 def test_bad_baseline_config_names_the_field(change, field, words):
     with pytest.raises(ConfigError) as info:

@@ -34,6 +34,7 @@ import numpy as np
 
 from .._errors import ConfigError, ParameterError
 from ..control.candidates import CandidateFamily
+from ..control.composite_adaptive import CompositeAdaptive
 from ..control.computed_torque_nominal import NominalComputedTorque
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, vector
 from ..control.pd_gravity import PDGravity
@@ -313,10 +314,19 @@ def _switching_tuning(c, robot, gains):
                                dwell=c.dwell, free_running=c.free_running, **gains)
 
 
+def _composite_adaptive(c, robot, gains):
+    with _field("controller"):
+        return CompositeAdaptive(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0, lower=c.lower,
+                                 upper=c.upper, delta=c.delta, filter_bandwidth=c.filter_bandwidth,
+                                 prediction_weight=c.prediction_weight, forgetting=c.forgetting,
+                                 gain_bound=c.gain_bound, **gains)
+
+
 #: one builder per registry.CONTROLLER name
 CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid,
                "pd_gravity": _pd_gravity, "computed_torque_nominal": _computed_torque_nominal,
-               "super_twisting": _super_twisting, "switching_tuning": _switching_tuning}
+               "super_twisting": _super_twisting, "switching_tuning": _switching_tuning,
+               "composite_adaptive": _composite_adaptive}
 
 
 def design_theta(c, pv):

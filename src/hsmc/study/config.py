@@ -47,6 +47,7 @@ _Controller_PdGravity = CONTROLLER.literal("pd_gravity")
 _Controller_ComputedTorqueNominal = CONTROLLER.literal("computed_torque_nominal")
 _Controller_SuperTwisting = CONTROLLER.literal("super_twisting")
 _Controller_SwitchingTuning = CONTROLLER.literal("switching_tuning")
+_Controller_CompositeAdaptive = CONTROLLER.literal("composite_adaptive")
 _Criterion = CRITERION.literal()
 _Judge = JUDGE.literal()
 _Path = PATH.literal()
@@ -252,8 +253,19 @@ class SwitchingTuningConfig(_Gains):
     free_running: bool = False  # add an adaptive model that is never re-initialised
 
 
+class CompositeAdaptiveConfig(AdaptiveConfig):
+    """Slotine & Li's composite adaptation: tracking and filtered-torque prediction errors, gain P(t)."""
+
+    kind: _Controller_CompositeAdaptive  # type: ignore[assignment]
+    filter_bandwidth: PositiveFloat = 20.0  # rad/s, the measured criterion's filters
+    prediction_weight: NonNegFloat = 1.0  # w: 0 is tracking-error adaptation with the gain P(t)
+    forgetting: NonNegFloat = 1.0  # 1/s, l0 of the bounded-gain forgetting
+    gain_bound: PositiveFloat | None = None  # k0 >= |P(0)| = max(gamma); None: |P(0)|
+
+
 ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConfig, HybridConfig, PDGravityConfig,
-                                   ComputedTorqueNominalConfig, SuperTwistingConfig, SwitchingTuningConfig],
+                                   ComputedTorqueNominalConfig, SuperTwistingConfig, SwitchingTuningConfig,
+                                   CompositeAdaptiveConfig],
                              Field(discriminator="kind")]
 
 
