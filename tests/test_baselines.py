@@ -243,13 +243,81 @@ def test_composite_gain_stays_bounded_without_excitation():
     assert norms[-1] > 0.9 * ctrl.gain_bound
 
 
+# ----------------------------------------------------------------------------- concurrent learning
+
+def _cl_case(arm, kind, **extra):
+    """A rest-to-rest motion, then rest, where the instantaneous regressor is rank-deficient: the paper's arm moves
+    joint 1, then joint 2, then rests (Y = 0 at rest: no gravity); the UR5 carries a payload of unknown mass and
+    centre of mass (p = 4) through two poses, then rests (Y = the gravity regressor, rank 3 < 4)."""
+    if arm == "paper":
+        ref = {"kind": "point_to_point", "points": [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], "times": [0.0, 1.0, 2.0]}
+        return paper({"kind": kind, **extra}, dur=3.5, ref=ref, q0=(0.0, 0.0))
+    q0 = np.array(Q0)
+    pts = [q0, q0 + [0.5, 0.3, -0.3, 0.5, 0.5, 0.8], q0 + [-0.3, -0.2, 0.3, -0.5, 0.3, -0.8]]
+    ref = {"kind": "point_to_point", "points": [list(map(float, x)) for x in pts], "times": [0.0, 1.0, 2.0]}
+    data = ur5({"kind": kind, "k": 5.0, "phi": 0.05, "gamma": 2.0, "lower": [0.0, -0.5, -0.5, -0.5],
+                "upper": [5.0, 0.5, 0.5, 0.5], "delta": 0.1, **extra}, dur=3.0, ref=ref)
+    data["plant"]["payload"]["parameters"] = "mass_com"
+    data["plant"]["theta"] = [2.0, 0.0, 0.1, 0.2]  # 2 kg at (0, 5, 10) cm from the flange: m c = (0, 0.1, 0.2) kg m
+    return data
+
+
+@pytest.mark.parametrize("arm", ["paper", "ur5"])
+def test_concurrent_learning_converges_with_a_rank_deficient_instantaneous_regressor(arm):
+    sc, cl = run(_cl_case(arm, "concurrent_learning"))
+    asmc = run(_cl_case(arm, "adaptive_smc"))[1]  # the same law without the history stack (cl_gain = 0)
+    truth = cl.theta[-1]
+    model = sc.components().controller.model
+    k = len(cl.t) - 1  # at rest at the end
+    y = model.affine_regressor(cl.q[k], cl.dq[k], cl.dq_des[k], cl.ddq_des[k])[0]
+    assert np.linalg.matrix_rank(y, tol=1e-8) < model.p  # 0 of 2 (paper), 3 of 4 (UR5)
+    err = lambda tr, k=-1: float(np.abs(tr.theta_hat[k] - truth).max())  # noqa: E731
+    # measured: 8.0, 8.0 (CL) against 7.21, 9.06 (paper); 2.0, 0.0, 0.1, 0.2 against 1.93, 0.008, 0.073, 0.19 (UR5);
+    # along the null direction below: 1.64 (from 1.66 at 2.5 s) against 4e-5, 0.0223 (0.0223) against 2e-7
+    assert err(cl) < 1e-3 * np.abs(truth).max()
+    assert err(asmc) > 0.02 * np.abs(truth).max()
+    # the direction the regressor at rest does not see (its null space; the paper's arm: any, here asmc's error):
+    # adaptive SMC cannot learn along it once the arm rests, concurrent learning has learnt it from its stack
+    null = np.linalg.svd(y)[2][-1] if np.any(y) else (asmc.theta_hat[-1] - truth) / err(asmc)
+    along = lambda tr, k=-1: abs(float(null @ (tr.theta_hat[k] - truth)))  # noqa: E731
+    rest = int(round(2.5 / cl.period))
+    assert along(asmc) > 0.9 * along(asmc, rest) and along(asmc) > 0.01 * np.abs(truth).max()
+    assert along(cl) < 1e-3 * np.abs(truth).max()
+
+
+def test_concurrent_learning_without_its_stack_is_adaptive_smc():
+    ref = {"kind": "point_to_point", "points": [[0.0, 0.0], [1.0, 0.0]], "times": [0.0, 1.0]}
+    cl = run(paper({"kind": "concurrent_learning", "cl_gain": 0.0}, dur=1.0, ref=ref, q0=(0.0, 0.0)))[1]
+    asmc = run(paper({"kind": "adaptive_smc"}, dur=1.0, ref=ref, q0=(0.0, 0.0)))[1]
+    np.testing.assert_allclose(cl.tau, asmc.tau, rtol=1e-9, atol=1e-9)
+
+
+def test_concurrent_learning_stack_rule():
+    from hsmc.control.concurrent_learning import ConcurrentLearning
+    from hsmc.models.robot import TwoLinkPlanar
+    ctrl = ConcurrentLearning(TwoLinkPlanar(), stack_size=2, novelty=0.1)
+    sy, su, n = np.zeros((2, 2, 2)), np.zeros((2, 2)), 0
+    a, b = np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([[0.0, 0.0], [0.0, 1.0]])
+    sy, su, n = ctrl.record(sy, su, n, a, np.ones(2))
+    assert n == 1
+    assert ctrl.record(sy, su, n, 1.01 * a, np.ones(2))[2] == 1  # not new enough
+    assert ctrl.record(sy, su, n, np.zeros((2, 2)), np.ones(2))[2] == 1  # no information
+    sy, su, n = ctrl.record(sy, su, n, 0.5 * b, np.ones(2))
+    assert n == 2 and np.linalg.eigvalsh(np.einsum("jni,jnl->il", sy, sy))[0] == pytest.approx(0.25)
+    # full: a pair replaces the one whose replacement raises lambda_min most, else it is dropped
+    sy2 = ctrl.record(sy, su, n, 2.0 * b, np.ones(2))[0]
+    np.testing.assert_array_equal(sy2[1], 2.0 * b)
+    assert ctrl.record(sy, su, n, 0.1 * b, np.ones(2))[0] is sy
+
+
 # ----------------------------------------------------------------------------- configs, paths, errors
 
 KINDS = {"pd_gravity": {"kind": "pd_gravity"},
          "computed_torque_nominal": {"kind": "computed_torque_nominal", "theta_hat": [4.0, 4.0]},
          "super_twisting": {"kind": "super_twisting", "theta_hat": [4.0, 4.0]},
          "switching_tuning": {"kind": "switching_tuning"},
-         "composite_adaptive": {"kind": "composite_adaptive"}}
+         "composite_adaptive": {"kind": "composite_adaptive"},
+         "concurrent_learning": {"kind": "concurrent_learning"}}
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
@@ -280,6 +348,9 @@ def test_baseline_paths(kind):
     ({"kind": "composite_adaptive", "gain_bound": 5.0}, "controller.gain_bound", ">= |P(0)|"),
     ({"kind": "composite_adaptive", "prediction_weight": -1.0}, "controller.prediction_weight", "greater than"),
     ({"kind": "composite_adaptive", "gamma": 0.0}, "controller.gamma", "> 0"),
+    ({"kind": "concurrent_learning", "window": 0.0105}, "controller.window", "whole number"),
+    ({"kind": "concurrent_learning", "stack_size": 0}, "controller.stack_size", "greater than or equal"),
+    ({"kind": "concurrent_learning", "cl_gain": -1.0}, "controller.cl_gain", "greater than"),
 ])
 def test_bad_baseline_config_names_the_field(change, field, words):
     with pytest.raises(ConfigError) as info:

@@ -59,7 +59,8 @@ class Choices:
 #: "hybrid", the baselines of docs/method.md "Baselines" (Python controllers on the general path, except
 #: computed_torque_nominal, which is the built-in law with a fixed estimate): appended, never renumbered
 CONTROLLER = Choices("controller kind", "computed_torque", "smc", "adaptive_smc", "hybrid", "pd_gravity",
-                     "computed_torque_nominal", "super_twisting", "switching_tuning", "composite_adaptive")
+                     "computed_torque_nominal", "super_twisting", "switching_tuning", "composite_adaptive",
+                     "concurrent_learning")
 #: switching function sw(S/phi): sgn (eq. 2), sat (boundary layer), identity (Section II.A regulator)
 BOUNDARY = Choices("boundary", "sign", "sat", "linear")
 #: Algorithm 1 (pre-routed) and Algorithm 2 (instantaneous)

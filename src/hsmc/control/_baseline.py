@@ -35,7 +35,8 @@ from ..models.robot import Robot
 from . import _laws
 from .controllers import ControlOutput, Observation, sliding_variables, vector
 
-__all__ = ["Baseline", "FilterState", "filter_start", "filter_update", "filter_coefficients", "show"]
+__all__ = ["Baseline", "FilterState", "affine_flow", "filter_start", "filter_update", "filter_coefficients", "project",
+           "show"]
 
 #: why a baseline runs on the general path (sim.compiled.unsupported_reason)
 PYTHON_LAW = "is a Python controller (its law is not in the compiled control sample, control._step)"
@@ -157,6 +158,27 @@ def project(theta, rate, lower, upper, delta, period) -> np.ndarray:
     out = np.array(theta, dtype=np.float64)
     _laws.projection_flow_inplace(out, _vec(rate), _vec(lower), _vec(upper), _vec(delta), float(period))
     return out
+
+
+def affine_flow(theta, P, info, c, period, lower, upper, delta) -> np.ndarray:
+    """theta after ``period`` of theta' = -P info theta + c (P symmetric positive definite, info
+    symmetric positive semidefinite, all held), exactly, then through the smooth projection
+    (its displacement as a held rate, :func:`project`): a fresh array in Omega_delta.
+
+    With P = L L^T and L^T info L = V diag(mu) V^T, u = V^T L^-1 theta decouples into
+    u_i' = -mu_i u_i + d_i, d = V^T L^-1 c, solved in closed form (mu_i = 0: u_i + T d_i)."""
+    theta = _vec(theta)
+    if not np.any(info):  # no term in theta: the rate c is held
+        return project(theta, c, lower, upper, delta, period)
+    L = np.linalg.cholesky(0.5 * (P + P.T))
+    mu, V = np.linalg.eigh(L.T @ info @ L)
+    mu = np.maximum(mu, 0.0)
+    to_u = V.T @ np.linalg.inv(L)
+    u, d = to_u @ theta, to_u @ c
+    x = mu * period
+    gain = np.where(x > 1e-12, -np.expm1(-x) / np.where(x > 1e-12, mu, 1.0), period)
+    free = L @ V @ (np.exp(-x) * u + gain * d)
+    return project(theta, (free - theta) / period, lower, upper, delta, period)
 
 
 # ----- the measured criterion's filters, in numpy (contract 4) --------------------------

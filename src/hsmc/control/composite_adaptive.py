@@ -28,7 +28,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import Baseline, FilterState, check_positive, filter_coefficients, filter_start, filter_update, project
+from ._baseline import (Baseline, FilterState, affine_flow, check_positive, filter_coefficients, filter_start,
+                        filter_update)
 
 __all__ = ["CompositeAdaptive"]
 
@@ -107,25 +108,8 @@ class CompositeAdaptive(Baseline):
             info = w * (yf.T @ yf)
             c = c - w * P @ (yf.T @ (yf0 - tauf))
             p_inv = self._gain_update(p_inv, P, info, period)
-        theta = self._flow(st.theta, P, info, c, period)
+        theta = affine_flow(st.theta, P, info, c, period, self.lower, self.upper, self.delta)
         return self.output(tau, st.theta, sl), _State(st.k + 1, filters, tau.copy(), theta, p_inv)
-
-    def _flow(self, theta, P, info, c, period) -> np.ndarray:
-        """theta after the period: the exact flow of theta' = -P info theta + c (contract 4), projected.
-
-        With P = L L^T and L^T info L = V diag(mu) V^T, u = V^T L^-1 theta decouples:
-        u_i' = -mu_i u_i + d_i, d = V^T L^-1 c, solved in closed form (mu_i = 0: u_i + T d_i)."""
-        if not np.any(info):  # no prediction term: the rate c is held
-            return project(theta, c, self.lower, self.upper, self.delta, period)
-        L = np.linalg.cholesky(0.5 * (P + P.T))
-        mu, V = np.linalg.eigh(L.T @ info @ L)
-        mu = np.maximum(mu, 0.0)
-        to_u = V.T @ np.linalg.inv(L)
-        u, d = to_u @ theta, to_u @ c
-        x = mu * period
-        gain = np.where(x > 1e-12, -np.expm1(-x) / np.where(x > 1e-12, mu, 1.0), period)
-        free = L @ V @ (np.exp(-x) * u + gain * d)
-        return project(theta, (free - theta) / period, self.lower, self.upper, self.delta, period)
 
     def _gain_update(self, p_inv, P, info, period) -> np.ndarray:
         """P^-1 after the period: d(P^-1)/dt = -l P^-1 + info with l = l0 (1 - |P|/k0) held (contract 3)."""

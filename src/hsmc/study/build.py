@@ -35,6 +35,7 @@ import numpy as np
 from .._errors import ConfigError, ParameterError
 from ..control.candidates import CandidateFamily
 from ..control.composite_adaptive import CompositeAdaptive
+from ..control.concurrent_learning import ConcurrentLearning
 from ..control.computed_torque_nominal import NominalComputedTorque
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, vector
 from ..control.pd_gravity import PDGravity
@@ -322,11 +323,19 @@ def _composite_adaptive(c, robot, gains):
                                  gain_bound=c.gain_bound, **gains)
 
 
+def _concurrent_learning(c, robot, gains):
+    with _field("controller"):
+        return ConcurrentLearning(robot, boundary=c.boundary, gamma=c.gamma, theta_hat0=c.theta_hat0, lower=c.lower,
+                                  upper=c.upper, delta=c.delta, window=c.window, stack_size=c.stack_size,
+                                  cl_gain=c.cl_gain, record_period=c.record_period, novelty=c.novelty,
+                                  min_norm=c.min_norm, **gains)
+
+
 #: one builder per registry.CONTROLLER name
 CONTROLLERS = {"computed_torque": _computed_torque, "smc": _smc, "adaptive_smc": _base, "hybrid": _hybrid,
                "pd_gravity": _pd_gravity, "computed_torque_nominal": _computed_torque_nominal,
                "super_twisting": _super_twisting, "switching_tuning": _switching_tuning,
-               "composite_adaptive": _composite_adaptive}
+               "composite_adaptive": _composite_adaptive, "concurrent_learning": _concurrent_learning}
 
 
 def design_theta(c, pv):

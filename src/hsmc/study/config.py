@@ -20,7 +20,7 @@ from typing import Annotated, Literal, Union  # noqa: F401  (Literal: pydantic r
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .._errors import ConfigError
+from .._errors import ConfigError, ParameterError
 from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
                         PLANT_ENGINE, REFERENCE, ROBOT, SAFE_ACTION, SUPERVISOR)
 
@@ -48,6 +48,7 @@ _Controller_ComputedTorqueNominal = CONTROLLER.literal("computed_torque_nominal"
 _Controller_SuperTwisting = CONTROLLER.literal("super_twisting")
 _Controller_SwitchingTuning = CONTROLLER.literal("switching_tuning")
 _Controller_CompositeAdaptive = CONTROLLER.literal("composite_adaptive")
+_Controller_ConcurrentLearning = CONTROLLER.literal("concurrent_learning")
 _Criterion = CRITERION.literal()
 _Judge = JUDGE.literal()
 _Path = PATH.literal()
@@ -263,9 +264,21 @@ class CompositeAdaptiveConfig(AdaptiveConfig):
     gain_bound: PositiveFloat | None = None  # k0 >= |P(0)| = max(gamma); None: |P(0)|
 
 
+class ConcurrentLearningConfig(AdaptiveConfig):
+    """Integral concurrent learning: adaptive SMC plus a history stack of integrated regressor/torque pairs."""
+
+    kind: _Controller_ConcurrentLearning  # type: ignore[assignment]
+    window: PositiveFloat = 0.1  # s, the integration window (a whole number of control periods)
+    stack_size: Annotated[int, Field(ge=1, le=10_000)] = 20
+    cl_gain: NonNegFloat = 1.0  # k_cl
+    record_period: PositiveFloat = 0.01  # s between offers to the stack
+    novelty: NonNegFloat = 0.1  # a new pair must differ from the last by this share of its size (squared)
+    min_norm: NonNegFloat = 1e-6  # pairs with |Yi|_F below are ignored
+
+
 ControllerConfig = Annotated[Union[ComputedTorqueConfig, SMCConfig, AdaptiveConfig, HybridConfig, PDGravityConfig,
                                    ComputedTorqueNominalConfig, SuperTwistingConfig, SwitchingTuningConfig,
-                                   CompositeAdaptiveConfig],
+                                   CompositeAdaptiveConfig, ConcurrentLearningConfig],
                              Field(discriminator="kind")]
 
 
@@ -584,6 +597,8 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> Scenar
         build_controller(cfg, robot, pl).params(sim.control_period)
     except ConfigError as exc:
         raise ConfigError(exc.field, exc.problem, source) from None
+    except ParameterError as exc:  # a setting that depends on the period (a baseline's window)
+        raise ConfigError(f"controller.{exc.name}", exc.problem, source) from None
     for name, (a, b) in cfg.metrics.windows.items():
         if not a < b:
             raise ConfigError(f"metrics.windows.{name}", f"needs start < stop (got [{a:g}, {b:g}])", source)
