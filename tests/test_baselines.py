@@ -404,3 +404,22 @@ def test_compare_reports_the_baselines_gains():
     np.testing.assert_allclose(g["applied"]["kp"], 30.0)
     assert "k" not in g["applied"]
 
+
+
+@pytest.mark.parametrize("arm", ["paper", "ur5"])
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_baselines_conform_to_the_controller_contract(kind, arm):
+    from hsmc.testing import check_controller
+    ctrl = dict(KINDS[kind])
+    if arm == "ur5":
+        ctrl.pop("theta_hat", None)
+        data = ur5(ctrl, dur=0.1)
+        if kind in ("switching_tuning", "composite_adaptive", "concurrent_learning"):
+            data["controller"].update(lower=0.0, upper=5.0, delta=0.25)
+            if kind == "switching_tuning":
+                data["controller"]["candidates"] = {"kind": "grid", "lower": 0.0, "upper": 5.0, "step": 0.25}
+    else:
+        data = paper(ctrl, dur=0.1)
+    report = check_controller(Scenario(parse_config(data)).components().controller, n_steps=120)
+    assert report.passed
+    assert {"step_pure", "state_untouched", "observation_untouched", "replay", "truth_unused"} <= set(report.checks_run)
