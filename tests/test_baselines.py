@@ -146,7 +146,7 @@ def test_switching_tuning_hysteresis_prevents_chattering_between_models(arm):
                        dur=3.0, theta=0.0, events=[{"time": 1.0, "theta": [3.1]}], noise={"dq": 1e-3, "seed": 1})
         tr, counts[h] = _switches(data)
         final[h] = tr
-    # measured: 12 vs 192 switches (paper), 8 vs 74 (UR5)
+    # measured: 11 vs 149 switches (paper), 8 vs 74 (UR5)
     assert counts[0.0] > 6 * counts[0.1], counts
     assert counts[0.1] <= 15, counts
     tr = final[0.1]
@@ -211,7 +211,7 @@ def test_composite_adaptation_prediction_error_converges(arm):
         runs[w] = (tr, prediction_errors(sc, tr))
     (tr, pe), (tr0, pe0) = runs[1.0], runs[0.0]
     first, last = slice(100, 300), slice(len(pe) - 500, None)
-    # measured: 6.0 -> 0.043 N m against 4.7 (paper, last 0.5 s); 2.9 -> 0.066 against 0.20 (UR5)
+    # measured: 6.0 -> 0.12 N m against 2.8 (paper, last 0.5 s); 2.9 -> 0.066 against 0.20 (UR5)
     assert _rms(pe[last]) < 0.05 * _rms(pe[first])
     assert _rms(pe[last]) < 0.4 * _rms(pe0[last])
     truth = tr.theta[-1]

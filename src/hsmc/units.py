@@ -67,6 +67,9 @@ _KEY_UNITS = {
     "controller.criterion.forgetting": "1/s", "reference.amplitude": "rad", "reference.period": "s",
     "reference.wn": "rad/s", "reference.omega": "rad/s", "reference.offset": "rad", "reference.initial": "rad",
     "events.time": "s", "metrics.transient": "s",
+    # the baselines' own keys (docs/method.md section 10)
+    "controller.dwell": "s", "controller.forgetting": "1/s", "controller.filter_bandwidth": "rad/s",
+    "controller.window": "s", "controller.record_period": "s",
 }
 
 
@@ -87,6 +90,8 @@ def key_unit(key: str, param_units=None, gains: str = "given") -> str:
         if len(set(units)) == 1:
             return units[0]
         return units[k] if k < len(units) else ""
+    if base in ("controller.k1", "controller.k2") and gains == "given":
+        return "N·m·(s/rad)^½" if base.endswith("k1") else "N·m/s"
     if base in ("controller.kd", "controller.k"):
         if gains == "scaled":
             return "1/s" if base.endswith("kd") else "rad/s²"

@@ -20,6 +20,9 @@ The baselines (``control/pd_gravity.py``, ``control/super_twisting.py``,
    criterion's first-order filters (docs/method.md section 6, ``_laws.monitor_update``)
    in numpy: the filtered regressor Yf and known part yf0 with tau_f = Yf theta + yf0
    for the true plant, with no joint acceleration.
+5. :func:`project` and :func:`affine_flow` advance an estimate over one period with its
+   inputs held, exactly, and keep it in Omega_delta (the smooth projection of
+   docs/method.md section 3, ``_laws.projection_flow_inplace``).
 """
 
 from __future__ import annotations
