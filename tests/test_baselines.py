@@ -159,10 +159,12 @@ def test_switching_tuning_hysteresis_prevents_chattering_between_models(arm):
 
 def test_switching_tuning_reinitialises_the_adaptive_model_from_the_winner():
     from hsmc.control.controllers import Observation
-    sc = Scenario(parse_config(paper({"kind": "switching_tuning", "k": 125.0, "gamma": 0.0}, dur=0.3)))
+    sc = Scenario(parse_config(paper({"kind": "switching_tuning", "k": 125.0, "gamma": 0.0, "free_running": True,
+                                      "theta_hat0": [1.0, 1.0]}, dur=0.3)))
     tr = sc.run()
     ctrl, T = sc.components().controller, tr.period
-    assert ctrl.thetas.shape == (42, 2)  # the adaptive model and the 41 candidates of the hybrid's table
+    # the adaptive model, the 41 candidates of the hybrid's table, the free-running adaptive model
+    assert ctrl.thetas.shape == (43, 2)
     # replay the run through the controller's pure step and look at its state at the first switch
     state, seen = ctrl.init(tr.q[0], tr.dq[0], T), 0
     for k in range(len(tr.t)):
@@ -176,6 +178,7 @@ def test_switching_tuning_reinitialises_the_adaptive_model_from_the_winner():
             np.testing.assert_array_equal(state.theta_a, ctrl.thetas[out.switch.target])
             assert state.integral[0] == state.integral[out.switch.target]
             seen += 1
+        np.testing.assert_array_equal(state.theta_f, [1.0, 1.0])  # never re-initialised (and Gamma = 0)
     assert seen >= 1
 
 
