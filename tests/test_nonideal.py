@@ -91,6 +91,20 @@ def test_saturation_and_rate_limit_bound_the_applied_torque():
     assert np.max(np.abs(np.diff(tr.tau, axis=0))) > 5.0 * 5000.0 * T  # the command jumps more
 
 
+def test_rate_limit_does_not_wind_up_beyond_the_torque_limit():
+    """Limit 1 N m, rate 1 N m per period, a command from +5 to -5: the applied torque leaves
+    +1 at once (two periods to -1), not after the rate limiter has unwound from +5."""
+    from hsmc.sim import _nonideal as NI
+    ni = NonIdealities(actuator=Actuator(torque_limit=1.0, rate_limit=1.0))
+    st, c = ni.bundle(1, 1.0, 1.0), ni.new_carry(1)
+    feed = next(ni.feed_segments(8, 1, 8))[1]
+    applied = []
+    for k, cmd in enumerate([5.0, 5.0, 5.0, -5.0, -5.0, -5.0]):
+        NI.command_py(st, c, feed, np.array([cmd]), k, k)
+        applied.append(c.u[0])
+    assert applied == [1.0, 1.0, 1.0, 0.0, -1.0, -1.0]
+
+
 def test_lag_is_a_first_order_actuator_with_its_time_constant():
     """The logged applied torque is the exact discretisation of x' = (u - x)/T_a of the command:
     its step response reaches 1 - 1/e of a step after T_a."""
@@ -185,9 +199,10 @@ def test_both_paths_agree_with_every_stage_on():
     assert (fast.path, general.path) == ("fast", "general")
     assert fast.columns() == general.columns() and "tau_friction1" in fast.columns()
     np.testing.assert_allclose(fast.table(), general.table(), rtol=0, atol=1e-9)
-    pieces = list(sc.run_segments(segment=333))  # contract 3: the stages' state crosses segments
     from hsmc import Trajectory
-    np.testing.assert_array_equal(Trajectory.concatenate(pieces).table(), fast.table())
+    for path, whole in (("fast", fast), ("general", general)):  # contract 3: the stages' state crosses segments
+        pieces = list(sc.run_segments(segment=333, path=path))
+        np.testing.assert_array_equal(Trajectory.concatenate(pieces).table(), whole.table())
 
 
 @pytest.mark.parametrize("field, value, words", [
@@ -199,11 +214,13 @@ def test_both_paths_agree_with_every_stage_on():
     ("actuator", {"torque_limit": [1.0, 2.0, 3.0]}, "plant.actuator.torque_limit"),
     ("friction", {"preset": "panda_gaz2019"}, "plant.friction.preset"),
     ("timing", {"drop_rate": 1.0}, "plant.timing.drop_rate"),
+    ("friction", {"sigmoid": [1.0, 2.0, [0.1, 0.2, 0.3]]}, "plant.friction.sigmoid phi3"),
+    ("actuator", {"torque_limit": "urdf"}, "plant.actuator.torque_limit"),
 ])
 def test_bad_settings_name_the_field(field, value, words):
     with pytest.raises(ConfigError) as info:
         _fig3(**{field: value})
-    assert words in str(info.value) and "\n" not in str(info.value)
+    assert words in str(info.value) and "\n" not in str(info.value) and "constrained" not in str(info.value)
 
 
 def test_validate_refuses_a_delay_longer_than_the_run(tmp_path):
@@ -227,5 +244,12 @@ def test_python_objects_check_their_settings():
                        (lambda: Sensors(velocity="spline"), "velocity")):
         with pytest.raises(ValueError, match=name):
             make()
+    for make, name in ((lambda: Friction(scale=[1.0, 2.0]), "scale"), (lambda: Actuator(lag="1"), "lag"),
+                       (lambda: CommandTiming(delay="1"), "delay"), (lambda: Friction(sigmoid=(1.0, 1.0, [[0.0]])),
+                                                                       "phi3")):
+        with pytest.raises(ValueError, match=name):
+            make()
+    with pytest.raises(ValueError, match="one velocity per joint"):
+        Friction(viscous=1.0).torque(np.zeros(3), 2)
     with pytest.raises(ValueError, match="Nyquist"):
         NonIdealities(sensors=Sensors(velocity="difference", velocity_cutoff=501.0)).bundle(2, 1e-3, 1e-3)

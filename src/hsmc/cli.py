@@ -177,11 +177,13 @@ def _warn_size(sc, fmt: str, limit: int) -> None:
     from .sim.results import csv_columns, output_size
     if not limit:
         return
-    robot = sc.components().robot
+    comp = sc.components()
+    robot, ni = comp.robot, comp.nonideal
+    extras = () if ni is None else ni.extra_signals()
     samples = sc.config.simulation.duration / sc.config.simulation.control_period
-    size = output_size(robot.n, robot.p, round(samples), fmt)
+    size = output_size(robot.n, robot.p, round(samples), fmt, extras)
     if size > limit:
-        cols = len(csv_columns(robot.n, robot.p))
+        cols = len(csv_columns(robot.n, robot.p, extras=extras))
         _warn(f"trajectory.{fmt} will be about {_human(size)} ({round(samples):,} samples x {cols} columns), more "
               f"than --max-output {_human(limit)}" + ("; --format parquet is smaller" if fmt == "csv" else ""))
 

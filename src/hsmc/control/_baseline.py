@@ -226,6 +226,13 @@ def filter_start(model, q0, dq0) -> FilterState:
                        np.zeros(model.n))
 
 
+def applied_torque(obs, tau_prev) -> np.ndarray:
+    """The torque applied over the last period as the controller knows it: the measured one
+    (``Observation.tau_measured``: a real arm's, or the simulated actuator's) when given, else
+    its own last command (the built-in controllers' rule, ``control.controllers``)."""
+    return tau_prev if getattr(obs, "tau_measured", None) is None else np.asarray(obs.tau_measured, dtype=np.float64)
+
+
 def filter_update(model, fs: FilterState, q, dq, tau_prev, c: FilterCoefficients):
     """(new state, Yf, yf0, tau_f) one sample on (``_laws.monitor_update``): tau held over the
     last period (ZOH), W1 and W2 linear between samples (FOH); Yf = a (W1 - W1_f) + W2_f,

@@ -28,8 +28,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import (Baseline, FilterState, affine_flow, check_positive, filter_coefficients, filter_start,
-                        filter_update)
+from ._baseline import (Baseline, FilterState, affine_flow, applied_torque, check_positive, filter_coefficients,
+                        filter_start, filter_update)
 
 __all__ = ["CompositeAdaptive"]
 
@@ -103,7 +103,8 @@ class CompositeAdaptive(Baseline):
         info = np.zeros((self.model.p, self.model.p))
         c = -P @ (y.T @ sl.s)
         if st.k > 0:
-            filters, yf, yf0, tauf = filter_update(self.model, st.filters, obs.q, obs.dq, st.tau_prev, self.params(period))
+            filters, yf, yf0, tauf = filter_update(self.model, st.filters, obs.q, obs.dq, applied_torque(obs, st.tau_prev),
+                                                    self.params(period))
             w = self.prediction_weight
             info = w * (yf.T @ yf)
             c = c - w * P @ (yf.T @ (yf0 - tauf))

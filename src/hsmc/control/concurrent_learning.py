@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import Baseline, affine_flow, check_positive
+from ._baseline import Baseline, affine_flow, applied_torque, check_positive
 
 __all__ = ["ConcurrentLearning"]
 
@@ -143,7 +143,7 @@ class ConcurrentLearning(Baseline):
         rings = [np.array(r) for r in (st.ring_w1, st.ring_w10, st.ring_cw2, st.ring_c0)]
         rings[0][i], rings[1][i] = w1, w10
         rings[2][i] = st.ring_cw2[j] + 0.5 * period * (st.w2 + w2)
-        rings[3][i] = st.ring_c0[j] + period * st.tau_prev - 0.5 * period * (st.w20 + w20)
+        rings[3][i] = st.ring_c0[j] + period * applied_torque(obs, st.tau_prev) - 0.5 * period * (st.w20 + w20)
         return st._replace(ring_w1=rings[0], ring_w10=rings[1], ring_cw2=rings[2], ring_c0=rings[3], w2=w2, w20=w20)
 
     @staticmethod

@@ -32,8 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import (Baseline, FilterState, check_positive, filter_coefficients, filter_start, filter_update,
-                        project, show)
+from ._baseline import (Baseline, FilterState, applied_torque, check_positive, filter_coefficients, filter_start,
+                        filter_update, project, show)
 from .candidates import CandidateFamily
 from .controllers import SwitchRecord
 
@@ -155,7 +155,8 @@ class SwitchingTuning(Baseline):
         sigma, last, integral, theta_a, theta_f = st.sigma, st.last, st.integral, st.theta_a, st.theta_f
         filters, switch, yf = st.filters, None, None
         if st.k > 0:
-            filters, yf, yf0, tauf = filter_update(self.model, st.filters, obs.q, obs.dq, st.tau_prev, c.filters)
+            filters, yf, yf0, tauf = filter_update(self.model, st.filters, obs.q, obs.dq, applied_torque(obs, st.tau_prev),
+                                                    c.filters)
             models = self._models(st)
             err = (tauf - yf0)[:, None] - yf @ models.T  # n x M: each model's prediction error
             e2 = np.sum(err * err, axis=0)

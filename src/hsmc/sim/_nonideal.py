@@ -21,13 +21,15 @@ Contract:
    c. the controller's sample; then :func:`command`: its torque enters a delay line of d
       periods (the torque of sample k arrives at k + d; before the first arrives the
       actuator holds the first command), a dropped sample keeps the last received command,
-      the rate limit moves the command at most ``rate_step`` per period, the saturation
-      clips it: u, held over the period.
+      the rate limit moves it at most ``rate_step`` from the last period's u, the saturation
+      clips it: u, held over the period (the rate limiter starts from u, so it does not wind
+      up beyond the limit).  At kg = 0 the rate limiter and the lag start at the first u.
    d. each integration step, :func:`substep`: the first-order lag x' = (u - x)/T_a
       integrated exactly over the step (the step holds the lag's mean output over it),
       then RK4 of the plant with that torque minus the friction torque of each RK4 stage's
       velocity (:func:`friction`), or the plant's own RK4 without friction.
-   e. :func:`end_period`: the applied and friction torques' means over the period, logged.
+   e. :func:`end_period`: the means over the period's integration steps of the applied
+      torque and of the friction torque at each step's start, logged.
 3. Friction, per joint: F_v q̇ + F_c tanh(q̇/eps) + F_s tanh(q̇/eps) exp(-(q̇/v_s)^2)
    + phi1/(1 + exp(-phi2 (q̇ + phi3))) - phi1/(1 + exp(-phi2 phi3)) (the last the sigmoid
    model of Gaz et al. 2019, zero at rest).
@@ -76,7 +78,7 @@ class Stage(NamedTuple):
 class Carry(NamedTuple):
     hist: np.ndarray  # (d + 1) x n, the delay line
     cmd: np.ndarray  # n, the last command received
-    act: np.ndarray  # n, after the rate limit
+    act: np.ndarray  # n, the last u (after the rate limit and the saturation)
     u: np.ndarray  # n, the actuator's input held over the period
     lag: np.ndarray  # n, the lag's state
     out: np.ndarray  # n, the torque of the current integration step
@@ -159,11 +161,11 @@ def command(st, c, feed, tau, kg, k):
         if not dropped:
             c.cmd[j] = c.hist[arrive, j]
         x = c.cmd[j]
-        if st.rate_on and kg > 0:
+        if st.rate_on and kg > 0:  # from the torque applied last period: no wind-up beyond the limit
             x = min(max(x, c.act[j] - st.rate_step[j]), c.act[j] + st.rate_step[j])
-        c.act[j] = x
         if st.limit_on:
             x = min(max(x, -st.limit[j]), st.limit[j])
+        c.act[j] = x
         c.u[j] = x
         if kg == 0:
             c.lag[j] = x

@@ -51,7 +51,7 @@ TORQUE_FEEDBACK = ("commanded", "applied")
 
 def _per_joint(name, x, n=None, positive=False, allow_inf=False):
     """x as float64, a scalar or a 1-D table (of n values when n is given); >= 0 (or > 0)."""
-    a = np.asarray(x, dtype=np.float64)
+    a = _array(name, x)
     if a.ndim > 1:
         raise ParameterError(name, f"must be a scalar or one value per joint (got shape {a.shape})")
     if n is not None and a.ndim == 1 and a.shape != (n,):
@@ -64,6 +64,32 @@ def _per_joint(name, x, n=None, positive=False, allow_inf=False):
     return a if n is None else np.broadcast_to(a, (n,)).copy()
 
 
+def _signed(x, n=None):
+    """The sigmoid's phi3 (rad/s, any sign): a scalar or a table (of n values when given), finite."""
+    a = _array("sigmoid phi3", x)
+    if a.ndim > 1 or (n is not None and a.ndim == 1 and a.shape != (n,)):
+        raise ParameterError("sigmoid phi3", f"must be a scalar or one value per joint{f' ({n})' if n else ''} "
+                                             f"(got shape {a.shape})")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError("sigmoid phi3", f"must be finite (got {a.tolist()})")
+    return a if n is None else np.broadcast_to(a, (n,)).copy()
+
+
+def _array(name, x):
+    try:
+        return np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ParameterError(name, f"must be a number or a table of numbers (got {x!r})") from None
+
+
+def _number(name, x, minimum=0.0):
+    """A real number >= minimum (not a bool), as float: ParameterError naming ``name``."""
+    ok = isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+    if not ok or not np.isfinite(x) or x < minimum:
+        raise ParameterError(name, f"must be a finite number >= {minimum:g} (got {x!r})")
+    return float(x)
+
+
 @dataclass(frozen=True)
 class Friction:
     """Joint friction in the plant (``sim._nonideal`` contract 3), per joint or one value for all:
@@ -73,7 +99,7 @@ class Friction:
 
     viscous: object = 0.0
     coulomb: object = 0.0
-    epsilon: object = 0.01
+    epsilon: object = 0.05
     stribeck: object = 0.0
     stribeck_velocity: object = 0.1
     sigmoid: tuple | None = None
@@ -84,15 +110,13 @@ class Friction:
             _per_joint(name, getattr(self, name))
         for name in ("epsilon", "stribeck_velocity"):
             _per_joint(name, getattr(self, name), positive=True)
-        _per_joint("scale", self.scale)
+        _number("scale", self.scale)
         if self.sigmoid is not None:
-            if len(self.sigmoid) != 3:
-                raise ParameterError("sigmoid", f"must be three tables (phi1, phi2, phi3) (got {len(self.sigmoid)})")
+            if not isinstance(self.sigmoid, (tuple, list)) or len(self.sigmoid) != 3:
+                raise ParameterError("sigmoid", f"must be three tables (phi1, phi2, phi3) (got {self.sigmoid!r})")
             _per_joint("sigmoid phi1", self.sigmoid[0])
             _per_joint("sigmoid phi2", self.sigmoid[1], positive=True)
-            a = np.asarray(self.sigmoid[2], float)
-            if not np.all(np.isfinite(a)):
-                raise ParameterError("sigmoid phi3", "must be finite")
+            _signed(self.sigmoid[2])
 
     @classmethod
     def preset(cls, name: str, n: int, scale: float = 1.0, epsilon=0.05) -> "Friction":
@@ -119,15 +143,16 @@ class Friction:
         else:
             s1 = s * _per_joint("sigmoid phi1", self.sigmoid[0], n)
             s2 = _per_joint("sigmoid phi2", self.sigmoid[1], n, positive=True)
-            s3 = np.broadcast_to(np.asarray(self.sigmoid[2], float), (n,)).copy()
-            if np.shape(self.sigmoid[2]) not in ((), (n,)):
-                raise ParameterError("sigmoid phi3", f"must be a scalar or {n} values, one per joint")
+            s3 = _signed(self.sigmoid[2], n)
         return fv, fc, eps, fs, vs, s1, s2, s3
 
     def torque(self, dq, n: int | None = None) -> np.ndarray:
         """The friction torque at joint velocities ``dq`` (the plant's, by the compiled kernel)."""
         dq = np.ascontiguousarray(dq, dtype=np.float64)
-        st = NonIdealities(friction=self).bundle(dq.shape[0] if n is None else n, 1.0, 1.0)
+        if dq.ndim != 1 or (n is not None and dq.shape != (n,)):
+            raise ValueError(f"dq must be one velocity per joint{f' ({n})' if n is not None else ''} "
+                             f"(got shape {dq.shape})")
+        st = NonIdealities(friction=self).bundle(dq.shape[0], 1.0, 1.0)
         out = np.empty(dq.shape[0])
         NI.friction_py(st, dq, out)
         return out
@@ -152,8 +177,7 @@ class Actuator:
             _per_joint("torque_limit", self.torque_limit, positive=True, allow_inf=True)
         if self.rate_limit is not None:
             _per_joint("rate_limit", self.rate_limit, positive=True, allow_inf=True)
-        if not (np.isfinite(self.lag) and self.lag >= 0):
-            raise ParameterError("lag", f"must be finite and >= 0 s (got {self.lag!r})")
+        _number("lag", self.lag)
 
 
 @dataclass(frozen=True)
@@ -165,9 +189,9 @@ class CommandTiming:
     drop_rate: float = 0.0
 
     def __post_init__(self):
-        if isinstance(self.delay, bool) or not float(self.delay).is_integer() or self.delay < 0:
+        if _number("delay", self.delay) != int(self.delay):
             raise ParameterError("delay", f"must be a whole number of control periods >= 0 (got {self.delay!r})")
-        if not (np.isfinite(self.drop_rate) and 0 <= self.drop_rate < 1):
+        if not (_number("drop_rate", self.drop_rate) < 1):
             raise ParameterError("drop_rate", f"must be in [0, 1) (got {self.drop_rate!r})")
 
 
@@ -192,7 +216,7 @@ class Sensors:
                 raise ParameterError("encoder_counts", f"must be >= 1 count per revolution (got {self.encoder_counts!r})")
         if self.velocity not in VELOCITY_SOURCES:
             raise ParameterError("velocity", f"must be one of {', '.join(VELOCITY_SOURCES)} (got {self.velocity!r})")
-        if self.velocity_cutoff is not None and not (np.isfinite(self.velocity_cutoff) and self.velocity_cutoff > 0):
+        if self.velocity_cutoff is not None and not _number("velocity_cutoff", self.velocity_cutoff) > 0:
             raise ParameterError("velocity_cutoff", f"must be > 0 Hz (got {self.velocity_cutoff!r})")
         _per_joint("torque_noise", self.torque_noise)
         if self.torque_feedback not in TORQUE_FEEDBACK:
@@ -261,6 +285,11 @@ class NonIdealities:
         """Which extra signals a trajectory carries: (tau_applied, tau_friction, q_meas/dq_meas)."""
         return (self.actuator is not None or self.timing is not None, self.friction is not None,
                 self.sensors is not None)
+
+    def extra_signals(self) -> tuple:
+        """The names of the trajectory's extra signals, in column order (:data:`EXTRA_SIGNALS`)."""
+        applied, fric, meas = self.logged()
+        return tuple(name for name, on in zip(EXTRA_SIGNALS, (applied, fric, meas, meas)) if on)
 
     def feed_segments(self, n_samples: int, n: int, segment: int, log: bool = True):
         """``(k0, Feed)`` per segment of at most ``segment`` samples (contract 3), with the

@@ -58,12 +58,13 @@ def csv_columns(n: int, p: int, param_names=None, extras=()) -> list[str]:
     return cols
 
 
-def output_size(n: int, p: int, samples: int, fmt: str = "csv") -> int:
+def output_size(n: int, p: int, samples: int, fmt: str = "csv", extras=()) -> int:
     """About how many bytes the trajectory file of a run of ``samples`` control samples
-    (n joints, p parameters) takes: samples x columns x bytes per value (:data:`FORMATS`)."""
+    (n joints, p parameters, the extra signals ``extras``) takes: samples x columns x bytes
+    per value (:data:`FORMATS`)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown trajectory format {fmt!r}; expected one of {', '.join(FORMATS)}")
-    return int(samples) * len(csv_columns(n, p)) * FORMATS[fmt]
+    return int(samples) * len(csv_columns(n, p, extras=extras)) * FORMATS[fmt]
 
 
 def envelope_bucket(rows: int, max_rows: int) -> int:

@@ -433,7 +433,7 @@ _UNION_MEMBERS = {"float", "int", "str", "bool", "list[float]", "list[list[float
 def _loc(loc) -> str:
     parts = []
     for item in loc:
-        if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-", "literal["))
+        if isinstance(item, str) and (item in _UNION_MEMBERS or item.startswith(("list[", "function-", "literal[", "constrained-"))
                                       or item in ("URDFRobotConfig", "ExampleRobotConfig")):
             continue  # pydantic names the union member it tried; not a user-visible key
         if isinstance(item, int):
