@@ -521,3 +521,17 @@ def test_grid_on_a_dask_cluster_gives_the_same_result(grid_run, tmp_path):
         res, records, traces = C.run_grid(grid, tmp_path / "out", client=client)
     assert res.done == 8 and sorted(traces) == [0, 1, 2, 3]
     assert json.loads(json.dumps(strict_json(C.build_grid_result(grid, records)))) == data
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_the_shipped_robot_grids_validate_every_cell(name):
+    """configs/compare/{ur5,panda}.toml: every controller x condition cell of the payload
+    scenario is a valid config with buildable components (load_grid checks them all), and
+    each non-ideality condition reaches the plant (its components carry it)."""
+    path = Path(hsmc.__file__).parent / "configs" / "compare" / f"{name}.toml"
+    grid = C.load_grid(path)
+    assert len(grid.cells) == 10 * 6
+    assert {"ideal", "noise", "encoders", "actuator", "friction"} <= {c.condition for c in grid.cells}
+    friction = next(c for c in grid.cells if c.condition == "friction" and c.controller == "hybrid")
+    assert friction.scenario.components().nonideal.friction is not None
