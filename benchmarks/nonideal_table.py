@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 
 from hsmc import Scenario
 from hsmc.study.compare import reidentification

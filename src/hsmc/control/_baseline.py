@@ -92,6 +92,29 @@ class Baseline(ABC):
     def joints(self, x, name):
         return frozen(vector(x, self.model.n, name))
 
+    def check_robust_gains(self, boundary: bool = True) -> None:
+        """k (N m, >= 0) and phi (rad/s, > 0) per joint, and (``boundary``) the boundary sat or sign."""
+        for name in ("k", "phi"):
+            object.__setattr__(self, name, self.joints(getattr(self, name), name))
+        check_positive(self, ("phi",))
+        check_positive(self, ("k",), strict=False)
+        if boundary and self.boundary not in ("sat", "sign"):
+            raise ParameterError("boundary", f"must be sat or sign (got {self.boundary!r})")
+
+    def check_adaptation(self, gamma_strict: bool = True) -> tuple:
+        """gamma, theta_hat0, Omega = [lower, upper] and delta per parameter, theta_hat0 in
+        Omega_delta; returns Omega_delta's (low, high)."""
+        for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
+            object.__setattr__(self, name, self.parameters(getattr(self, name), name))
+        check_positive(self, ("gamma",), strict=gamma_strict)
+        check_positive(self, ("delta",))
+        if np.any(np.isnan(self.lower)) or np.any(np.isnan(self.upper)) or np.any(self.lower > self.upper):
+            raise ParameterError("lower", "Omega = [lower, upper] needs lower <= upper, no NaN")
+        lo, hi = self.lower - self.delta, self.upper + self.delta
+        if not np.all(np.isfinite(self.theta_hat0)) or np.any(self.theta_hat0 < lo) or np.any(self.theta_hat0 > hi):
+            raise ParameterError("theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]")
+        return lo, hi
+
     def parameters(self, x, name):
         return frozen(vector(x, self.model.p, name, "parameter"))
 

@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import Baseline, affine_flow, applied_torque, check_positive
+from ._baseline import Baseline, affine_flow, applied_torque
 
 __all__ = ["ConcurrentLearning"]
 
@@ -76,20 +76,8 @@ class ConcurrentLearning(Baseline):
 
     def __post_init__(self):
         super().__post_init__()
-        for name in ("k", "phi"):
-            object.__setattr__(self, name, self.joints(getattr(self, name), name))
-        check_positive(self, ("phi",))
-        check_positive(self, ("k",), strict=False)
-        if self.boundary not in ("sat", "sign"):
-            raise ParameterError("boundary", f"must be sat or sign (got {self.boundary!r})")
-        for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
-            object.__setattr__(self, name, self.parameters(getattr(self, name), name))
-        check_positive(self, ("gamma", "delta"))
-        if np.any(np.isnan(self.lower)) or np.any(np.isnan(self.upper)) or np.any(self.lower > self.upper):
-            raise ParameterError("lower", "Omega = [lower, upper] needs lower <= upper, no NaN")
-        lo, hi = self.lower - self.delta, self.upper + self.delta
-        if not np.all(np.isfinite(self.theta_hat0)) or np.any(self.theta_hat0 < lo) or np.any(self.theta_hat0 > hi):
-            raise ParameterError("theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]")
+        self.check_robust_gains()
+        self.check_adaptation()
         for name, strict in (("window", True), ("record_period", True), ("cl_gain", False), ("novelty", False),
                              ("min_norm", False)):
             v = float(getattr(self, name))

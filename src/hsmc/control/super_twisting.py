@@ -41,10 +41,7 @@ class SuperTwisting(Baseline):
 
     def __post_init__(self):
         super().__post_init__()
-        for name in ("k", "phi"):
-            object.__setattr__(self, name, self.joints(getattr(self, name), name))
-        check_positive(self, ("phi",))
-        check_positive(self, ("k",), strict=False)
+        self.check_robust_gains(boundary=False)
         d1, d2 = self.default_gains(self.k, self.phi, self.lam)
         for name, default in (("k1", d1), ("k2", d2)):
             val = default if getattr(self, name) is None else getattr(self, name)

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import (Baseline, FilterState, applied_torque, check_positive, filter_coefficients, filter_start,
+from ._baseline import (Baseline, FilterState, applied_torque, filter_coefficients, filter_start,
                         filter_update, project, show)
 from .candidates import CandidateFamily
 from .controllers import SwitchRecord
@@ -81,21 +81,8 @@ class SwitchingTuning(Baseline):
 
     def __post_init__(self):
         super().__post_init__()
-        for name in ("k", "phi"):
-            object.__setattr__(self, name, self.joints(getattr(self, name), name))
-        check_positive(self, ("phi",))
-        check_positive(self, ("k",), strict=False)
-        if self.boundary not in ("sat", "sign"):
-            raise ParameterError("boundary", f"must be sat or sign (got {self.boundary!r})")
-        for name in ("gamma", "theta_hat0", "lower", "upper", "delta"):
-            object.__setattr__(self, name, self.parameters(getattr(self, name), name))
-        check_positive(self, ("gamma",), strict=False)
-        check_positive(self, ("delta",))
-        if np.any(np.isnan(self.lower)) or np.any(np.isnan(self.upper)) or np.any(self.lower > self.upper):
-            raise ParameterError("lower", "Omega = [lower, upper] needs lower <= upper, no NaN")
-        lo, hi = self.lower - self.delta, self.upper + self.delta
-        if not np.all(np.isfinite(self.theta_hat0)) or np.any(self.theta_hat0 < lo) or np.any(self.theta_hat0 > hi):
-            raise ParameterError("theta_hat0", "must lie in Omega_delta = [lower - delta, upper + delta]")
+        self.check_robust_gains()
+        lo, hi = self.check_adaptation(gamma_strict=False)
         self._check_family(lo, hi)
         for name, strict in (("filter_bandwidth", True), ("alpha", False), ("beta", False), ("forgetting", False),
                              ("hysteresis", False), ("dwell", False)):
