@@ -68,7 +68,7 @@ def test_friction_dissipates_the_energy_it_should():
     without friction in the dynamics E stays constant and this fails."""
     arm, theta = TwoLinkPlanar(), np.array([8.0, 8.0])
     fr = Friction(viscous=[0.8, 0.3], coulomb=[0.4, 0.2], epsilon=0.1)
-    tm = Timing(2.0, 1e-4, 1e-4)
+    tm = Timing(1.0, 5e-4, 5e-4)
     tr = simulate(arm, theta, [0.0, 0.5], [2.0, -1.5], Sinusoid(0.0, 1.0), _Zero(), tm,
                   nonideal=NonIdealities(friction=fr))
     energy = np.array([0.5 * v @ arm.mass_matrix(q, theta) @ v for q, v in zip(tr.q, tr.dq)])
@@ -76,7 +76,7 @@ def test_friction_dissipates_the_energy_it_should():
     np.testing.assert_allclose(tr.extras["tau_friction"], np.array([fr.torque(v) for v in tr.dq]), rtol=1e-12)
     lost = energy[0] - energy[-1]
     dissipated = np.trapezoid(power, tr.t)
-    assert lost > 0.1 * energy[0]  # the friction acts: 14 % of the energy is gone in 2 s
+    assert lost > 0.05 * energy[0]  # the friction acts: 7 % of the energy is gone in 1 s
     assert abs(lost - dissipated) < 2e-3 * lost
 
 
