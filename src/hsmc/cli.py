@@ -981,7 +981,19 @@ def bench(json_out: bool = typer.Option(False, "--json", help="print the results
     bench_main(json_out=json_out, quick=quick)
 
 
+def _interruptible() -> None:
+    """Ctrl-C (SIGINT) interrupts every command, even when this process was started with it
+    ignored (a shell's background job, a test harness started so): one line, exit 130."""
+    import signal
+    try:
+        if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    except ValueError:  # pragma: no cover - not the main thread
+        pass
+
+
 def main():
+    _interruptible()
     try:  # typer >= 0.20 vendors its own click
         from typer._click import exceptions as click_exc
     except ImportError:  # pragma: no cover
