@@ -338,7 +338,7 @@ def test_bad_segment_or_plot_rows_is_a_value_error_naming_it(tmp_path, field, va
     assert not (tmp_path / "t.csv").exists()
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGINT, started ignored"])
 def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path, sig):
     """SIGINT or SIGTERM while ``hsmc run`` writes a long run: exit 130 at once, one line,
     and no trajectory file (or its temporary file), metrics or folder left behind."""
@@ -348,14 +348,16 @@ def test_ctrl_c_stops_a_long_run_within_a_piece_and_writes_nothing(tmp_path, sig
     cfg = tmp_path / "long.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
+    ignored = sig.endswith("started ignored")  # a shell's background job starts with SIGINT ignored
     proc = subprocess.Popen(CLI + ["run", str(cfg), "--out", str(out), "--format", "parquet", "--max-output", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if ignored else None)
     deadline = time.monotonic() + 120
     while not any(out.glob("*.tmp*")) and not any(out.glob(".*")) and time.monotonic() < deadline:
         time.sleep(0.05)  # until the writer has opened its temporary file: the run is under way
     time.sleep(0.5)
     sent = time.monotonic()
-    proc.send_signal(getattr(signal, sig))
+    proc.send_signal(getattr(signal, sig.split(",")[0]))
     stdout, stderr = proc.communicate(timeout=60)
     took = time.monotonic() - sent
     assert proc.returncode == 130, stderr
