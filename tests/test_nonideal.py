@@ -100,7 +100,7 @@ def test_rate_limit_does_not_wind_up_beyond_the_torque_limit():
     feed = next(ni.feed_segments(8, 1, 8))[1]
     applied = []
     for k, cmd in enumerate([5.0, 5.0, 5.0, -5.0, -5.0, -5.0]):
-        NI.command_py(st, c, feed, np.array([cmd]), k, k)
+        NI.command(st, c, feed, np.array([cmd]), k, k)
         applied.append(c.u[0])
     assert applied == [1.0, 1.0, 1.0, 0.0, -1.0, -1.0]
 
@@ -122,11 +122,11 @@ def test_lag_is_a_first_order_actuator_with_its_time_constant():
     st, c = res.bundle(1, h, h), res.new_carry(1)
     from hsmc.sim import _nonideal as NI
     feed = next(res.feed_segments(10, 1, 10))[1]
-    NI.command_py(st, c, feed, np.zeros(1), 0, 0)
-    NI.command_py(st, c, feed, np.ones(1), 1, 1)
+    NI.command(st, c, feed, np.zeros(1), 0, 0)
+    NI.command(st, c, feed, np.ones(1), 1, 1)
     x = []
     for _ in range(int(round(ta / h))):
-        NI.lag_step_py(st, c)
+        NI.lag_step(st, c)
         x.append(c.lag[0])
     assert abs(x[-1] - (1 - np.exp(-1))) < 1e-12
 

@@ -277,9 +277,11 @@ def run(rob, rws, P, X, W, B, plant, run_, sig, log, sw, st, c, feed, two_link=N
         for j in range(m):
             next_ev = apply_events(plant, next_ev, step0 + j, theta_now)
             if staged:
-                NI.substep(rob, rws, q, dq, theta_now, run_.dt, st, c, B.rk, kin_at_q and j == 0)
-            else:
-                D.rk4(rob, rws, q, dq, tau, theta_now, run_.dt, B.rk, kin_at_q and j == 0)
+                NI.lag_step(st, c)
+            if staged and st.friction:
+                NI.rk4_friction(rob, rws, q, dq, c.out, theta_now, run_.dt, st, c)
+            else:  # one RK4 in the loop: the held torque, or the actuator's (sim._nonideal contract 2d)
+                D.rk4(rob, rws, q, dq, c.out if staged else tau, theta_now, run_.dt, B.rk, kin_at_q and j == 0)
         if staged:
             NI.end_period(st, c, feed, q, dq, qm, dqm, m, k)
         if out_of_bounds(q, dq, run_.state_bound):

@@ -1,8 +1,10 @@
 """Plant and sensor non-idealities, compiled: the stages between the controller and the plant.
 
 The settings are ``sim.nonideal.NonIdealities`` (units, presets, checks); this module is what
-both simulation paths run of them, one implementation: the compiled loop (``sim._loop``)
-inlines the kernels, the general path (``sim.simulator``) calls the ``*_py`` entry points.
+both simulation paths run of them, one implementation: the compiled loop (``sim._loop``) and
+the general path (``sim.simulator``) call the same stage functions.  They are called, not
+inlined, so each is compiled once per process whichever of the loop's specialisations runs
+(inlined, they added a second RK4 and four forward dynamics to each specialisation's compile).
 
 Contract:
 
@@ -24,10 +26,11 @@ Contract:
       the rate limit moves it at most ``rate_step`` from the last period's u, the saturation
       clips it: u, held over the period (the rate limiter starts from u, so it does not wind
       up beyond the limit).  At kg = 0 the rate limiter and the lag start at the first u.
-   d. each integration step, :func:`substep`: the first-order lag x' = (u - x)/T_a
-      integrated exactly over the step (the step holds the lag's mean output over it),
-      then RK4 of the plant with that torque minus the friction torque of each RK4 stage's
-      velocity (:func:`friction`), or the plant's own RK4 without friction.
+   d. each integration step: :func:`lag_step`, the first-order lag x' = (u - x)/T_a
+      integrated exactly over the step (the step holds the lag's mean output over it);
+      then :func:`rk4_friction`, RK4 of the plant with that torque minus the friction torque
+      of each RK4 stage's velocity (:func:`friction`), or without friction the plant's own
+      RK4 (``models._dynamics.rk4``) with that torque.
    e. :func:`end_period`: the means over the period's integration steps of the applied
       torque and of the friction torque at each step's start, logged.
 3. Friction, per joint: F_v q̇ + F_c tanh(q̇/eps) + F_s tanh(q̇/eps) exp(-(q̇/v_s)^2)
@@ -115,7 +118,7 @@ def friction(st, v, out):
         out[j] = f
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def sense(st, c, qm, dqm, kg):
     """Contract 2a, in place on the measurement (qm, dqm)."""
     for j in range(qm.shape[0]):
@@ -130,7 +133,7 @@ def sense(st, c, qm, dqm, kg):
             dqm[j] = c.vf[j]
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def feedback(st, c, feed, tau_prev, kg, k):
     """Contract 2b: tau_prev (the criterion's applied torque of the last period) rewritten."""
     if kg == 0 or not st.feedback:
@@ -143,7 +146,7 @@ def feedback(st, c, feed, tau_prev, kg, k):
         tau_prev[j] = x
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def command(st, c, feed, tau, kg, k):
     """Contract 2c: the actuator's input ``c.u`` from the controller's torque of sample kg."""
     n = tau.shape[0]
@@ -171,7 +174,7 @@ def command(st, c, feed, tau, kg, k):
             c.lag[j] = x
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def lag_step(st, c):
     """Contract 2d's lag: ``c.out`` = the torque of this integration step."""
     for j in range(c.u.shape[0]):
@@ -194,7 +197,7 @@ def _stage_torque(st, c, tau, v, te, first):
         te[j] = tau[j] - te[j]
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def rk4_friction(rob, rws, q, dq, tau, theta, h, st, c):
     """Classical RK4 of M q̈ + C q̇ + g = tau - friction(q̇), the friction at each stage's q̇."""
     n = q.shape[0]
@@ -225,17 +228,7 @@ def rk4_friction(rob, rws, q, dq, tau, theta, h, st, c):
         dq[j] = dq[j] + w * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
 
 
-@njit(**JIT)
-def substep(rob, rws, q, dq, theta, h, st, c, rk, kin_at_q):
-    """Contract 2d: one integration step of h with the actuator's torque (and friction)."""
-    lag_step(st, c)
-    if st.friction:
-        rk4_friction(rob, rws, q, dq, c.out, theta, h, st, c)
-    else:
-        D.rk4(rob, rws, q, dq, c.out, theta, h, rk, kin_at_q)
-
-
-@njit(**JIT)
+@njit(**LOOP)
 def end_period(st, c, feed, q, dq, qm, dqm, m, k):
     """Contract 2e: the period's mean applied and friction torques (kept for 2b, logged)."""
     for j in range(q.shape[0]):
@@ -271,38 +264,12 @@ def sizes_are(n, st, c, feed):
     return ok
 
 
-# ----- the general path's entry points (sim.simulator): the same kernels, called from Python
-@njit(**LOOP)
-def sense_py(st, c, qm, dqm, kg):
-    sense(st, c, qm, dqm, kg)
-
-
-@njit(**LOOP)
-def feedback_py(st, c, feed, tau_prev, kg, k):
-    feedback(st, c, feed, tau_prev, kg, k)
-
-
-@njit(**LOOP)
-def command_py(st, c, feed, tau, kg, k):
-    command(st, c, feed, tau, kg, k)
-
-
-@njit(**LOOP)
-def lag_step_py(st, c):
-    lag_step(st, c)
-
-
+# ----- the general path's entry points (sim.simulator) beside the kernels above, which it calls directly
 @njit(**LOOP)
 def stage_torque_py(st, c, tau, v, te, first):
     _stage_torque(st, c, tau, v, te, first)
 
 
 @njit(**LOOP)
-def end_period_py(st, c, feed, q, dq, qm, dqm, m, k):
-    end_period(st, c, feed, q, dq, qm, dqm, m, k)
-
-
-@njit(**LOOP)
 def friction_py(st, v, out):
     friction(st, v, out)
-

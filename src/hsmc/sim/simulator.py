@@ -17,7 +17,7 @@ The loop below is the whole algorithm; each line calls one component:
 With ``nonideal`` (``sim.nonideal.NonIdealities``) the stages of ``sim._nonideal`` act where
 its contract 2 puts them (the sensors on obs; the criterion's torque reading as
 ``Observation.tau_measured``; the command through the actuator; friction in each RK4 stage),
-by the same compiled kernels as the compiled loop.
+by the same compiled stage functions as the compiled loop.
 """
 
 from __future__ import annotations
@@ -231,18 +231,18 @@ class _Stage:
 
     def sense(self, q, dq, k):
         qm, dqm = np.array(q, dtype=np.float64), np.array(dq, dtype=np.float64)
-        NI.sense_py(self.st, self.c, qm, dqm, k)
+        NI.sense(self.st, self.c, qm, dqm, k)
         return qm, dqm
 
     def tau_measured(self, feed, last_tau, k, i):
         if k == 0 or not self.st.feedback:
             return None
         tp = np.array(last_tau, dtype=np.float64)
-        NI.feedback_py(self.st, self.c, feed, tp, k, i)
+        NI.feedback(self.st, self.c, feed, tp, k, i)
         return tp
 
     def advance(self, plant, q, dq, theta, h):
-        NI.lag_step_py(self.st, self.c)
+        NI.lag_step(self.st, self.c)
         tau = self.c.out.copy()
         if not self.st.friction:
             return advance(plant, q, dq, tau, theta, h)
@@ -303,7 +303,7 @@ def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals,
             if out.switch is not None:
                 switches.append(out.switch)
             if stage is not None:
-                NI.command_py(stage.st, stage.c, feed, np.ascontiguousarray(out.tau, dtype=np.float64), k, i)
+                NI.command(stage.st, stage.c, feed, np.ascontiguousarray(out.tau, dtype=np.float64), k, i)
             for j in range(m):
                 while next_ev < len(ev_steps) and ev_steps[next_ev] <= step0 + j:
                     theta_now = ev_thetas[next_ev].copy()
@@ -313,7 +313,7 @@ def _pieces(plant, theta, q0, dq0, controller, timing, ev, state_bound, signals,
                 else:
                     q, dq = stage.advance(plant, q, dq, theta_now, timing.dt)
             if stage is not None:
-                NI.end_period_py(stage.st, stage.c, feed, q, dq, qm, dqm, m, i)
+                NI.end_period(stage.st, stage.c, feed, q, dq, qm, dqm, m, i)
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))
                     and np.max(np.abs(q)) <= state_bound and np.max(np.abs(dq)) <= state_bound):
                 status, done = "diverged", i + 1
