@@ -249,6 +249,23 @@ def filter_start(model, q0, dq0) -> FilterState:
                        np.zeros(model.n))
 
 
+@dataclass(frozen=True)
+class AdaptiveBaseline(Baseline):
+    """The adaptive baselines' shared gains (composite, concurrent learning, switching and
+    tuning): the robust term k (N m), phi (rad/s), boundary, and the adaptation gamma,
+    theta_hat0, Omega = [lower, upper], delta (per parameter); checked by
+    :meth:`check_robust_gains` and :meth:`check_adaptation`."""
+
+    k: Any = 15.0
+    phi: Any = 0.7
+    boundary: str = "sat"
+    gamma: Any = 10.0
+    theta_hat0: Any = 0.0
+    lower: Any = -10.0
+    upper: Any = 10.0
+    delta: Any = 0.5
+
+
 def applied_torque(obs, tau_prev) -> np.ndarray:
     """The torque applied over the last period as the controller knows it: the measured one
     (``Observation.tau_measured``: a real arm's, or the simulated actuator's) when given, else

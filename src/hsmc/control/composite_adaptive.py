@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import (Baseline, FilterState, affine_flow, applied_torque, filter_coefficients,
+from ._baseline import (AdaptiveBaseline, FilterState, affine_flow, applied_torque, filter_coefficients,
                         filter_start, filter_update)
 
 __all__ = ["CompositeAdaptive"]
@@ -43,17 +43,9 @@ class _State(NamedTuple):
 
 
 @dataclass(frozen=True)
-class CompositeAdaptive(Baseline):
+class CompositeAdaptive(AdaptiveBaseline):
     """Contract 1-4; gamma is P(0)'s diagonal."""
 
-    k: Any = 15.0
-    phi: Any = 0.7
-    boundary: str = "sat"
-    gamma: Any = 10.0
-    theta_hat0: Any = 0.0
-    lower: Any = -10.0
-    upper: Any = 10.0
-    delta: Any = 0.5
     filter_bandwidth: float = 20.0
     prediction_weight: float = 1.0
     forgetting: float = 1.0

@@ -24,12 +24,12 @@ Contract (docs/method.md, "Baselines"):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import Baseline, affine_flow, applied_torque
+from ._baseline import AdaptiveBaseline, affine_flow, applied_torque
 
 __all__ = ["ConcurrentLearning"]
 
@@ -55,17 +55,9 @@ class _Coefficients(NamedTuple):
 
 
 @dataclass(frozen=True)
-class ConcurrentLearning(Baseline):
+class ConcurrentLearning(AdaptiveBaseline):
     """Contract 1-4."""
 
-    k: Any = 15.0
-    phi: Any = 0.7
-    boundary: str = "sat"
-    gamma: Any = 10.0
-    theta_hat0: Any = 0.0
-    lower: Any = -10.0
-    upper: Any = 10.0
-    delta: Any = 0.5
     window: float = 0.1
     stack_size: int = 20
     cl_gain: float = 1.0

@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .._errors import ParameterError
-from ._baseline import (Baseline, FilterState, applied_torque, filter_coefficients, filter_start,
+from ._baseline import (AdaptiveBaseline, FilterState, applied_torque, filter_coefficients, filter_start,
                         filter_update, project, show)
 from .candidates import CandidateFamily
 from .controllers import SwitchRecord
@@ -58,18 +58,10 @@ class _Coefficients(NamedTuple):
 
 
 @dataclass(frozen=True)
-class SwitchingTuning(Baseline):
+class SwitchingTuning(AdaptiveBaseline):
     """Contract 1-5; gains of the adaptive models' law: k, phi, boundary (as adaptive SMC)."""
 
     candidates: CandidateFamily = None
-    k: Any = 15.0
-    phi: Any = 0.7
-    boundary: str = "sat"
-    gamma: Any = 10.0
-    theta_hat0: Any = 0.0
-    lower: Any = -10.0
-    upper: Any = 10.0
-    delta: Any = 0.5
     filter_bandwidth: float = 20.0
     alpha: float = 0.0
     beta: float = 1.0
