@@ -593,27 +593,41 @@ def plot_traces(entries, trajectories, seeded: bool = False):
     return fig
 
 
+def _box_figure(panels: int, dpi):
+    """A figure of ``panels`` box-plot axes, four per row (the unused ones hidden)."""
+    from matplotlib.figure import Figure
+    ncols = 4
+    nrows = max(1, math.ceil(panels / ncols))
+    fig = Figure(figsize=(3.2 * ncols, 2.5 * nrows), layout="constrained", dpi=dpi)
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax in axes[panels:]:
+        ax.set_visible(False)
+    return fig, axes
+
+
+def _box_panel(ax, cells, key, names, title, fontsize, log_apart: bool):
+    """One metric's box per cell (its finite values over the seeds); ``log_apart``: a log axis
+    where the values are more than 20 times apart."""
+    data = [np.array([float(x) for x in (c["metrics"].get(key) or {}).get("values", []) if _finite(x)])
+            for c in cells]
+    ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
+    every = np.concatenate(data)
+    if log_apart and every.size and every.min() > 0 and every.max() > 20 * every.min():  # controllers orders apart
+        ax.set_yscale("log")
+    ax.set_title(title, fontsize=fontsize)
+    ax.tick_params(labelsize=7)
+    ax.tick_params(axis="x", labelrotation=20)
+    ax.grid(True, axis="y", linewidth=0.4, alpha=0.4)
+
+
 def plot_boxes(result):
     """compare_box.png: a box per config over the seeds, one panel per metric."""
-    from matplotlib.figure import Figure
-
     from ..sim.plots import DPI
     keys = [k for k in result["keys"] if k.rsplit(".", 1)[-1] not in NO_RATIO]
-    ncols = 4
-    nrows = max(1, math.ceil(len(keys) / ncols))
-    fig = Figure(figsize=(3.2 * ncols, 2.5 * nrows), layout="constrained", dpi=DPI)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    fig, axes = _box_figure(len(keys), DPI)
     names = [c["name"] for c in result["configs"]]
     for ax, k in zip(axes, keys):
-        data = [np.array([float(x) for x in (c["metrics"].get(k) or {}).get("values", []) if _finite(x)])
-                for c in result["configs"]]
-        ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
-        ax.set_title(f"{k} [{result['units'].get(k) or '-'}]", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.tick_params(axis="x", labelrotation=20)
-        ax.grid(True, axis="y", linewidth=0.4, alpha=0.4)
-    for ax in axes[len(keys):]:
-        ax.set_visible(False)
+        _box_panel(ax, result["configs"], k, names, f"{k} [{result['units'].get(k) or '-'}]", 8, log_apart=False)
     fig.suptitle(f"{result['seeds']} seeds per config (simulation.noise.seed = 0 .. {result['seeds'] - 1})",
                  fontsize=10)
     return fig
@@ -1153,30 +1167,15 @@ def grid_markdown(result) -> str:
 
 def plot_grid_boxes(result, scenario: str, condition: str):
     """One panel per table row (a metric with a finite value), a box per controller over the seeds."""
-    from matplotlib.figure import Figure
-
     from ..sim.plots import DPI
     cells = [c for c in result["cells"] if c["scenario"] == scenario and c["condition"] == condition]
     keys = [k for k in result["rows"][scenario]
             if any(_finite(x) for c in cells for x in (c["metrics"].get(k) or {}).get("values", []))]
-    ncols = 4
-    nrows = max(1, math.ceil(len(keys) / ncols))
-    fig = Figure(figsize=(3.2 * ncols, 2.5 * nrows), layout="constrained", dpi=DPI)
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    fig, axes = _box_figure(len(keys), DPI)
     names = [c["controller"] for c in cells]
     for ax, k in zip(axes, keys):
-        data = [np.array([float(x) for x in (c["metrics"].get(k) or {}).get("values", []) if _finite(x)])
-                for c in cells]
-        ax.boxplot([d if d.size else np.array([np.nan]) for d in data], tick_labels=names)
-        every = np.concatenate(data)
-        if every.size and every.min() > 0 and every.max() > 20 * every.min():  # controllers orders apart
-            ax.set_yscale("log")
-        ax.set_title(f"{_row_label(k, cells[0]['events'])} [{result['units'].get(k) or '-'}]", fontsize=7)
-        ax.tick_params(labelsize=7)
-        ax.tick_params(axis="x", labelrotation=20)
-        ax.grid(True, axis="y", linewidth=0.4, alpha=0.4)
-    for ax in axes[len(keys):]:
-        ax.set_visible(False)
+        _box_panel(ax, cells, k, names, f"{_row_label(k, cells[0]['events'])} [{result['units'].get(k) or '-'}]", 7,
+                   log_apart=True)
     fig.suptitle(f"{scenario}, {condition}: {result['seeds']} seeds per controller", fontsize=10)
     return fig
 
