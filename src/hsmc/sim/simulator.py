@@ -249,22 +249,23 @@ class _Stage:
         return _rk4_friction(plant, q, dq, tau, theta, h, self.st, self.c)
 
 
+class _WithFriction:
+    """The plant's forward dynamics with the friction torque of the stage's q̇ subtracted from
+    tau (``_nonideal.rk4_friction``'s), for ``models.robot.advance``'s RK4: the friction torque
+    of each step's first stage is summed for the log."""
+
+    def __init__(self, plant, st, c):
+        self.plant, self.st, self.c, self.te, self.first = plant, st, c, np.empty(plant.n), True
+
+    def forward_dynamics(self, q, dq, tau, theta):
+        NI.stage_torque_py(self.st, self.c, tau, np.ascontiguousarray(dq, dtype=np.float64), self.te, self.first)
+        self.first = False
+        return self.plant.forward_dynamics(q, dq, self.te.copy(), theta)
+
+
 def _rk4_friction(plant, q, dq, tau, theta, h, st, c):
-    """RK4 of the plant with tau minus the friction of each stage's q̇ (``_nonideal.rk4_friction``)."""
-    f, te = plant.forward_dynamics, np.empty(q.shape[0])
-
-    def acc(qs, vs, first=False):
-        NI.stage_torque_py(st, c, tau, np.ascontiguousarray(vs, dtype=np.float64), te, first)
-        return f(qs, vs, te.copy(), theta)
-
-    a1 = acc(q, dq, True)
-    q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1
-    a2 = acc(q2, v2)
-    q3, v3 = q + 0.5 * h * v2, dq + 0.5 * h * a2
-    a3 = acc(q3, v3)
-    q4, v4 = q + h * v3, dq + h * a3
-    a4 = acc(q4, v4)
-    return q + h / 6.0 * (dq + 2.0 * v2 + 2.0 * v3 + v4), dq + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    """RK4 of the plant with tau minus the friction of each stage's q̇: ``advance``'s RK4."""
+    return advance(_WithFriction(plant, st, c), q, dq, tau, theta, h)
 
 
 def _measure(q, dq, nq, ndq, i, stage, k):
