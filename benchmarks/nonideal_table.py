@@ -1,6 +1,7 @@
 """The table of docs/nonidealities.md: the UR5 and the Panda payload scenarios under each
 non-ideality, the hybrid controller (its shipped config) against adaptive SMC with the same
-gains (``Scenario.baseline``).  Run: ``python benchmarks/nonideal_table.py [ur5|panda]``."""
+gains (``Scenario.baseline``); the last rows with friction in both controllers' model
+(``[controller.friction]`` at its defaults, docs/method.md section 11).  Run: ``python benchmarks/nonideal_table.py [ur5|panda]``."""
 
 from __future__ import annotations
 
@@ -27,6 +28,9 @@ UR5 = {
                                      "plant.sensors.velocity=difference", "plant.sensors.velocity_cutoff=50.0",
                                      "plant.friction.preset=ur_residual"],
 }
+MODEL_FRICTION = ["controller.friction.epsilon=0.05"]  # docs/method.md section 11, its defaults
+UR5["friction ur_residual, friction in the model"] = UR5["friction ur_residual"] + MODEL_FRICTION
+UR5["issue target, friction in the model"] = UR5["issue target: all + friction"] + MODEL_FRICTION
 PANDA = {
     "ideal": [],
     "Franka: 1000 N m/s, URDF limits": ["plant.actuator.rate_limit=1000.0", "plant.actuator.torque_limit=urdf"],
@@ -38,6 +42,8 @@ PANDA = {
                                      "plant.sensors.encoder_counts=262144", "plant.sensors.velocity=difference",
                                      "plant.sensors.velocity_cutoff=100.0", "plant.friction.preset=panda_gaz2019"],
 }
+PANDA["friction panda_gaz2019, friction in the model"] = PANDA["friction panda_gaz2019"] + MODEL_FRICTION
+PANDA["issue target, friction in the model"] = PANDA["issue target: all + friction"] + MODEL_FRICTION
 
 
 def row(config, label, sets):

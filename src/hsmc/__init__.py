@@ -21,7 +21,7 @@ _NAMES = {
     **dict.fromkeys(["AdaptiveSMC", "CandidateFamily", "ClassicalSMC", "ComputedTorque", "ControlOutput", "HybridSMC",
                      "Instantaneous", "MeasuredCriterion", "Observation", "OracleCriterion", "PreRouted",
                      "SwitchRecord"], ".control"),
-    **dict.fromkeys(["CompiledForm", "Robot", "TwoLinkPlanar"], ".models"),
+    **dict.fromkeys(["CompiledForm", "JointFrictionModel", "Robot", "TwoLinkPlanar"], ".models"),
     **dict.fromkeys(["Actuator", "CommandTiming", "DivergenceError", "Friction", "MeasurementNoise", "NonIdealities",
                      "ParameterJump", "PointToPoint", "PrefilteredSquareWave", "Sensors",
                      "Reference", "SampledTrajectory", "Sinusoid", "Timing", "Trajectory", "csv_columns", "simulate"],
@@ -34,8 +34,8 @@ __getattr__, __dir__ = attach(globals(), _NAMES)
 
 __all__ = [
     "Actuator", "AdaptiveSMC", "BatchResult", "CandidateFamily", "ClassicalSMC", "CommandTiming", "CompiledForm", "Components", "ComputedTorque",
-    "ConfigError", "ControlOutput", "DivergenceError", "Friction", "HybridSMC", "Instantaneous", "MeasuredCriterion",
-    "MeasurementNoise", "NonIdealities", "Observation", "OracleCriterion", "ParameterJump", "PointToPoint", "PreRouted",
+    "ConfigError", "ControlOutput", "DivergenceError", "Friction", "HybridSMC", "Instantaneous", "JointFrictionModel",
+    "MeasuredCriterion", "MeasurementNoise", "NonIdealities", "Observation", "OracleCriterion", "ParameterJump", "PointToPoint", "PreRouted",
     "PrefilteredSquareWave",
     "Reference", "Robot", "SampledTrajectory", "Scenario", "ScenarioConfig", "Sensors", "Sinusoid", "SwitchRecord", "Timing",
     "Trajectory", "TwoLinkPlanar", "compute_metrics", "csv_columns", "iae", "load_config", "rms", "run_batch",

@@ -17,7 +17,8 @@ __all__ = ["parameter_unit", "parameter_units", "config_parameter_units", "key_u
            "with_unit", "metric_unit"]
 
 _UNIT_SUFFIX = {"m": "kg", "mass": "kg", "mcx": "kg·m", "mcy": "kg·m", "mcz": "kg·m",
-                "ixx": "kg·m²", "ixy": "kg·m²", "ixz": "kg·m²", "iyy": "kg·m²", "iyz": "kg·m²", "izz": "kg·m²"}
+                "ixx": "kg·m²", "ixy": "kg·m²", "ixz": "kg·m²", "iyy": "kg·m²", "iyz": "kg·m²", "izz": "kg·m²",
+                "fv": "N·m·s/rad", "fc": "N·m"}  # fv, fc: a joint's friction in the model (models.friction_model)
 
 
 def parameter_unit(name: str | None) -> str:
@@ -37,6 +38,9 @@ def parameter_unit(name: str | None) -> str:
 
 def parameter_units(robot) -> list:
     """Contract 1: one unit per parameter of ``robot`` ("" where its name implies none)."""
+    base = getattr(robot, "base", None)
+    if getattr(robot, "friction_layout", None) is not None and base is not None:  # friction in the model
+        return parameter_units(base) + [parameter_unit(n) for n in robot.param_names[int(base.p):]]
     if getattr(robot, "name", "").startswith("two_link_planar"):
         return ["kg·m²"] * int(robot.p)  # theta_i = m_i l^2 (eq. 4)
     names = getattr(robot, "param_names", None) or [None] * int(robot.p)
@@ -59,7 +63,10 @@ def config_parameter_units(plant: dict) -> list:
 
 #: units of config keys (the joint index, if any, stripped); "theta" keys take the robot's
 _KEY_UNITS = {
-    "plant.q0": "rad", "plant.dq0": "rad/s", "simulation.duration": "s", "simulation.dt": "s",
+    "plant.q0": "rad", "plant.dq0": "rad/s", "plant.load.com": "m", "plant.load.gyration": "m",
+    "controller.friction.epsilon": "rad/s", "controller.friction.viscous_max": "N·m·s/rad",
+    "controller.friction.coulomb_max": "N·m", "controller.friction.viscous0": "N·m·s/rad",
+    "controller.friction.coulomb0": "N·m", "simulation.duration": "s", "simulation.dt": "s",
     "simulation.control_period": "s", "simulation.noise.q": "rad", "simulation.noise.dq": "rad/s",
     "controller.lam": "1/s", "controller.phi": "rad/s", "controller.tau_max": "N·m",
     "controller.supervisor.dwell": "s", "controller.supervisor.sigma": "1/s", "controller.supervisor.dead_zone": "rad/s",

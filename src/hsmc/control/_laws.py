@@ -311,7 +311,13 @@ def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, 
 def spd_solve_into(a, rhs, work, out):
     """Solve a x = rhs for symmetric positive definite a by Cholesky, without allocating
     (a and rhs are left untouched; work is p x p)."""
-    p = rhs.shape[0]
+    spd_solve_block(a, rhs, rhs.shape[0], work, out, 0)
+
+
+@njit(**JIT)
+def spd_solve_block(a, rhs, p, work, out, at):
+    """:func:`spd_solve_into` on the leading p x p block of a and the first p entries of rhs,
+    the solution into out[at:at + p]."""
     for i in range(p):
         for j in range(i + 1):
             acc = a[i, j]
@@ -324,13 +330,13 @@ def spd_solve_into(a, rhs, work, out):
     for i in range(p):  # forward: L y = rhs
         acc = rhs[i]
         for l in range(i):
-            acc -= work[i, l] * out[l]
-        out[i] = acc / work[i, i]
+            acc -= work[i, l] * out[at + l]
+        out[at + i] = acc / work[i, i]
     for i in range(p - 1, -1, -1):  # backward: L^T x = y
-        acc = out[i]
+        acc = out[at + i]
         for l in range(i + 1, p):
-            acc -= work[l, i] * out[l]
-        out[i] = acc / work[i, i]
+            acc -= work[l, i] * out[at + l]
+        out[at + i] = acc / work[i, i]
 
 
 @njit(**JIT)
@@ -382,12 +388,41 @@ def weighted_distance(theta, ref, weight):
 
 
 @njit(**JIT)
-def best_candidate_quadratic(thetas, rmat, bvec):
-    """argmin over candidates 1..N (rows 1.. of ``thetas``) of the monitoring cost."""
+def candidate_into(thetas, i, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out):
+    """Candidate i as the measured criterion sees it, into ``out``: its first ``keep`` entries
+    (the payload), and for the rest (the model's friction, ``control._step`` contract 2b) the
+    friction the data prefer for that payload, f* = clip((R_ff + mu I)^-1 (b_f + mu f̂ -
+    R_fa a_i), [lo, hi]) with f̂ the estimate's (the regularised minimiser of J over the
+    friction entries: the candidate's profile cost).  keep = p: the candidate as it is.
+    work_a, work_l are p x p and work_r p scratch buffers."""
+    p = bvec.shape[0]
+    for a in range(keep):
+        out[a] = thetas[i, a]
+    nf = p - keep
+    if nf == 0:
+        return
+    for r in range(nf):
+        acc = bvec[keep + r] + mu * theta_hat[keep + r]
+        for a in range(keep):
+            acc -= rmat[keep + r, a] * out[a]
+        work_r[r] = acc
+        for c in range(nf):
+            work_a[r, c] = rmat[keep + r, keep + c]
+        work_a[r, r] += mu
+    spd_solve_block(work_a, work_r, nf, work_l, out, keep)
+    for a in range(keep, p):
+        out[a] = min(hi[a], max(lo[a], out[a]))
+
+
+@njit(**JIT)
+def best_candidate_quadratic(thetas, rmat, bvec, theta_hat, keep, mu, lo, hi, work_a, work_l, work_r, vec):
+    """argmin over candidates 1..N (rows 1.. of ``thetas``) of the monitoring cost, each as
+    :func:`candidate_into` composes it (``vec``: p scratch)."""
     best = 1
     best_val = np.inf
     for i in range(1, thetas.shape[0]):
-        v = quadratic_cost(thetas[i], rmat, bvec)
+        candidate_into(thetas, i, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, vec)
+        v = quadratic_cost(vec, rmat, bvec)
         if v < best_val:
             best_val = v
             best = i
@@ -434,7 +469,8 @@ def instantaneous_target(best, best_score, current_score):
 
 
 @njit(**JIT)
-def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate2, work_a, work_l, work_r, th_ls):
+def hysteresis_target(thetas, idx, theta_hat, keep, rmat, bvec, mu, w, h, floor2, gate2, lo, hi, work_a, work_l,
+                      work_r, th_ls, vec):
     """Algorithm 2's re-evaluation: hysteresis switching on the monitoring signal, gated by
     the excitation of the switch (Morse, Mayne & Goodwin, IEEE TAC 37(9), 1992; Hespanha,
     Liberzon & Morse, Automatica 39(2), 2003).  Returns (target or -1, score of the model
@@ -462,11 +498,14 @@ def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate
        h = 0 and floor2 = 0 take any strictly better candidate).
     A switch implies J(best) < J(theta_hat): it never increases the criterion of the
     estimate in the loop (the non-increasing sequence of the proof of Theorem 2).
-    work_a, work_l are p x p, work_r and th_ls p scratch buffers.
+    Every candidate is as :func:`candidate_into` composes it (keep = p: as it is; with friction
+    in the model, its payload with the friction its data prefer).  work_a, work_l are p x p,
+    work_r, th_ls and vec p scratch buffers.
     """
-    best, jb = best_candidate_quadratic(thetas, rmat, bvec)
+    best, jb = best_candidate_quadratic(thetas, rmat, bvec, theta_hat, keep, mu, lo, hi, work_a, work_l, work_r, vec)
     je = quadratic_cost(theta_hat, rmat, bvec)
-    ji = quadratic_cost(thetas[idx], rmat, bvec)
+    candidate_into(thetas, idx, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, vec)
+    ji = quadratic_cost(vec, rmat, bvec)
     use_candidate = ji < je
     jc = ji if use_candidate else je
     if not w > 0.0:
@@ -474,13 +513,16 @@ def hysteresis_target(thetas, idx, theta_hat, rmat, bvec, mu, w, h, floor2, gate
     regularized_fit_into(rmat, bvec, mu, theta_hat, work_a, work_l, work_r, th_ls)
     p = bvec.shape[0]
     jr = min(quadratic_cost(th_ls, rmat, bvec), min(jb, jc))
+    # the switch's direction d = best - current: vec holds the model in the loop's candidate
+    # (still), th_ls now the best candidate
+    candidate_into(thetas, best, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, th_ls)
     g = 0.0
     dd = 0.0
     for i in range(p):
-        di = thetas[best, i] - (thetas[idx, i] if use_candidate else theta_hat[i])
+        di = th_ls[i] - (vec[i] if use_candidate else theta_hat[i])
         dd += di * di
         for j in range(p):
-            dj = thetas[best, j] - (thetas[idx, j] if use_candidate else theta_hat[j])
+            dj = th_ls[j] - (vec[j] if use_candidate else theta_hat[j])
             g += di * rmat[i, j] * dj
     if not g >= gate2 * w * dd:
         return -1, jc, jb

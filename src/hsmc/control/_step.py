@@ -14,6 +14,11 @@ Contract:
    regressor at S for V; the filter regressors for the measured monitor); (c)
    :func:`decide`.  :func:`control_sample` does all three for a compiled robot; a Python
    robot supplies (b) from its methods and calls :func:`decide` itself.
+1b. With friction in the model (``models.friction_model``; ``Law.fric_at`` < p), theta's
+   entries from ``fric_at`` on are per-joint viscous F_v and/or Coulomb F_c friction, which
+   enter the dynamics as F_v q̇ + F_c tanh(q̇ / eps): phase (b) writes their columns of Y
+   and of the bias regressor W2 (:func:`model_friction`) at the measured q̇; the momentum
+   regressors have none (friction is not inertia), so those columns stay 0.
 2. :func:`decide` is, in order (Section III; docs/method.md): the monitor update (measured
    criterion, from the second sample on, with the torque of the previous period); the
    law of eq. (5) with the candidate in the loop; if the dwell has passed and
@@ -23,6 +28,12 @@ Contract:
    always for adaptive SMC; for the hybrid when ``adapt`` or with the initial
    controller).  With ``Supervision.reevaluate`` off this is the paper's Algorithms, to
    the bit.
+2b. The candidates are models of theta's first ``Law.fric_at`` entries (the payload).  The
+   measured criterion scores candidate i by its profile cost: its payload with the friction
+   the monitor's data prefer for that payload (``_laws.candidate_into``), and a reset to it
+   sets theta_hat to that pair; with the oracle or Algorithm 1 (no data to profile) a reset
+   sets the payload and keeps the estimate's friction.  Without friction in the model
+   fric_at = p: the same operations as before it existed.
 2a. With ``Supervision.reevaluate`` on (Algorithm 2 with the measured criterion; not in
    the paper), before the adaptation: if the dwell has passed and the inequality did not
    decide at this sample, the re-evaluation (``_laws.hysteresis_target``: hysteresis
@@ -76,6 +87,10 @@ class Law(NamedTuple):
     delta: np.ndarray  # p, Omega_delta = [lower - delta, upper + delta]
     adapt: bool  # hybrid: candidates adapt too
     any_gamma: bool
+    fric_at: int  # theta's first friction entry (contract 1b); p: no friction in the model
+    fric_viscous: bool  # n entries F_v from fric_at
+    fric_coulomb: bool  # then n entries F_c
+    fric_eps: float  # rad/s, the smooth sign tanh(q̇ / eps)
 
 
 class Table(NamedTuple):
@@ -160,6 +175,7 @@ class Work(NamedTuple):
     wr: np.ndarray  # p
     yf: np.ndarray  # n x p
     yf0: np.ndarray  # n
+    th_cand: np.ndarray  # p, a candidate as the criterion sees it (contract 2b)
 
 
 def new_state(n: int, p: int) -> State:
@@ -175,7 +191,7 @@ def new_work(n: int, p: int) -> Work:
     v = lambda: np.zeros(n)  # noqa: E731
     m = lambda: np.zeros((n, p))  # noqa: E731
     return Work(v(), v(), v(), v(), v(), m(), v(), m(), v(), m(), v(), m(), v(), v(), np.zeros(p), np.zeros(p),
-                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v())
+                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v(), np.zeros(p))
 
 
 NO_SWITCH = (0, 0, 0, np.nan, np.nan, np.nan, np.nan)
@@ -225,9 +241,22 @@ def _reset(P, X, W, target, tau):
     law (eq. 5) recomputed into ``tau``; returns the new index."""
     X.counters[2] += 1
     X.counters[0] = target
-    L.copy_into(P.table.thetas[target], X.theta_hat)
+    if P.law.fric_at < X.theta_hat.shape[0] and P.crit.kind == CRIT_MEASURED:
+        _candidate(P, X, W, target, W.th_cand)  # the payload and the friction its data prefer (2b)
+        L.copy_into(W.th_cand, X.theta_hat)
+    else:
+        row = P.table.thetas[target]
+        for i in range(P.law.fric_at):  # the payload's entries; the estimate keeps its friction (2b)
+            X.theta_hat[i] = row[i]
     _law(P, W, X.theta_hat, target, tau)
     return target
+
+
+@njit(**JIT)
+def _candidate(P, X, W, i, out):
+    """Candidate i as the measured criterion sees it (contract 2b) into ``out``."""
+    L.candidate_into(P.table.thetas, i, X.theta_hat, P.law.fric_at, X.rmat, X.bvec, P.crit.mu, P.crit.lower,
+                     P.crit.upper, W.wa, W.wl, W.wr, out)
 
 
 @njit(**JIT)
@@ -235,8 +264,9 @@ def _hysteresis(P, X, W, idx):
     """The re-evaluation's test (``_laws.hysteresis_target``) on the measured monitor, whose
     data weigh w = cval[1] in all; (target or -1, score of the model in the loop, of the target)."""
     sup = P.sup
-    return L.hysteresis_target(P.table.thetas, idx, X.theta_hat, X.rmat, X.bvec, P.crit.mu, X.cval[1],
-                               sup.hysteresis, sup.floor2, sup.gate2, W.wa, W.wl, W.wr, W.th_est)
+    return L.hysteresis_target(P.table.thetas, idx, X.theta_hat, P.law.fric_at, X.rmat, X.bvec, P.crit.mu, X.cval[1],
+                               sup.hysteresis, sup.floor2, sup.gate2, P.crit.lower, P.crit.upper, W.wa, W.wl, W.wr,
+                               W.th_est, W.th_cand)
 
 
 @njit(**JIT)
@@ -305,7 +335,9 @@ def decide(P, X, W, k, theta_true, tau):
                         best, sc_to = L.best_candidate_distance(tab.thetas, theta_true, crit.weight)
                         sc_from = L.weighted_distance(th, theta_true, crit.weight)
                     else:
-                        best, sc_to = L.best_candidate_quadratic(tab.thetas, X.rmat, X.bvec)
+                        best, sc_to = L.best_candidate_quadratic(tab.thetas, X.rmat, X.bvec, th, lw.fric_at, crit.mu,
+                                                                 crit.lower, crit.upper, W.wa, W.wl, W.wr,
+                                                                 W.th_cand)
                         sc_from = L.quadratic_cost(th, X.rmat, X.bvec)
                     target = L.instantaneous_target(best, sc_to, sc_from)
                     if sup.reevaluate and crit.kind == CRIT_MEASURED and target >= 0 and target != idx:
@@ -355,6 +387,30 @@ def measure_robot(rob, rws, P, W, q, dq, mass_at_s):
         D.filter_bias(rob, rws, dq, W.w2, W.w20)
     if mass_at_s:
         D.momentum(rob, rws, W.s, W.wsm, W.wsm0)
+    if P.law.fric_at < W.y.shape[1]:
+        model_friction(P, W, dq)
+
+
+@njit(**JIT)
+def model_friction(P, W, dq):
+    """Contract 1b: the model's friction columns of Y and W2 at the measured q̇ (diagonal:
+    joint j's F_v or F_c acts on joint j only; the other entries are never written, so 0)."""
+    lw = P.law
+    n = dq.shape[0]
+    at = lw.fric_at
+    filters = needs_filters(P)
+    if lw.fric_viscous:
+        for j in range(n):
+            W.y[j, at + j] = dq[j]
+            if filters:
+                W.w2[j, at + j] = dq[j]
+        at += n
+    if lw.fric_coulomb:
+        for j in range(n):
+            sj = np.tanh(dq[j] / lw.fric_eps)
+            W.y[j, at + j] = sj
+            if filters:
+                W.w2[j, at + j] = sj
 
 
 @njit(**JIT)
@@ -374,6 +430,8 @@ def start(rob, rws, P, X, W, q, dq):
         D.kinematics(rob, rws, q)
         D.momentum(rob, rws, dq, W.w1, W.w10)
         D.filter_bias(rob, rws, dq, W.w2, W.w20)
+        if P.law.fric_at < W.y.shape[1]:
+            model_friction(P, W, dq)
     init_state(P, X, W)
 
 

@@ -261,8 +261,9 @@ class _SMC(_Compiled):
 
     def _law(self, kind: str, gamma, lower, upper, delta, adapt=False) -> S.Law:
         gamma = _f(gamma)
+        at, viscous, coulomb, eps = friction_layout(self.model)
         return S.Law(CONTROLLER.code(kind), BOUNDARY.code(self.boundary), self.lam, self.kd, self.tau_max, gamma,
-                     _f(lower), _f(upper), _f(delta), bool(adapt), bool(np.any(gamma > 0)))
+                     _f(lower), _f(upper), _f(delta), bool(adapt), bool(np.any(gamma > 0)), at, viscous, coulomb, eps)
 
     def law(self, y, theta_hat, s, k, phi, y0=None) -> np.ndarray:
         """Sat[Y theta_hat + y0 - Kd S - K sw(S/phi)] (``control._laws.smc_law_into``)."""
@@ -271,6 +272,16 @@ class _SMC(_Compiled):
         _laws.smc_law_into(_f(y), y0, _f(theta_hat), _f(s), self.kd, _f(k), _f(phi), BOUNDARY.code(self.boundary),
                            self.tau_max, tau)
         return tau
+
+
+def friction_layout(model) -> tuple:
+    """(first friction entry of theta, viscous, Coulomb, eps) of a model with friction
+    (``models.friction_model.JointFrictionModel``; ``control._step`` contract 1b), else (p,
+    False, False, 1.0): no friction columns."""
+    lay = getattr(model, "friction_layout", None)
+    if lay is None:
+        return int(model.p), False, False, 1.0
+    return int(lay[0]), bool(lay[1]), bool(lay[2]), float(lay[3])
 
 
 def _single_table(theta, k, phi) -> S.Table:

@@ -4,6 +4,7 @@
 * :class:`TwoLinkPlanar`: the paper's arm, eq. (4), with hand-optimised kernels;
 * ``SerialChain`` (``hsmc.models.serial_chain``): any serial URDF arm parsed by
   Pinocchio into arrays, with compiled recursive algorithms (needs ``hsmc[robotics]``);
+* :class:`JointFrictionModel`: a robot with per-joint friction in its parameters;
 * ``PinocchioRobot``, ``MujocoTwoLink``: Python robots through Pinocchio and MuJoCo,
   for cross-checks (general path).
 """
@@ -16,6 +17,8 @@ _NAMES = {
     "Robot": ".robot",
     "TwoLinkPlanar": ".robot",
     "advance": ".robot",
+    "rk4": ".robot",
+    "JointFrictionModel": ".friction_model",
 }
 
 

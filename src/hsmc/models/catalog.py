@@ -127,11 +127,13 @@ def _chain(cls, model, name, payload, links):
             raise RobotSpecError("payload.parameters", f"expected one of {', '.join(PAYLOAD_PARAMETERS.names)} "
                                                        f"(got {parameters!r})")
         return cls.with_payload(model, frame=payload.get("frame"), parameters=parameters,
-                                com=payload.get("com", (0.0, 0.0, 0.0)), name=name)
+                                com=payload.get("com", (0.0, 0.0, 0.0)), name=name,
+                                gyration=payload.get("gyration"))
     except RobotSpecError:
         raise
     except ValueError as exc:
         msg = str(exc)
-        field = ("payload.frame" if "frame" in msg else "payload.com" if "com" in msg else
+        field = ("payload.frame" if "frame" in msg else "payload.gyration" if "gyration" in msg else
+                 "payload.com" if "com" in msg else
                  "links" if "link" in msg else "robot")
         raise RobotSpecError(field, msg) from None

@@ -37,7 +37,7 @@ import numpy as np
 from ..registry import FORM_TWOLINK
 from . import _twolink as K
 
-__all__ = ["Robot", "TwoLinkPlanar", "CompiledForm", "advance"]
+__all__ = ["Robot", "TwoLinkPlanar", "CompiledForm", "advance", "rk4"]
 
 
 class CompiledForm(NamedTuple):
@@ -235,6 +235,11 @@ def advance(robot: Robot, q, dq, tau, theta, h):
     classical RK4 of ``robot.forward_dynamics``."""
     if hasattr(robot, "advance"):
         return robot.advance(q, dq, tau, theta, h)
+    return rk4(robot, q, dq, tau, theta, h)
+
+
+def rk4(robot: Robot, q, dq, tau, theta, h):
+    """One classical RK4 step of ``robot.forward_dynamics`` with the torque held."""
     f = robot.forward_dynamics
     a1 = f(q, dq, tau, theta)
     q2, v2 = q + 0.5 * h * dq, dq + 0.5 * h * a1

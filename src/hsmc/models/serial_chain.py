@@ -437,11 +437,14 @@ class SerialChain(Robot):
 
     @classmethod
     def with_payload(cls, model, frame=None, parameters: str = "mass", com=(0.0, 0.0, 0.0),
-                     name: str | None = None) -> "SerialChain":
+                     name: str | None = None, gyration=None) -> "SerialChain":
         """An unknown load on ``frame`` (a Pinocchio frame name, e.g. "tool0", or None: the last
         joint's frame, the tool flange), added to the URDF's nominal model.  ``parameters``:
 
-        * "mass": theta = (m,), a point mass at ``com`` (metres, in ``frame``);
+        * "mass": theta = (m,), a point mass at ``com`` (metres, in ``frame``); with
+          ``gyration`` = (k_x, k_y, k_z) (metres) an extended body of that mass instead, its
+          inertia about ``com`` m diag(k_x^2, k_y^2, k_z^2) along the frame's axes (still
+          linear in m: the plant of an unmodelled load, ``[plant.load]``);
         * "mass_com": theta = (m, m c_x, m c_y, m c_z) (kg, kg m; in ``frame``), a point mass
           with unknown centre of mass (linear in theta: c = (m c) / m);
         * "inertia": theta = the load's 10 inertial parameters in ``frame`` (Pinocchio's order,
@@ -465,8 +468,16 @@ class SerialChain(Robot):
         if com.shape != (3,) or not np.isfinite(com).all():
             raise ValueError(f"com must be a finite 3-vector, got {com!r}")
         X = inertial_transform(R, t)  # load parameters in the frame -> in the joint frame
+        if gyration is not None and parameters != "mass":
+            raise ValueError("gyration is for parameters = 'mass' (a body of unknown mass)")
         if parameters == "mass":
-            cols, names = X @ _point_mass_params(com)[:, None], ["payload_mass"]
+            unit = _point_mass_params(com)
+            if gyration is not None:
+                k = np.asarray(gyration, dtype=np.float64)
+                if k.shape != (3,) or not np.isfinite(k).all() or np.any(k < 0):
+                    raise ValueError(f"gyration must be three finite radii >= 0 (m), got {gyration!r}")
+                unit = unit + np.array([0.0, 0.0, 0.0, 0.0, k[0] ** 2, 0.0, k[1] ** 2, 0.0, 0.0, k[2] ** 2])
+            cols, names = X @ unit[:, None], ["payload_mass"]
         elif parameters == "mass_com":
             basis = np.zeros((10, 4))
             basis[0, 0] = 1.0
@@ -481,7 +492,8 @@ class SerialChain(Robot):
         A = np.zeros((10 * nb, cols.shape[1]))
         A[10 * (jid - 1):10 * jid, :] = cols
         chain = cls(model, pi0=pi0, A=A, names=names, name=name)
-        chain.payload = {"frame": frame, "joint": jid, "parameters": parameters, "com": com.tolist()}
+        chain.payload = {"frame": frame, "joint": jid, "parameters": parameters, "com": com.tolist(),
+                         "gyration": None if gyration is None else [float(x) for x in gyration]}
         return chain
 
     @classmethod

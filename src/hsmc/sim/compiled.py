@@ -59,6 +59,21 @@ def unsupported_reason(comp) -> str | None:
         return f"the controller's model {type(c.model).__name__} has no compiled form"
     if c.model is not comp.robot and not _same_record(plant_form.record, model_form.record):
         return "the plant and the controller's model are different robots (the compiled loop runs one)"
+    if c.model.p != comp.robot.p:
+        return f"the plant has {comp.robot.p} parameters, the controller's model {c.model.p}"
+    return _plant_friction_reason(comp)
+
+
+def _plant_friction_reason(comp) -> str | None:
+    """A plant with friction in its model (``models.friction_model``) runs compiled only with
+    theta's friction entries 0: the compiled plant's friction is ``NonIdealities.friction``."""
+    lay = getattr(comp.robot, "friction_layout", None)
+    if lay is None:
+        return None
+    thetas = [np.asarray(comp.theta, float)] + [np.asarray(ev.theta, float) for ev in comp.events]
+    if any(th.shape == (comp.robot.p,) and np.any(th[lay[0]:] != 0.0) for th in thetas):
+        return ("the plant's theta has friction entries other than 0 (the compiled plant's friction is "
+                "NonIdealities.friction; the general path simulates them)")
     return None
 
 

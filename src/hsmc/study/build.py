@@ -44,6 +44,7 @@ from ..control.super_twisting import SuperTwisting
 from ..control.switching_tuning import SwitchingTuning
 from ..control.criteria import MeasuredCriterion, OracleCriterion
 from ..control.supervisors import Instantaneous, PreRouted
+from ..models.friction_model import JointFrictionModel
 from ..registry import CONTROLLER, REFERENCE
 from ..sim.references import PrefilteredSquareWave, Sinusoid
 
@@ -272,7 +273,7 @@ def _hybrid(c, robot, gains) -> HybridSMC:
     with _field("controller.supervisor"):
         supervisor = build_supervisor(c.supervisor)
     with _field("controller.criterion"):
-        criterion = build_criterion(c, robot.p)
+        criterion = build_criterion(c, robot.p, getattr(robot, "p_base", robot.p))
     with _field("controller"):
         return HybridSMC(base, family, supervisor, criterion, adapt=c.adapt)
 
@@ -382,22 +383,67 @@ def build_controller(cfg, robot, pv: dict):
             if g in gains:
                 with _field("controller"):
                     gains[g] = vector(gains[g], robot.n, g) * scale
+    if getattr(c, "friction", None) is not None:
+        if cfg.plant.engine == "mujoco":
+            raise ConfigError("controller.friction", "is not available with plant.engine = \"mujoco\" (the MuJoCo "
+                                                     "plant takes theta without friction entries)")
+        robot, c = with_model_friction(c, robot)
     return CONTROLLERS[c.kind](c, robot, gains)
+
+
+def with_model_friction(c, robot):
+    """(the model with friction, the controller config with gamma, theta_hat0, lower, upper and
+    delta extended by the friction entries) for a config with ``controller.friction``
+    (``models.friction_model``): Omega = [0, max] per coefficient, the margin delta x max."""
+    f, n = c.friction, robot.n
+    terms = [t for t in ("viscous", "coulomb") if t in f.terms.split("+")]
+    with _field("controller.friction"):
+        model = JointFrictionModel(robot, viscous="viscous" in terms, coulomb="coulomb" in terms,
+                                   epsilon=f.epsilon)
+        tables = {}
+        for what in ("max", "0", "gamma"):
+            names = [f"{t}_max" if what == "max" else (f"{t}0" if what == "0" else f"gamma_{t}") for t in terms]
+            tables[what] = np.concatenate([vector(getattr(f, name), n, name) for name in names])
+    for name, i in ((f"{t}_max", j) for j, t in enumerate(terms)):
+        if not np.all(tables["max"][i * n:(i + 1) * n] > 0):
+            raise ConfigError(f"controller.friction.{name}", "must be > 0 for every joint (Omega = [0, max])")
+    for j, t in enumerate(terms):
+        sl = slice(j * n, (j + 1) * n)
+        if np.any(tables["0"][sl] < 0) or np.any(tables["0"][sl] > tables["max"][sl]):
+            raise ConfigError(f"controller.friction.{t}0", f"must lie in [0, {t}_max] for every joint")
+        if np.any(tables["gamma"][sl] < 0):
+            raise ConfigError(f"controller.friction.gamma_{t}", "must be >= 0 for every joint")
+    p0 = robot.p
+
+    def ext(x, tail):
+        return np.concatenate([np.broadcast_to(np.asarray(x, float), (p0,)), tail]).tolist()
+
+    upd = dict(gamma=ext(c.gamma, tables["gamma"]), theta_hat0=ext(c.theta_hat0, tables["0"]),
+               lower=ext(c.lower, np.zeros(model.p - p0)), upper=ext(c.upper, tables["max"]),
+               delta=ext(c.delta, f.delta * tables["max"]))
+    return model, c.model_copy(update=upd)
 assert set(REFERENCES) == set(REFERENCE.names) and set(CONTROLLERS) == set(CONTROLLER.names)
 
 
 def build_family(c, base) -> CandidateFamily:
     cc = c.candidates
-    n, p = base.model.n, base.model.p
+    n, p = base.model.n, getattr(base.model, "p_base", base.model.p)  # with friction: over the payload
     # candidate gains default to the base controller's own (per joint, scaled if it is)
     k = base.k if cc.k is None else cc.k
     phi = base.phi if cc.phi is None else cc.phi
     if cc.kind == "diagonal":
-        return CandidateFamily.diagonal(cc.lower, cc.upper, cc.step, p, n, k=k, phi=phi)
-    if cc.kind == "grid":
-        return CandidateFamily.grid(np.broadcast_to(cc.lower, (p,)), np.broadcast_to(cc.upper, (p,)),
-                                    np.broadcast_to(cc.step, (p,)), n, k=k, phi=phi)
-    return CandidateFamily.from_list(cc.thetas, n, k=k, phi=phi)
+        fam = CandidateFamily.diagonal(cc.lower, cc.upper, cc.step, p, n, k=k, phi=phi)
+    elif cc.kind == "grid":
+        fam = CandidateFamily.grid(np.broadcast_to(cc.lower, (p,)), np.broadcast_to(cc.upper, (p,)),
+                                   np.broadcast_to(cc.step, (p,)), n, k=k, phi=phi)
+    else:
+        fam = CandidateFamily.from_list(cc.thetas, n, k=k, phi=phi)
+    if p == base.model.p:
+        return fam
+    # friction in the model: the candidates carry the initial friction estimate, which their
+    # resets keep as it is then (control._step contract 2b)
+    tail = np.tile(np.asarray(base.theta_hat0[p:], float), (len(fam), 1))
+    return CandidateFamily(np.hstack([fam.thetas, tail]), fam.k, fam.phi)
 
 def build_supervisor(s):
     cls = PreRouted if s.algorithm == "alg1" else Instantaneous
@@ -412,11 +458,14 @@ def build_supervisor(s):
                   detect_forgetting=s.detect_forgetting, detect_ratio=s.detect_ratio)
     return cls(**kw)
 
-def build_criterion(c, p):
+def build_criterion(c, p, p_base=None):
     cr = c.criterion
     if cr.kind == "oracle":
         gamma = np.broadcast_to(np.asarray(c.gamma, float), (p,))
-        return OracleCriterion(weight=tuple((1.0 / np.where(gamma > 0, gamma, 1.0)).tolist()))
+        weight = 1.0 / np.where(gamma > 0, gamma, 1.0)
+        p_base = p if p_base is None else p_base
+        weight[p_base:] = 0.0  # friction in the model: the oracle knows the payload, not the friction
+        return OracleCriterion(weight=tuple(weight.tolist()))
     lo = tuple(np.broadcast_to(np.asarray(c.lower, float), (p,)).tolist())
     hi = tuple(np.broadcast_to(np.asarray(c.upper, float), (p,)).tolist())
     return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization, cr.filter_order)

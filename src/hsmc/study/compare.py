@@ -390,9 +390,12 @@ def _spacing(sc, thetas) -> np.ndarray:
 
 def reidentification(sc, traj) -> list[dict]:
     """Per parameter jump of the plant: the time after it from which the candidate in the loop
-    lies within one candidate spacing of the plant's new theta (every parameter) and stays
+    lies within one candidate spacing of the plant's new theta (every parameter the candidates
+    model: with friction in the model, the payload's) and stays
     there until the next jump (or the end); None if it never does."""
-    thetas = np.asarray(sc.components().controller.thetas, dtype=np.float64)
+    ctrl = sc.components().controller
+    p = getattr(ctrl.model, "p_base", ctrl.model.p)  # with friction in the model: the payload's entries
+    thetas = np.asarray(ctrl.thetas, dtype=np.float64)[:, :p]
     tol = _spacing(sc, thetas)
     events = sc.components().events
     end = traj.t[-1] + traj.period if len(traj.t) else 0.0
@@ -401,7 +404,7 @@ def reidentification(sc, traj) -> list[dict]:
         stop = events[k + 1].time if k + 1 < len(events) else end
         sl = traj.window_slice(ev.time, stop)
         cand, t = traj.candidate[sl].astype(np.int64), traj.t[sl]
-        near = np.all(np.abs(thetas - np.asarray(ev.theta, dtype=np.float64)) <= tol * (1 + 1e-9), axis=1)
+        near = np.all(np.abs(thetas - np.asarray(ev.theta, dtype=np.float64)[:p]) <= tol * (1 + 1e-9), axis=1)
         near[0] = False  # the initial controller is no candidate
         bad = np.flatnonzero(~near[np.clip(cand, 0, len(near) - 1)])
         first = 0 if bad.size == 0 else int(bad[-1]) + 1

@@ -116,6 +116,15 @@ class SensorsConfig(_Strict):
     torque_feedback: Literal["commanded", "applied"] = "commanded"  # what that torque is
 
 
+class LoadConfig(_Strict):
+    """``[plant.load]``: the plant's actual load when it is not the point mass the model assumes
+    (URDF arms with ``payload.parameters = "mass"``): a body of the mass theta (events too),
+    its centre of mass at ``com`` and its inertia about it m diag(gyration^2)."""
+
+    com: Annotated[list[float], Field(min_length=3, max_length=3)] | None = None  # m, in the payload's frame
+    gyration: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]  # m, radii about the COM
+
+
 class PlantConfig(_Strict):
     robot: Union[_Robot, URDFRobotConfig, ExampleRobotConfig] = "two_link_planar"
     engine: _PlantEngine = "analytic"  # who integrates the plant: hsmc's compiled dynamics or MuJoCo
@@ -128,6 +137,7 @@ class PlantConfig(_Strict):
     limits: Literal["error", "warn"] = "error"
     # real-arm non-idealities (sim.nonideal, docs/nonidealities.md), each off when absent
     friction: FrictionConfig | None = None
+    load: LoadConfig | None = None  # an extended load the model takes for a point mass (general path)
     actuator: ActuatorConfig | None = None
     timing: TimingConfig | None = None
     sensors: SensorsConfig | None = None
@@ -224,6 +234,21 @@ class SMCConfig(_Gains):
     theta_hat: Vector = 0.0
 
 
+class ModelFrictionConfig(_Strict):
+    """``[controller.friction]``: per-joint friction in the controller's model, adapted with
+    projection alongside the payload (``models.friction_model``; docs/method.md §11)."""
+
+    terms: Literal["viscous+coulomb", "viscous", "coulomb"] = "viscous+coulomb"
+    epsilon: PositiveFloat = 0.05  # rad/s, the smooth sign tanh(dq / epsilon) (the plant's default)
+    viscous_max: Vector = 10.0  # N m s/rad, Omega = [0, max] per joint (scalar or per joint)
+    coulomb_max: Vector = 10.0  # N m
+    viscous0: Vector = 0.0  # the initial estimates
+    coulomb0: Vector = 0.0
+    gamma_viscous: Vector = 10.0  # adaptation gains
+    gamma_coulomb: Vector = 10.0
+    delta: PositiveFloat = 0.05  # the projection's margin, as a share of each max
+
+
 class AdaptiveConfig(_Gains):
     kind: _Controller_AdaptiveSmc
     boundary: _Boundary_Sat_Sign = "sat"
@@ -232,6 +257,7 @@ class AdaptiveConfig(_Gains):
     lower: Vector = -10.0
     upper: Vector = 10.0
     delta: Vector = 0.5
+    friction: ModelFrictionConfig | None = None  # friction in the model (None: the rigid body's parameters only)
 
 
 class HybridConfig(AdaptiveConfig):
@@ -396,6 +422,30 @@ def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):
         return make_robot(robot, payload=payload, links=plant.links, base_dir=base_dir)
     except RobotSpecError as exc:
         raise ConfigError(f"plant.{exc.field}", exc.problem, source) from None
+
+
+def build_load_plant(plant: PlantConfig, source=None, base_dir=None):
+    """The plant of a ``[plant.load]`` table (the arm with the extended load; the model keeps
+    the point mass of ``[plant.payload]``), or None without one; errors as ConfigError."""
+    if plant.load is None:
+        return None
+    from ..models.catalog import RobotSpecError, make_robot
+    if plant.robot == "two_link_planar":
+        raise ConfigError("plant.load", "is for URDF arms (a payload on a frame)", source)
+    if plant.engine == "mujoco":
+        raise ConfigError("plant.load", "is hsmc's plant model: not with engine = \"mujoco\"", source)
+    payload = (plant.payload or PayloadConfig()).model_dump()
+    if plant.links is not None or payload["parameters"] != "mass":
+        raise ConfigError("plant.load", "needs an uncertain payload mass (payload.parameters = \"mass\")", source)
+    if plant.load.com is not None:
+        payload["com"] = list(plant.load.com)
+    payload["gyration"] = list(plant.load.gyration)
+    try:
+        robot = plant.robot if isinstance(plant.robot, str) else plant.robot.model_dump()
+        return make_robot(robot, payload=payload, base_dir=base_dir)
+    except RobotSpecError as exc:
+        field = {"payload.com": "load.com", "payload.gyration": "load.gyration"}.get(exc.field, exc.field)
+        raise ConfigError(f"plant.{field}", exc.problem, source) from None
 
 
 def plant_defaults(robot) -> dict:
@@ -591,6 +641,7 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> Scenar
                               f"(one per {what}; got {len(pl[name])})", source)
     if cfg.plant.engine == "mujoco" and robot.name != "two_link_planar" and cfg.plant.links is not None:
         raise ConfigError("plant.engine", "the MuJoCo plant supports a payload, not uncertain links", source)
+    build_load_plant(cfg.plant, source, base_dir)
     _check_state_limits(cfg, robot, pl, source)
     try:
         robot.validate_theta(np.asarray(pl["theta"]))

@@ -28,7 +28,9 @@ from ..registry import PATH
 from .build import (REFERENCES, apparent_inertia, build_controller, design_model, gain_warnings,  # noqa: F401
                     inertia_scale)
 from .build import build_nonideal, design_theta, omega_upper
-from .config import ConfigError, ScenarioConfig, build_plant_robot, load_config, parse_config, plant_values
+from ..models.friction_model import JointFrictionModel
+from .config import (ConfigError, ScenarioConfig, build_load_plant, build_plant_robot, load_config, parse_config,
+                     plant_values)
 from .metrics import compute_metrics
 
 __all__ = ["Scenario", "Components", "StreamedRun", "inertia_scale", "apparent_inertia", "design_model",
@@ -216,10 +218,22 @@ class Scenario:
         plant = robot
         if cfg.plant.engine == "mujoco":  # an independent plant; the controller keeps hsmc's model
             plant = _mujoco_plant(robot)
+        load = build_load_plant(cfg.plant, None, self.base_dir)  # an extended load the model takes for a point
+        if load is not None:
+            plant = load
         controller = build_controller(cfg, robot, pv)
         sim = cfg.simulation
         timing = Timing(sim.duration, sim.dt, sim.control_period)
         events = tuple(ParameterJump(ev.time, tuple(ev.theta)) for ev in cfg.events)
+        model = controller.model
+        if getattr(model, "friction_layout", None) is not None and (plant is robot or plant is load):
+            # friction in the model: the plant is that model with its friction entries 0 (the
+            # plant's friction is plant.friction: models.friction_model contract 4)
+            plant = model if plant is robot else JointFrictionModel(load, model.viscous, model.coulomb, model.epsilon)
+            pv = dict(pv, theta=plant.pad(pv["theta"]))
+            events = tuple(ParameterJump(ev.time, tuple(plant.pad(np.broadcast_to(np.asarray(ev.theta, float),
+                                                                                 (robot.p,))).tolist()))
+                           for ev in events)
         nz = sim.noise
         noise = None
         if np.any(np.asarray(nz.q) > 0) or np.any(np.asarray(nz.dq) > 0):
@@ -400,9 +414,11 @@ class Scenario:
         if thetas is None or not 0 <= index < len(thetas):
             return str(index)
         model = ctrl.model
-        th = [float(v) for v in thetas[index]]
-        units = parameter_units(model)
+        pb = getattr(model, "p_base", model.p)  # with friction in the model: a candidate is a payload
+        th = [float(v) for v in thetas[index][:pb]]
+        units = parameter_units(model)[:pb]
         names = getattr(model, "param_names", None)
+        names = names[:pb] if names else names
         what = "initial estimate" if int(index) == 0 else ""
         if names and len(names) == len(th) and len(th) <= 4:
             vals = ", ".join(f"{n} = {v:g}{' ' + u if u else ''}" for n, v, u in zip(names, th, units))
