@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._jit import JIT, copy_into, fill  # noqa: F401  (re-exported for control._step)
+from .._jit import JIT, LOOP, copy_into, fill  # noqa: F401  (re-exported for control._step)
 from ..registry import BOUNDARY_SAT, BOUNDARY_SIGN
 
 
@@ -391,16 +391,22 @@ def weighted_distance(theta, ref, weight):
 def candidate_into(thetas, i, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out):
     """Candidate i as the measured criterion sees it, into ``out``: its first ``keep`` entries
     (the payload), and for the rest (the model's friction, ``control._step`` contract 2b) the
-    friction the data prefer for that payload, f* = clip((R_ff + mu I)^-1 (b_f + mu f̂ -
-    R_fa a_i), [lo, hi]) with f̂ the estimate's (the regularised minimiser of J over the
-    friction entries: the candidate's profile cost).  keep = p: the candidate as it is.
-    work_a, work_l are p x p and work_r p scratch buffers."""
-    p = bvec.shape[0]
+    friction the data prefer for that payload (:func:`friction_profile_into`).  keep = p: the
+    candidate as it is.  work_a, work_l are p x p and work_r p scratch buffers."""
     for a in range(keep):
         out[a] = thetas[i, a]
+    if keep < bvec.shape[0]:
+        friction_profile_into(theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out)
+
+
+@njit(**LOOP)
+def friction_profile_into(theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out):
+    """out[keep:] = f* = clip((R_ff + mu I)^-1 (b_f + mu f̂ - R_fa a), [lo, hi]) for the payload
+    a = out[:keep] and f̂ = theta_hat[keep:]: the regularised minimiser of J over the friction
+    entries (the candidate's profile cost).  Called, not inlined: one compiled copy of the
+    Cholesky solve however many callers inline :func:`candidate_into`."""
+    p = bvec.shape[0]
     nf = p - keep
-    if nf == 0:
-        return
     for r in range(nf):
         acc = bvec[keep + r] + mu * theta_hat[keep + r]
         for a in range(keep):

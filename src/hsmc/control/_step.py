@@ -391,10 +391,11 @@ def measure_robot(rob, rws, P, W, q, dq, mass_at_s):
         model_friction(P, W, dq)
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def model_friction(P, W, dq):
     """Contract 1b: the model's friction columns of Y and W2 at the measured q̇ (diagonal:
-    joint j's F_v or F_c acts on joint j only; the other entries are never written, so 0)."""
+    joint j's F_v or F_c acts on joint j only; the other entries are never written, so 0).
+    Called, not inlined (compiled once, not once per caller of :func:`measure_robot`)."""
     lw = P.law
     n = dq.shape[0]
     at = lw.fric_at
