@@ -50,7 +50,7 @@ def test_regressor_is_the_dynamics_with_friction():
         m.validate_theta(_theta(m, [-1.0, 0, 0, 0]))
 
 
-def _fig3_friction(modelled=True, criterion="measured", **model):
+def _fig3_friction(modelled=True, criterion="measured", algorithm="alg2", **model):
     """Fig. 3 with Coulomb and viscous friction in the plant and, if ``modelled``, in the model."""
     over = {"simulation.duration": 8.0, "events": [{"time": 4.0, "theta": [4.0, 4.0]}],
             "plant.friction": {"viscous": [2.0, 1.0], "coulomb": [3.0, 1.5], "epsilon": 0.05}}
@@ -58,6 +58,8 @@ def _fig3_friction(modelled=True, criterion="measured", **model):
         over["controller.friction"] = {"epsilon": 0.05, "viscous_max": 5.0, "coulomb_max": 5.0, **model}
     if criterion == "oracle":
         over["controller.criterion"] = {"kind": "oracle"}
+    if algorithm == "alg1":
+        over["controller.supervisor"] = {"algorithm": "alg1", "dwell": 0.03}
     return paper_scenario("fig3", "alg2").with_overrides(over)
 
 
@@ -81,11 +83,12 @@ def test_compiled_friction_columns_are_the_models_python_ones():
     assert [s.target for s in slow.switches] == [s.target for s in fast.switches]
 
 
-def test_without_data_a_reset_sets_the_payload_and_keeps_the_friction_estimate():
-    """Contract 2b with the oracle (no monitor to profile): at every switch the payload entries
-    jump to the candidate's, the friction entries move only by one period's adaptation (a full
-    reset would put them back at their initial 0)."""
-    sc = _fig3_friction(criterion="oracle")
+@pytest.mark.parametrize("criterion, algorithm", [("oracle", "alg2"), ("measured", "alg1")])
+def test_without_ranking_by_data_a_reset_keeps_the_friction_estimate(criterion, algorithm):
+    """Contract 2b with the oracle or Algorithm 1 (no candidate ranked by the monitor's data):
+    at every switch the payload entries jump to the candidate's, the friction entries move only
+    by one period's adaptation (a full reset would put them back at their initial 0)."""
+    sc = _fig3_friction(criterion=criterion, algorithm=algorithm)
     tr = sc.run()
     thetas = sc.components().controller.thetas
     assert len(tr.switches) >= 1
@@ -140,7 +143,26 @@ def test_friction_in_the_model_removes_the_payload_bias():
     assert np.abs(f1[:2] - 4.0).max() < 0.5 * np.abs(w1 - 4.0).max(), (f1, w1)
 
 
+def test_warnings_and_the_robot_interfaces_take_the_payloads_entries():
+    """The gain warnings design for the rigid body (a list Omega of the payload's length), the
+    nominal theta has the friction entries (deploy's gravity compensation), the design and the
+    rehearsal refuse friction in the model in one line."""
+    sc = _fig3_friction()
+    assert isinstance(sc.warnings(), list)
+    m = sc.components().controller.model
+    np.testing.assert_array_equal(JointFrictionModel(TwoLinkPlanar()).nominal_theta(), np.zeros(6))
+    assert m.p == 6
+    from hsmc.deploy.rehearsal import prepare
+    with pytest.raises(ValueError, match="^controller.friction: not rehearsed"):
+        prepare(sc)
+    from hsmc.study.design import resolve, DesignConfig
+    with pytest.raises(ConfigError, match="controller.friction"):
+        resolve(sc, DesignConfig())
+
+
 @pytest.mark.parametrize("key, value, field", [
+    ("gamma", [1.0, 2.0, 3.0], "controller.gamma"),
+    ("terms", "viscous", "controller.friction.coulomb_max"),
     ("viscous_max", 0.0, "controller.friction.viscous_max"),
     ("coulomb0", 9.0, "controller.friction.coulomb0"),
     ("epsilon", 0.0, "controller.friction.epsilon"),
@@ -150,7 +172,12 @@ def test_friction_in_the_model_removes_the_payload_bias():
 ])
 def test_bad_friction_model_names_the_field(key, value, field):
     with pytest.raises(ConfigError) as err:
-        _fig3_friction(**{key: value}).components()
+        if key == "gamma":  # a controller field of the payload's length
+            paper_scenario("fig3", "alg2").with_overrides({"controller.gamma": value, "controller.friction": {}})
+        elif key == "terms" and value == "viscous":  # a field of a term the model does not have
+            _fig3_friction(terms="viscous", coulomb_max=2.0).components()
+        else:
+            _fig3_friction(**{key: value}).components()
     assert str(err.value).startswith(field), str(err.value)
 
 

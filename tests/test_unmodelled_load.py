@@ -16,7 +16,7 @@ def test_an_extended_load_is_the_same_body_as_its_ten_parameters():
     are (m, m c, I about the frame origin = m diag(k^2) + m (|c|^2 I - c c^T)): the same M(q) and
     bias as the 'inertia' parameterisation of that body."""
     model = example_model("ur5")
-    com, k, m = np.array([0.05, -0.02, 0.08]), np.array([0.04, 0.06, 0.1]), 2.5
+    com, k, m = np.array([0.05, -0.02, 0.08]), np.array([0.07, 0.08, 0.1]), 2.5
     ext = SerialChain.with_payload(model, frame="tool0", com=com, gyration=k)
     full = SerialChain.with_payload(model, frame="tool0", parameters="inertia")
     ic = m * np.diag(k ** 2) + m * (com @ com * np.eye(3) - np.outer(com, com))
@@ -55,6 +55,8 @@ def test_the_plant_carries_the_load_the_model_does_not():
 @pytest.mark.parametrize("settings, field", [
     (["plant.load.gyration=[-0.1, 0.0, 0.0]"], "plant.load.gyration"),
     (["plant.load.gyration=[0.1, 0.0]"], "plant.load.gyration"),
+    (["plant.load.gyration=[0.3, 0.1, 0.1]"], "plant.load.gyration"),  # no body: 0.09 > 0.01 + 0.01
+    (["plant.load.gyration=[0.1, 0.1, 0.1]", "simulation.path=fast"], "simulation.path"),
     (["plant.load.com=[0.0, 0.0, 0.05]", "plant.payload.parameters=mass_com", "plant.theta=[0, 0, 0, 0]",
       "events=[]", "controller.candidates.kind=list", "controller.candidates.thetas=[[0, 0, 0, 0]]"], "plant.load"),
     (["plant.load.gyration=[0.1, 0.1, 0.1]", "plant.engine=mujoco"], "plant.load"),

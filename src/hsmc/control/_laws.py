@@ -403,8 +403,10 @@ def candidate_into(thetas, i, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, w
 def friction_profile_into(theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out):
     """out[keep:] = f* = clip((R_ff + mu I)^-1 (b_f + mu f̂ - R_fa a), [lo, hi]) for the payload
     a = out[:keep] and f̂ = theta_hat[keep:]: the regularised minimiser of J over the friction
-    entries (the candidate's profile cost).  Called, not inlined: one compiled copy of the
-    Cholesky solve however many callers inline :func:`candidate_into`."""
+    entries (the candidate's profile cost), then clipped entry by entry (when a bound is
+    active that is not the box-constrained minimiser; the candidate is scored at the clipped
+    vector, so the criterion's guarantees hold for what is applied).  Called, not inlined: one
+    compiled copy of the Cholesky solve however many callers inline :func:`candidate_into`."""
     p = bvec.shape[0]
     nf = p - keep
     for r in range(nf):

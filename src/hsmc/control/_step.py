@@ -31,8 +31,9 @@ Contract:
 2b. The candidates are models of theta's first ``Law.fric_at`` entries (the payload).  The
    measured criterion scores candidate i by its profile cost: its payload with the friction
    the monitor's data prefer for that payload (``_laws.candidate_into``), and a reset to it
-   sets theta_hat to that pair; with the oracle or Algorithm 1 (no data to profile) a reset
-   sets the payload and keeps the estimate's friction.  Without friction in the model
+   sets theta_hat to that pair; with the oracle or Algorithm 1 (which rank no candidates by
+   the data) a reset sets the payload and keeps the estimate's friction.  The "candidate"
+   judge judges candidate i's law with its payload and the estimate's friction.  Without friction in the model
    fric_at = p: the same operations as before it existed.
 2a. With ``Supervision.reevaluate`` on (Algorithm 2 with the measured criterion; not in
    the paper), before the adaptation: if the dwell has passed and the inequality did not
@@ -241,7 +242,7 @@ def _reset(P, X, W, target, tau):
     law (eq. 5) recomputed into ``tau``; returns the new index."""
     X.counters[2] += 1
     X.counters[0] = target
-    if P.law.fric_at < X.theta_hat.shape[0] and P.crit.kind == CRIT_MEASURED:
+    if P.law.fric_at < X.theta_hat.shape[0] and P.crit.kind == CRIT_MEASURED and P.sup.algorithm != SUP_ALG1:
         _candidate(P, X, W, target, W.th_cand)  # the payload and the friction its data prefer (2b)
         L.copy_into(W.th_cand, X.theta_hat)
     else:
@@ -250,6 +251,16 @@ def _reset(P, X, W, target, tau):
             X.theta_hat[i] = row[i]
     _law(P, W, X.theta_hat, target, tau)
     return target
+
+
+@njit(**JIT)
+def _judged(P, X, W, idx):
+    """Candidate idx's own law tau^i(theta_i) of eq. (5) into W.tau_i; with friction in the model
+    theta_i is its payload with the estimate's friction (the friction in the loop; 2b)."""
+    row = P.table.thetas[idx]
+    for i in range(W.th_cand.shape[0]):
+        W.th_cand[i] = row[i] if i < P.law.fric_at else X.theta_hat[i]
+    _law(P, W, W.th_cand, idx, W.tau_i)
 
 
 @njit(**JIT)
@@ -312,7 +323,7 @@ def decide(P, X, W, k, theta_true, tau):
             # i's own law tau^i(theta_i) of eq. (5) ("candidate"); the initial controller
             # is always judged by its estimate
             if idx > 0 and sup.judge == JUDGE_CANDIDATE:
-                _law(P, W, tab.thetas[idx], idx, W.tau_i)
+                _judged(P, X, W, idx)
             else:
                 L.copy_into(tau, W.tau_i)
             if crit.kind == CRIT_ORACLE:

@@ -441,6 +441,11 @@ def prepare(scenario, robot: str | None = None, rate: float | None = None, durat
                                                       "none")
     if robot not in ROBOTS:
         raise ValueError(f"--robot: unknown robot {robot!r}; expected one of {', '.join(ROBOTS)}")
+    if getattr(cfg.controller, "friction", None) is not None:
+        raise ValueError("controller.friction: not rehearsed yet (the MuJoCo arm takes theta without friction "
+                         "entries; the arm's friction is the MJCF's)")
+    if cfg.plant.load is not None:
+        raise ValueError("plant.load: not rehearsed (the MuJoCo arm carries the model's point mass)")
     default_rate, gravity = ROBOTS[robot]
     rate = float(rate or default_rate or 1.0 / cfg.simulation.control_period)
     if not (np.isfinite(rate) and rate > 0):

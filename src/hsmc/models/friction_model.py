@@ -90,6 +90,12 @@ class JointFrictionModel(Robot):
                              f"{self.p - self.p_base} friction coefficients; got shape {theta.shape})")
         return theta[:self.p_base], theta[self.p_base:]
 
+    def nominal_theta(self) -> np.ndarray:
+        """The base robot's nominal theta with no friction (what a robot's own gravity
+        compensation assumes: ``deploy``)."""
+        nominal = getattr(self.base, "nominal_theta", None)
+        return self.pad(nominal() if nominal is not None else np.zeros(self.p_base))
+
     def pad(self, theta_base, friction=0.0) -> np.ndarray:
         """theta of this model from the base robot's and the friction entries (a scalar or
         p - p_base values)."""

@@ -476,6 +476,10 @@ class SerialChain(Robot):
                 k = np.asarray(gyration, dtype=np.float64)
                 if k.shape != (3,) or not np.isfinite(k).all() or np.any(k < 0):
                     raise ValueError(f"gyration must be three finite radii >= 0 (m), got {gyration!r}")
+                i2 = k ** 2  # principal moments per unit mass: a body has each <= the sum of the other two
+                if np.any(i2 > i2.sum() - i2 + 1e-12 * i2.sum()):
+                    raise ValueError(f"gyration {k.tolist()} is no body: each k_i^2 must be <= the sum of the other "
+                                     f"two (the triangle inequality of the principal moments)")
                 unit = unit + np.array([0.0, 0.0, 0.0, 0.0, k[0] ** 2, 0.0, k[1] ** 2, 0.0, 0.0, k[2] ** 2])
             cols, names = X @ unit[:, None], ["payload_mass"]
         elif parameters == "mass_com":

@@ -397,6 +397,11 @@ def with_model_friction(c, robot):
     (``models.friction_model``): Omega = [0, max] per coefficient, the margin delta x max."""
     f, n = c.friction, robot.n
     terms = [t for t in ("viscous", "coulomb") if t in f.terms.split("+")]
+    for t in {"viscous", "coulomb"} - set(terms):
+        for name in (f"{t}_max", f"{t}0", f"gamma_{t}"):
+            if name in f.model_fields_set:
+                raise ConfigError(f"controller.friction.{name}", f"is for a model with {t} friction (terms = "
+                                                                f"{f.terms!r})")
     with _field("controller.friction"):
         model = JointFrictionModel(robot, viscous="viscous" in terms, coulomb="coulomb" in terms,
                                    epsilon=f.epsilon)
@@ -415,12 +420,13 @@ def with_model_friction(c, robot):
             raise ConfigError(f"controller.friction.gamma_{t}", "must be >= 0 for every joint")
     p0 = robot.p
 
-    def ext(x, tail):
-        return np.concatenate([np.broadcast_to(np.asarray(x, float), (p0,)), tail]).tolist()
+    def ext(name, tail):
+        with _field("controller"):
+            return np.concatenate([vector(getattr(c, name), p0, name, "parameter"), tail]).tolist()
 
-    upd = dict(gamma=ext(c.gamma, tables["gamma"]), theta_hat0=ext(c.theta_hat0, tables["0"]),
-               lower=ext(c.lower, np.zeros(model.p - p0)), upper=ext(c.upper, tables["max"]),
-               delta=ext(c.delta, f.delta * tables["max"]))
+    upd = dict(gamma=ext("gamma", tables["gamma"]), theta_hat0=ext("theta_hat0", tables["0"]),
+               lower=ext("lower", np.zeros(model.p - p0)), upper=ext("upper", tables["max"]),
+               delta=ext("delta", f.delta * tables["max"]))
     return model, c.model_copy(update=upd)
 assert set(REFERENCES) == set(REFERENCE.names) and set(CONTROLLERS) == set(CONTROLLER.names)
 

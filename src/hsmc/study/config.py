@@ -641,7 +641,9 @@ def check_consistency(cfg: ScenarioConfig, source=None, base_dir=None) -> Scenar
                               f"(one per {what}; got {len(pl[name])})", source)
     if cfg.plant.engine == "mujoco" and robot.name != "two_link_planar" and cfg.plant.links is not None:
         raise ConfigError("plant.engine", "the MuJoCo plant supports a payload, not uncertain links", source)
-    build_load_plant(cfg.plant, source, base_dir)
+    if build_load_plant(cfg.plant, source, base_dir) is not None and cfg.simulation.path == "fast":
+        raise ConfigError("simulation.path", "\"fast\" runs one robot for plant and model; [plant.load] runs on "
+                          "the general path (\"auto\" or \"general\")", source)
     _check_state_limits(cfg, robot, pl, source)
     try:
         robot.validate_theta(np.asarray(pl["theta"]))

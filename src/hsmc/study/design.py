@@ -171,6 +171,9 @@ def resolve(scenario: Scenario, settings: DesignConfig, src: str = "") -> Design
     if c.kind == "computed_torque":
         raise ConfigError("controller.kind", "computed_torque uses the true theta, there is no mismatch to design "
                           "for; use smc, adaptive_smc or hybrid", src)
+    if getattr(c, "friction", None) is not None:
+        raise ConfigError("controller.friction", "the design is over the payload's Omega and candidates; remove "
+                          "[controller.friction] (friction in the model is not designed)", src)
     theta_hat = _vector(c.theta_hat if c.kind == "smc" else c.theta_hat0, p, "controller.theta_hat", src, "parameter")
     omega = {}
     for name in ("lower", "upper"):

@@ -371,14 +371,15 @@ class Scenario:
         model = getattr(base, "model", None)
         if model is not None and all(hasattr(base, a) for a in ("kd", "k", "phi")):
             c = self.config.controller
-            upper = omega_upper(c, model.p)
+            design = getattr(model, "base", model)  # friction in the model: the gains fit the rigid body
+            upper = omega_upper(c, design.p)
             eff = np.asarray(base.kd, float)
             if getattr(base, "boundary", "sat") != "sign":  # inside the boundary layer K sat(S/phi) = (K/phi) S
                 eff = eff + np.asarray(base.k, float) / np.asarray(base.phi, float)
-            pv = {"theta": np.asarray(comp.theta), "q0": comp.q0}
-            out += gain_warnings(model, comp.q0, design_theta(c, pv), eff, comp.timing.control_period, upper,
-                                 scaled=c.gains == "scaled", plant_theta=comp.theta if model.p == len(comp.theta)
-                                 else None)
+            pv = {"theta": np.asarray(comp.theta)[:design.p], "q0": comp.q0}
+            plant_theta = np.asarray(comp.theta)[:design.p] if model.p == len(comp.theta) else None
+            out += gain_warnings(design, comp.q0, design_theta(c, pv), eff, comp.timing.control_period, upper,
+                                 scaled=c.gains == "scaled", plant_theta=plant_theta)
         out += self._friction_warnings(comp)
         self._warnings = tuple(out)
         return out
