@@ -36,12 +36,12 @@ def synthetic(rows, n=2, p=2, seed=0):
                       V=np.abs(f()), period=1e-3)
 
 
-def write_peak(traj, path, fmt):
+def write_peak(traj, path, fmt, chunk_rows=CHUNK_ROWS):
     """Peak bytes allocated (tracemalloc: numpy reports its buffers) while writing ``traj``."""
     tracemalloc.start()
     tracemalloc.reset_peak()
     before = tracemalloc.get_traced_memory()[0]
-    traj.write(path, fmt)
+    traj.write(path, fmt, chunk_rows)
     peak = tracemalloc.get_traced_memory()[1] - before
     tracemalloc.stop()
     return peak
@@ -50,12 +50,15 @@ def write_peak(traj, path, fmt):
 @pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
 def test_writing_needs_one_chunks_memory_whatever_the_length(tmp_path, fmt):
-    short, long = synthetic(40_000), synthetic(160_000)
-    whole = long.table().nbytes  # what a writer holding the whole table needs: 28 MB
-    write_peak(synthetic(CHUNK_ROWS + 5), tmp_path / f"warm.{fmt}", fmt)  # imports, first-call caches
-    p_short = write_peak(short, tmp_path / f"short.{fmt}", fmt)
-    p_long = write_peak(long, tmp_path / f"long.{fmt}", fmt)
-    # about 4 MB for both (one chunk of rows, its text or Arrow arrays): 4x the rows, not more memory
+    # a quarter of the shipped chunk (CHUNK_ROWS = 16384) and half the lengths (a third of the
+    # time under tracemalloc)
+    chunk = CHUNK_ROWS // 4
+    short, long = synthetic(20_000), synthetic(80_000)
+    whole = long.table().nbytes  # what a writer holding the whole table needs: 15 MB
+    write_peak(synthetic(chunk + 5), tmp_path / f"warm.{fmt}", fmt, chunk)  # imports, first-call caches
+    p_short = write_peak(short, tmp_path / f"short.{fmt}", fmt, chunk)
+    p_long = write_peak(long, tmp_path / f"long.{fmt}", fmt, chunk)
+    # about 2 MB for both (one chunk of rows, its text or Arrow arrays): 4x the rows, not more memory
     assert p_long < whole / 4, (p_short, p_long, whole)
     assert p_long < 1.1 * p_short + 2**18, (p_short, p_long)
 
