@@ -24,7 +24,8 @@ CONFIGS = Path(__file__).resolve().parents[1] / "src" / "hsmc" / "configs"
 def two_link() -> None:
     """The paper's arm: the loop's two-link specialisation, metrics, the control sample's start
     for a compiled robot, a Python robot's path through the control sample (init_state,
-    sliding, decide) with the two-link kernels' Python entry points."""
+    sliding, decide) with the two-link kernels' Python entry points; then the serial chain's
+    kernels' Python entry points (this group is the shorter one)."""
     import numpy as np
 
     import hsmc
@@ -48,15 +49,18 @@ def two_link() -> None:
                           hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))
     hsmc.simulate(robot, [8.0, 8.0], [2.0, 2.0], [0.0, 0.0], hsmc.PrefilteredSquareWave(), ctrl,
                   hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))  # init_state, sliding, decide
+    # last, when the chain group has cached the chain kernels its loop calls (loaded here, not
+    # compiled twice): the chain kernels' Python entry points, 44 s of the chain group's 365 s
+    from hsmc.models.serial_chain import SerialChain
+    from hsmc.testing import check_robot
+    check_robot(SerialChain.example("ur5"), n_states=1)
 
 
 def chain() -> None:
     """A serial chain (the UR5): the generic loop, the control sample for a compiled robot
-    from Python (the general path), the deployed step, the chain kernels' Python entry points."""
+    from Python (the general path), the deployed step."""
     import hsmc
     from hsmc.deploy import RealtimeController
-    from hsmc.models.serial_chain import SerialChain
-    from hsmc.testing import check_robot
     sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
@@ -66,7 +70,6 @@ def chain() -> None:
     rt.reset(comp.q0, comp.dq0)
     for k in range(3):
         rt.step(k * rt.period, comp.q0, comp.dq0)
-    check_robot(SerialChain.example("ur5"), n_states=1)
 
 
 GROUPS = {"two_link": two_link, "chain": chain}
