@@ -408,21 +408,9 @@ def model_friction(P, W, dq):
     joint j's F_v or F_c acts on joint j only; the other entries are never written, so 0).
     Called, not inlined (compiled once, not once per caller of :func:`measure_robot`)."""
     lw = P.law
-    n = dq.shape[0]
-    at = lw.fric_at
-    filters = needs_filters(P)
-    if lw.fric_viscous:
-        for j in range(n):
-            W.y[j, at + j] = dq[j]
-            if filters:
-                W.w2[j, at + j] = dq[j]
-        at += n
-    if lw.fric_coulomb:
-        for j in range(n):
-            sj = np.tanh(dq[j] / lw.fric_eps)
-            W.y[j, at + j] = sj
-            if filters:
-                W.w2[j, at + j] = sj
+    D.friction_columns_into(dq, lw.fric_at, lw.fric_viscous, lw.fric_coulomb, lw.fric_eps, W.y)
+    if needs_filters(P):
+        D.friction_columns_into(dq, lw.fric_at, lw.fric_viscous, lw.fric_coulomb, lw.fric_eps, W.w2)
 
 
 @njit(**JIT)

@@ -65,6 +65,22 @@ def _chain_forward(ints, reals, rws, q, dq, tau, theta, ddq):
 
 
 @njit(**JIT)
+def friction_columns_into(dq, at, viscous, coulomb, eps, y):
+    """The friction columns of a regressor from column ``at`` on: diag(q̇) (viscous F_v) then
+    diag(tanh(q̇ / eps)) (Coulomb F_c), each present when its flag is; the other entries of
+    those columns are left as they are (0).  The one formula of friction in the model
+    (``models.friction_model``; the compiled control sample, ``control._step`` contract 1b)."""
+    n = dq.shape[0]
+    if viscous:
+        for j in range(n):
+            y[j, at + j] = dq[j]
+        at += n
+    if coulomb:
+        for j in range(n):
+            y[j, at + j] = np.tanh(dq[j] / eps)
+
+
+@njit(**JIT)
 def kinematics(rob, rws, q):
     if rob[0] == FORM_TWOLINK:
         rws[0] = np.cos(q[1])

@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._errors import ParameterError
+from ._dynamics import friction_columns_into
 from .robot import Robot, advance as _advance, rk4 as _rk4
 
 __all__ = ["JointFrictionModel"]
@@ -71,13 +72,10 @@ class JointFrictionModel(Robot):
     # ----- the friction columns (contract 2) -----------------------------------------
     def friction_columns(self, dq) -> np.ndarray:
         """n x (p - p_base): the regressor of F_v q̇ + F_c tanh(q̇ / eps)."""
-        dq = np.asarray(dq, dtype=np.float64)
-        cols = []
-        if self.viscous:
-            cols.append(np.diag(dq))
-        if self.coulomb:
-            cols.append(np.diag(np.tanh(dq / self.epsilon)))
-        return np.hstack(cols)
+        dq = np.ascontiguousarray(dq, dtype=np.float64)
+        out = np.zeros((self.n, self.p - self.p_base))
+        friction_columns_into(dq, 0, self.viscous, self.coulomb, self.epsilon, out)
+        return out
 
     def friction_torque(self, dq, theta) -> np.ndarray:
         """F_v q̇ + F_c tanh(q̇ / eps) for theta's friction entries."""
