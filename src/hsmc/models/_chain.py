@@ -72,7 +72,10 @@ Contracts
    7.3; Pinocchio's aba).  -C^T dq + g does not change (a is constant).  Without armature
    (ints[6] = 0) no kernel does any operation more, so the numbers are those of before.
 13. No allocation inside kernels (scalar code, all scratch in ws); outputs are written, not
-   accumulated.  Inputs are not checked here (the Python class checks them).
+   accumulated.  Inputs are not checked here (the Python class checks them).  Each kernel
+   is its passes, one short inlined function each, handing over through Z: the regressor
+   and -C^T dq + g a forward pass, a backward pass for the known part and the columns; the
+   ABA its three passes (Featherstone 2008, 7.3).
 """
 
 from __future__ import annotations
@@ -386,157 +389,160 @@ def _motion_cross_s(x0, x1, x2, x3, x4, x5, ws, o):
     return a0, a1, a2, b0 + c0, b1 + c1, b2 + c2
 
 
+@njit(**JIT)
+def _put6(ws, o, x0, x1, x2, x3, x4, x5):
+    """ws[o:o+6] = x."""
+    ws[o] = x0
+    ws[o + 1] = x1
+    ws[o + 2] = x2
+    ws[o + 3] = x3
+    ws[o + 4] = x4
+    ws[o + 5] = x5
+
+
+@njit(**JIT)
+def _advance(ws, o, x, v0, v1, v2, v3, v4, v5):
+    """v + S x for the motion S = ws[o:o+6] (a velocity or acceleration across one joint)."""
+    return (v0 + ws[o] * x, v1 + ws[o + 1] * x, v2 + ws[o + 2] * x,
+            v3 + ws[o + 3] * x, v4 + ws[o + 4] * x, v5 + ws[o + 5] * x)
+
+
+@njit(**JIT)
+def _minus_gravity(reals):
+    """-gravity as a spatial acceleration [angular; linear]: the base's alpha_{-1} and a_{-1}."""
+    return -reals[3], -reals[4], -reals[5], -reals[0], -reals[1], -reals[2]
+
+
+@njit(**JIT)
+def _add_armature(ints, reals, x, out):
+    """out += a * x, a the joints' armature (contract 14); no operation without armature."""
+    if ints[6] != 0:
+        n = ints[0]
+        oarm = 6 + 25 * n + 10 * ints[2]
+        for i in range(n):
+            out[i] += reals[oarm + i] * x[i]
+
+
+@njit(**JIT)
+def _zero_columns(ints, W):
+    for i in range(ints[0]):
+        for k in range(ints[1]):
+            W[i, k] = 0.0
+
+
+@njit(**JIT)
+def _add_column(ws, W, k, b, f0, f1, f2, f3, f4, f5):
+    """W[j, k] += S_j . f for the joints j <= b: a force on body b acts on the joints that carry it."""
+    for j in range(b + 1):
+        W[j, k] += _dot_s(ws, KS * j + 12, f0, f1, f2, f3, f4, f5)
+
+
 # ----------------------------------------------------------------------------- kinematics
 
 @njit(**JIT)
+def _pre_motion(reals, oj, r00, r01, r02, r10, r11, r12, r20, r21, r22):
+    """R_par E for joint placement E = reals[oj:oj+9] (row-major) and the parent's rotation R_par."""
+    e00 = reals[oj]
+    e01 = reals[oj + 1]
+    e02 = reals[oj + 2]
+    e10 = reals[oj + 3]
+    e11 = reals[oj + 4]
+    e12 = reals[oj + 5]
+    e20 = reals[oj + 6]
+    e21 = reals[oj + 7]
+    e22 = reals[oj + 8]
+    return (r00 * e00 + r01 * e10 + r02 * e20,
+            r00 * e01 + r01 * e11 + r02 * e21,
+            r00 * e02 + r01 * e12 + r02 * e22,
+            r10 * e00 + r11 * e10 + r12 * e20,
+            r10 * e01 + r11 * e11 + r12 * e21,
+            r10 * e02 + r11 * e12 + r12 * e22,
+            r20 * e00 + r21 * e10 + r22 * e20,
+            r20 * e01 + r21 * e11 + r22 * e21,
+            r20 * e02 + r21 * e12 + r22 * e22)
+
+
+@njit(**JIT)
+def _revolute(kd, c, s, ax, ay, az, b00, b01, b02, b10, b11, b12, b20, b21, b22):
+    """R_pre Rot(a, q) with c = cos q, s = sin q: the x/y/z-aligned axes (kd 0/1/2) in closed
+    form, a general axis by Rodrigues' formula."""
+    if kd == 2:
+        return (c * b00 + s * b01, c * b01 - s * b00, b02,
+                c * b10 + s * b11, c * b11 - s * b10, b12,
+                c * b20 + s * b21, c * b21 - s * b20, b22)
+    if kd == 0:
+        return (b00, c * b01 + s * b02, c * b02 - s * b01,
+                b10, c * b11 + s * b12, c * b12 - s * b11,
+                b20, c * b21 + s * b22, c * b22 - s * b21)
+    if kd == 1:
+        return (c * b00 - s * b02, b01, c * b02 + s * b00,
+                c * b10 - s * b12, b11, c * b12 + s * b10,
+                c * b20 - s * b22, b21, c * b22 + s * b20)
+    t = 1.0 - c
+    g00 = c + t * ax * ax
+    g01 = t * ax * ay - s * az
+    g02 = t * ax * az + s * ay
+    g10 = t * ax * ay + s * az
+    g11 = c + t * ay * ay
+    g12 = t * ay * az - s * ax
+    g20 = t * ax * az - s * ay
+    g21 = t * ay * az + s * ax
+    g22 = c + t * az * az
+    return (b00 * g00 + b01 * g10 + b02 * g20,
+            b00 * g01 + b01 * g11 + b02 * g21,
+            b00 * g02 + b01 * g12 + b02 * g22,
+            b10 * g00 + b11 * g10 + b12 * g20,
+            b10 * g01 + b11 * g11 + b12 * g21,
+            b10 * g02 + b11 * g12 + b12 * g22,
+            b20 * g00 + b21 * g10 + b22 * g20,
+            b20 * g01 + b21 * g11 + b22 * g21,
+            b20 * g02 + b21 * g12 + b22 * g22)
+
+
+@njit(**JIT)
 def _kin(ints, reals, ws, q, base):
-    """Forward kinematics of contract 4 into the region of ws starting at ``base``."""
+    """Forward kinematics of contract 4 into the region of ws starting at ``base``.  Per joint
+    i: the pre-motion pose R_pre = R_par E_i, p_pre = p_par + R_par t_i and the world axis
+    z = R_pre a_i; then the joint's motion (revolute: R = R_pre Rot(a_i, q_i), S = [z; p x z];
+    prismatic: p = p_pre + z q_i, S = [0; z]); then the world parameters of pi0_i."""
     n = ints[0]
-    ojt = HDR
-    okd = HDR + n
-    ohp = HDR + 2 * n
     opi = 6 + 15 * n
-    # parent pose (world frame for joint 0)
-    r00 = 1.0
-    r01 = 0.0
-    r02 = 0.0
-    r10 = 0.0
-    r11 = 1.0
-    r12 = 0.0
-    r20 = 0.0
-    r21 = 0.0
-    r22 = 1.0
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px = 0.0
     py = 0.0
     pz = 0.0
     for i in range(n):
         oj = 6 + 15 * i
-        e00 = reals[oj]
-        e01 = reals[oj + 1]
-        e02 = reals[oj + 2]
-        e10 = reals[oj + 3]
-        e11 = reals[oj + 4]
-        e12 = reals[oj + 5]
-        e20 = reals[oj + 6]
-        e21 = reals[oj + 7]
-        e22 = reals[oj + 8]
+        o = base + KS * i
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = _pre_motion(reals, oj, r00, r01, r02, r10, r11, r12,
+                                                                  r20, r21, r22)
         tx = reals[oj + 9]
         ty = reals[oj + 10]
         tz = reals[oj + 11]
-        ax = reals[oj + 12]
-        ay = reals[oj + 13]
-        az = reals[oj + 14]
-        # pre-motion pose: R_pre = R_par E, p_pre = p_par + R_par t
-        b00 = r00 * e00 + r01 * e10 + r02 * e20
-        b01 = r00 * e01 + r01 * e11 + r02 * e21
-        b02 = r00 * e02 + r01 * e12 + r02 * e22
-        b10 = r10 * e00 + r11 * e10 + r12 * e20
-        b11 = r10 * e01 + r11 * e11 + r12 * e21
-        b12 = r10 * e02 + r11 * e12 + r12 * e22
-        b20 = r20 * e00 + r21 * e10 + r22 * e20
-        b21 = r20 * e01 + r21 * e11 + r22 * e21
-        b22 = r20 * e02 + r21 * e12 + r22 * e22
         px = px + r00 * tx + r01 * ty + r02 * tz
         py = py + r10 * tx + r11 * ty + r12 * tz
         pz = pz + r20 * tx + r21 * ty + r22 * tz
+        ax = reals[oj + 12]
+        ay = reals[oj + 13]
+        az = reals[oj + 14]
         zx = b00 * ax + b01 * ay + b02 * az
         zy = b10 * ax + b11 * ay + b12 * az
         zz = b20 * ax + b21 * ay + b22 * az
-        qi = q[i]
-        o = base + KS * i
-        if ints[ojt + i] == 0:  # revolute: R = R_pre Rot(a, q)
-            c = math.cos(qi)
-            s = math.sin(qi)
-            kd = ints[okd + i]
-            if kd == 2:
-                r00 = c * b00 + s * b01
-                r10 = c * b10 + s * b11
-                r20 = c * b20 + s * b21
-                r01 = c * b01 - s * b00
-                r11 = c * b11 - s * b10
-                r21 = c * b21 - s * b20
-                r02 = b02
-                r12 = b12
-                r22 = b22
-            elif kd == 0:
-                r00 = b00
-                r10 = b10
-                r20 = b20
-                r01 = c * b01 + s * b02
-                r11 = c * b11 + s * b12
-                r21 = c * b21 + s * b22
-                r02 = c * b02 - s * b01
-                r12 = c * b12 - s * b11
-                r22 = c * b22 - s * b21
-            elif kd == 1:
-                r02 = c * b02 + s * b00
-                r12 = c * b12 + s * b10
-                r22 = c * b22 + s * b20
-                r00 = c * b00 - s * b02
-                r10 = c * b10 - s * b12
-                r20 = c * b20 - s * b22
-                r01 = b01
-                r11 = b11
-                r21 = b21
-            else:
-                t = 1.0 - c
-                g00 = c + t * ax * ax
-                g01 = t * ax * ay - s * az
-                g02 = t * ax * az + s * ay
-                g10 = t * ax * ay + s * az
-                g11 = c + t * ay * ay
-                g12 = t * ay * az - s * ax
-                g20 = t * ax * az - s * ay
-                g21 = t * ay * az + s * ax
-                g22 = c + t * az * az
-                r00 = b00 * g00 + b01 * g10 + b02 * g20
-                r01 = b00 * g01 + b01 * g11 + b02 * g21
-                r02 = b00 * g02 + b01 * g12 + b02 * g22
-                r10 = b10 * g00 + b11 * g10 + b12 * g20
-                r11 = b10 * g01 + b11 * g11 + b12 * g21
-                r12 = b10 * g02 + b11 * g12 + b12 * g22
-                r20 = b20 * g00 + b21 * g10 + b22 * g20
-                r21 = b20 * g01 + b21 * g11 + b22 * g21
-                r22 = b20 * g02 + b21 * g12 + b22 * g22
+        if ints[HDR + i] == 0:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = _revolute(
+                ints[HDR + n + i], math.cos(q[i]), math.sin(q[i]), ax, ay, az,
+                b00, b01, b02, b10, b11, b12, b20, b21, b22)
             m0, m1, m2 = _cross(px, py, pz, zx, zy, zz)
-            ws[o + 12] = zx
-            ws[o + 13] = zy
-            ws[o + 14] = zz
-            ws[o + 15] = m0
-            ws[o + 16] = m1
-            ws[o + 17] = m2
-        else:  # prismatic: R = R_pre, p = p_pre + z q
-            r00 = b00
-            r01 = b01
-            r02 = b02
-            r10 = b10
-            r11 = b11
-            r12 = b12
-            r20 = b20
-            r21 = b21
-            r22 = b22
-            px = px + zx * qi
-            py = py + zy * qi
-            pz = pz + zz * qi
-            ws[o + 12] = 0.0
-            ws[o + 13] = 0.0
-            ws[o + 14] = 0.0
-            ws[o + 15] = zx
-            ws[o + 16] = zy
-            ws[o + 17] = zz
-        ws[o] = r00
-        ws[o + 1] = r01
-        ws[o + 2] = r02
-        ws[o + 3] = r10
-        ws[o + 4] = r11
-        ws[o + 5] = r12
-        ws[o + 6] = r20
-        ws[o + 7] = r21
-        ws[o + 8] = r22
-        ws[o + 9] = px
-        ws[o + 10] = py
-        ws[o + 11] = pz
-        if ints[ohp + i] != 0:
+            _put6(ws, o + 12, zx, zy, zz, m0, m1, m2)
+        else:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = b00, b01, b02, b10, b11, b12, b20, b21, b22
+            px = px + zx * q[i]
+            py = py + zy * q[i]
+            pz = pz + zz * q[i]
+            _put6(ws, o + 12, 0.0, 0.0, 0.0, zx, zy, zz)
+        _put6(ws, o, r00, r01, r02, r10, r11, r12)
+        _put6(ws, o + 6, r20, r21, r22, px, py, pz)
+        if ints[HDR + 2 * n + i] != 0:
             wp = _world_params(ws, o, reals, opi + 10 * i)
             for k in range(10):
                 ws[o + 18 + k] = wp[k]
@@ -582,30 +588,14 @@ def _theta_params(ints, reals, ws, kb, b, theta, t):
 # ----------------------------------------------------------------------------- Slotine-Li regressor
 
 @njit(**JIT)
-def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
-    """Contract 5: Y theta + y0 = M(q) a + C(q, dq) v + g(q) (after chain_kinematics(q))."""
+def _sl_forward(ints, reals, ws, dq, v, a):
+    """chain_regressor's forward pass: u_i = V(dq), w_i = V(v) and alpha_i of contract 5 into
+    Z, 18 values per body (u, w, alpha)."""
     n = ints[0]
-    p = ints[1]
     z = 2 * KS * n
-    # forward pass: u = V(dq), w = V(v), alpha (world, at the origin)
-    u0 = 0.0
-    u1 = 0.0
-    u2 = 0.0
-    u3 = 0.0
-    u4 = 0.0
-    u5 = 0.0
-    w0 = 0.0
-    w1 = 0.0
-    w2 = 0.0
-    w3 = 0.0
-    w4 = 0.0
-    w5 = 0.0
-    al0 = -reals[3]
-    al1 = -reals[4]
-    al2 = -reals[5]
-    al3 = -reals[0]
-    al4 = -reals[1]
-    al5 = -reals[2]
+    u0, u1, u2, u3, u4, u5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    w0, w1, w2, w3, w4, w5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    al0, al1, al2, al3, al4, al5 = _minus_gravity(reals)
     for i in range(n):
         os_ = KS * i + 12
         qd = dq[i]
@@ -614,58 +604,29 @@ def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
         c0, c1, c2, c3, c4, c5 = _motion_cross_s(u0 * vi + w0 * qd, u1 * vi + w1 * qd, u2 * vi + w2 * qd,
                                                  u3 * vi + w3 * qd, u4 * vi + w4 * qd, u5 * vi + w5 * qd,
                                                  ws, os_)
-        s0 = ws[os_]
-        s1 = ws[os_ + 1]
-        s2 = ws[os_ + 2]
-        s3 = ws[os_ + 3]
-        s4 = ws[os_ + 4]
-        s5 = ws[os_ + 5]
-        al0 += s0 * ai + 0.5 * c0
-        al1 += s1 * ai + 0.5 * c1
-        al2 += s2 * ai + 0.5 * c2
-        al3 += s3 * ai + 0.5 * c3
-        al4 += s4 * ai + 0.5 * c4
-        al5 += s5 * ai + 0.5 * c5
-        u0 += s0 * qd
-        u1 += s1 * qd
-        u2 += s2 * qd
-        u3 += s3 * qd
-        u4 += s4 * qd
-        u5 += s5 * qd
-        w0 += s0 * vi
-        w1 += s1 * vi
-        w2 += s2 * vi
-        w3 += s3 * vi
-        w4 += s4 * vi
-        w5 += s5 * vi
+        al0 += ws[os_] * ai + 0.5 * c0
+        al1 += ws[os_ + 1] * ai + 0.5 * c1
+        al2 += ws[os_ + 2] * ai + 0.5 * c2
+        al3 += ws[os_ + 3] * ai + 0.5 * c3
+        al4 += ws[os_ + 4] * ai + 0.5 * c4
+        al5 += ws[os_ + 5] * ai + 0.5 * c5
+        u0, u1, u2, u3, u4, u5 = _advance(ws, os_, qd, u0, u1, u2, u3, u4, u5)
+        w0, w1, w2, w3, w4, w5 = _advance(ws, os_, vi, w0, w1, w2, w3, w4, w5)
         o = z + 18 * i
-        ws[o] = u0
-        ws[o + 1] = u1
-        ws[o + 2] = u2
-        ws[o + 3] = u3
-        ws[o + 4] = u4
-        ws[o + 5] = u5
-        ws[o + 6] = w0
-        ws[o + 7] = w1
-        ws[o + 8] = w2
-        ws[o + 9] = w3
-        ws[o + 10] = w4
-        ws[o + 11] = w5
-        ws[o + 12] = al0
-        ws[o + 13] = al1
-        ws[o + 14] = al2
-        ws[o + 15] = al3
-        ws[o + 16] = al4
-        ws[o + 17] = al5
-    # known part y0 (pi0, world parameters), backward accumulation
+        _put6(ws, o, u0, u1, u2, u3, u4, u5)
+        _put6(ws, o + 6, w0, w1, w2, w3, w4, w5)
+        _put6(ws, o + 12, al0, al1, al2, al3, al4, al5)
+
+
+@njit(**JIT)
+def _sl_known(ints, reals, ws, a, y0):
+    """chain_regressor's backward pass for the known part: y0_i = S_i . sum_{j >= i} f_j with the
+    world parameters of pi0 (contract 5), plus the armature's a_i a_i (contract 14)."""
+    n = ints[0]
+    z = 2 * KS * n
     ohp = HDR + 2 * n
     if ints[4] != 0:
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        f3 = 0.0
-        f4 = 0.0
-        f5 = 0.0
+        f0, f1, f2, f3, f4, f5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(n - 1, -1, -1):
             if ints[ohp + i] != 0:
                 o = z + 18 * i
@@ -685,14 +646,17 @@ def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
     else:
         for i in range(n):
             y0[i] = 0.0
-    if ints[6] != 0:
-        oarm = 6 + 25 * n + 10 * ints[2]
-        for i in range(n):
-            y0[i] += reals[oarm + i] * a[i]
-    # regressor columns: body frame, block by block
-    for i in range(n):
-        for k in range(p):
-            Y[i, k] = 0.0
+    _add_armature(ints, reals, a, y0)
+
+
+@njit(**JIT)
+def _sl_columns(ints, reals, ws, Y):
+    """chain_regressor's columns: per body with blocks, its velocities and acceleration in the
+    body frame, the body regressor Y_b (contract 6), then each block's force, back in the world
+    frame, on the joints that carry the body."""
+    n = ints[0]
+    z = 2 * KS * n
+    _zero_columns(ints, Y)
     optr = HDR + 3 * n
     ocol = optr + n + 1
     oval = 6 + 25 * n
@@ -712,51 +676,35 @@ def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
         l0, l1, l2, p00, p11, p22, p01, p02, p12 = _sl_terms(x0, x1, x2, x3, x4, x5, y_0, y_1, y_2, y_3, y_4, y_5)
         _yb_fill(ws, oy, b0, b1, b2, b3 + l0, b4 + l1, b5 + l2, p00, p11, p22, p01, p02, p12)
         for blk in range(k0, k1):
-            k = ints[ocol + blk]
             g0, g1, g2, g3, g4, g5 = _yb_times(ws, oy, reals, oval + 10 * blk)
             f0, f1, f2, f3, f4, f5 = _force_to_world(ws, ob, g0, g1, g2, g3, g4, g5)
-            for j in range(b + 1):
-                Y[j, k] += _dot_s(ws, KS * j + 12, f0, f1, f2, f3, f4, f5)
+            _add_column(ws, Y, ints[ocol + blk], b, f0, f1, f2, f3, f4, f5)
+
+
+@njit(**JIT)
+def chain_regressor(ints, reals, ws, dq, v, a, Y, y0):
+    """Contract 5: Y theta + y0 = M(q) a + C(q, dq) v + g(q) (after chain_kinematics(q)), in
+    three passes: forward (velocities, alpha), backward (known part), columns."""
+    _sl_forward(ints, reals, ws, dq, v, a)
+    _sl_known(ints, reals, ws, a, y0)
+    _sl_columns(ints, reals, ws, Y)
 
 
 # ----------------------------------------------------------------------------- momentum M x
 
 @njit(**JIT)
 def chain_momentum(ints, reals, ws, x, W, w0):
-    """Contract 7: W theta + w0 = M(q) x (after chain_kinematics(q))."""
+    """Contract 7: W theta + w0 = M(q) x (after chain_kinematics(q)): the forward pass of the
+    accelerations a_i = sum_{j <= i} S_j x_j, the known part backward, then the columns."""
     n = ints[0]
-    p = ints[1]
     z = 2 * KS * n
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
-    a3 = 0.0
-    a4 = 0.0
-    a5 = 0.0
+    a0, a1, a2, a3, a4, a5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
-        os_ = KS * i + 12
-        xi = x[i]
-        a0 += ws[os_] * xi
-        a1 += ws[os_ + 1] * xi
-        a2 += ws[os_ + 2] * xi
-        a3 += ws[os_ + 3] * xi
-        a4 += ws[os_ + 4] * xi
-        a5 += ws[os_ + 5] * xi
-        o = z + 6 * i
-        ws[o] = a0
-        ws[o + 1] = a1
-        ws[o + 2] = a2
-        ws[o + 3] = a3
-        ws[o + 4] = a4
-        ws[o + 5] = a5
+        a0, a1, a2, a3, a4, a5 = _advance(ws, KS * i + 12, x[i], a0, a1, a2, a3, a4, a5)
+        _put6(ws, z + 6 * i, a0, a1, a2, a3, a4, a5)
     ohp = HDR + 2 * n
     if ints[4] != 0:
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        f3 = 0.0
-        f4 = 0.0
-        f5 = 0.0
+        f0, f1, f2, f3, f4, f5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(n - 1, -1, -1):
             if ints[ohp + i] != 0:
                 o = z + 6 * i
@@ -772,13 +720,8 @@ def chain_momentum(ints, reals, ws, x, W, w0):
     else:
         for i in range(n):
             w0[i] = 0.0
-    if ints[6] != 0:
-        oarm = 6 + 25 * n + 10 * ints[2]
-        for i in range(n):
-            w0[i] += reals[oarm + i] * x[i]
-    for i in range(n):
-        for k in range(p):
-            W[i, k] = 0.0
+    _add_armature(ints, reals, x, w0)
+    _zero_columns(ints, W)
     optr = HDR + 3 * n
     ocol = optr + n + 1
     oval = 6 + 25 * n
@@ -793,96 +736,74 @@ def chain_momentum(ints, reals, ws, x, W, w0):
         b0, b1, b2, b3, b4, b5 = _to_local(ws, ob, ws[o], ws[o + 1], ws[o + 2], ws[o + 3], ws[o + 4], ws[o + 5])
         _yb_fill(ws, oy, b0, b1, b2, b3, b4, b5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         for blk in range(k0, k1):
-            k = ints[ocol + blk]
             g0, g1, g2, g3, g4, g5 = _yb_times(ws, oy, reals, oval + 10 * blk)
             f0, f1, f2, f3, f4, f5 = _force_to_world(ws, ob, g0, g1, g2, g3, g4, g5)
-            for j in range(b + 1):
-                W[j, k] += _dot_s(ws, KS * j + 12, f0, f1, f2, f3, f4, f5)
+            _add_column(ws, W, ints[ocol + blk], b, f0, f1, f2, f3, f4, f5)
 
 
 # ----------------------------------------------------------------------------- -C^T dq + g
 
 @njit(**JIT)
-def chain_filter_bias(ints, reals, ws, dq, W2, w20):
-    """Contract 8: W2 theta + w20 = -C(q, dq)^T dq + g(q) (after chain_kinematics(q))."""
+def _fb_forward(ints, ws, dq):
+    """chain_filter_bias's forward pass: u_i = V(dq) and dS_i/dt = u_i x S_i into Z, 12 values
+    per body."""
     n = ints[0]
-    p = ints[1]
     z = 2 * KS * n
-    g0 = -reals[3]
-    g1 = -reals[4]
-    g2 = -reals[5]
-    g3 = -reals[0]
-    g4 = -reals[1]
-    g5 = -reals[2]
-    u0 = 0.0
-    u1 = 0.0
-    u2 = 0.0
-    u3 = 0.0
-    u4 = 0.0
-    u5 = 0.0
+    u0, u1, u2, u3, u4, u5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         os_ = KS * i + 12
-        qd = dq[i]
-        u0 += ws[os_] * qd
-        u1 += ws[os_ + 1] * qd
-        u2 += ws[os_ + 2] * qd
-        u3 += ws[os_ + 3] * qd
-        u4 += ws[os_ + 4] * qd
-        u5 += ws[os_ + 5] * qd
-        d0, d1, d2, d3, d4, d5 = _motion_cross_s(u0, u1, u2, u3, u4, u5, ws, os_)  # dS_i/dt = u_i x S_i
+        u0, u1, u2, u3, u4, u5 = _advance(ws, os_, dq[i], u0, u1, u2, u3, u4, u5)
+        d0, d1, d2, d3, d4, d5 = _motion_cross_s(u0, u1, u2, u3, u4, u5, ws, os_)
         o = z + 12 * i
-        ws[o] = u0
-        ws[o + 1] = u1
-        ws[o + 2] = u2
-        ws[o + 3] = u3
-        ws[o + 4] = u4
-        ws[o + 5] = u5
-        ws[o + 6] = d0
-        ws[o + 7] = d1
-        ws[o + 8] = d2
-        ws[o + 9] = d3
-        ws[o + 10] = d4
-        ws[o + 11] = d5
+        _put6(ws, o, u0, u1, u2, u3, u4, u5)
+        _put6(ws, o + 6, d0, d1, d2, d3, d4, d5)
+
+
+@njit(**JIT)
+def _fb_known(ints, reals, ws, w20):
+    """chain_filter_bias's backward pass for the known part (contract 8): the subtree sums
+    G_j = sum_{i >= j} I_i (-gravity) and H_j = sum_{i >= j} I_i u_i of pi0's world inertias,
+    w20_j = S_j . G_j - (u_j x S_j) . H_j."""
+    n = ints[0]
+    z = 2 * KS * n
     ohp = HDR + 2 * n
-    if ints[4] != 0:
-        G0 = 0.0
-        G1 = 0.0
-        G2 = 0.0
-        G3 = 0.0
-        G4 = 0.0
-        G5 = 0.0
-        H0 = 0.0
-        H1 = 0.0
-        H2 = 0.0
-        H3 = 0.0
-        H4 = 0.0
-        H5 = 0.0
-        for i in range(n - 1, -1, -1):
-            o = z + 12 * i
-            if ints[ohp + i] != 0:
-                ow = KS * i + 18
-                e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, g0, g1, g2, g3, g4, g5)
-                G0 += e0
-                G1 += e1
-                G2 += e2
-                G3 += e3
-                G4 += e4
-                G5 += e5
-                e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, ws[o], ws[o + 1], ws[o + 2],
-                                                        ws[o + 3], ws[o + 4], ws[o + 5])
-                H0 += e0
-                H1 += e1
-                H2 += e2
-                H3 += e3
-                H4 += e4
-                H5 += e5
-            w20[i] = _dot_s(ws, KS * i + 12, G0, G1, G2, G3, G4, G5) - _dot_s(ws, o + 6, H0, H1, H2, H3, H4, H5)
-    else:
+    if ints[4] == 0:
         for i in range(n):
             w20[i] = 0.0
-    for i in range(n):
-        for k in range(p):
-            W2[i, k] = 0.0
+        return
+    g0, g1, g2, g3, g4, g5 = _minus_gravity(reals)
+    G0, G1, G2, G3, G4, G5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    H0, H1, H2, H3, H4, H5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    for i in range(n - 1, -1, -1):
+        o = z + 12 * i
+        if ints[ohp + i] != 0:
+            ow = KS * i + 18
+            e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, g0, g1, g2, g3, g4, g5)
+            G0 += e0
+            G1 += e1
+            G2 += e2
+            G3 += e3
+            G4 += e4
+            G5 += e5
+            e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, ws[o], ws[o + 1], ws[o + 2],
+                                                    ws[o + 3], ws[o + 4], ws[o + 5])
+            H0 += e0
+            H1 += e1
+            H2 += e2
+            H3 += e3
+            H4 += e4
+            H5 += e5
+        w20[i] = _dot_s(ws, KS * i + 12, G0, G1, G2, G3, G4, G5) - _dot_s(ws, o + 6, H0, H1, H2, H3, H4, H5)
+
+
+@njit(**JIT)
+def _fb_columns(ints, reals, ws, W2):
+    """chain_filter_bias's columns: per body with blocks, Y_b at -gravity and at u_b in the body
+    frame, then each block's two forces, back in the world frame, on the joints that carry it."""
+    n = ints[0]
+    z = 2 * KS * n
+    _zero_columns(ints, W2)
+    g0, g1, g2, g3, g4, g5 = _minus_gravity(reals)
     optr = HDR + 3 * n
     ocol = optr + n + 1
     oval = 6 + 25 * n
@@ -909,6 +830,15 @@ def chain_filter_bias(ints, reals, ws, dq, W2, w20):
             for j in range(b + 1):
                 W2[j, k] += (_dot_s(ws, KS * j + 12, f0, f1, f2, f3, f4, f5)
                              - _dot_s(ws, z + 12 * j + 6, h0, h1, h2, h3, h4, h5))
+
+
+@njit(**JIT)
+def chain_filter_bias(ints, reals, ws, dq, W2, w20):
+    """Contract 8: W2 theta + w20 = -C(q, dq)^T dq + g(q) (after chain_kinematics(q)), in three
+    passes: forward (u, dS/dt), backward (known part), columns."""
+    _fb_forward(ints, ws, dq)
+    _fb_known(ints, reals, ws, w20)
+    _fb_columns(ints, reals, ws, W2)
 
 
 # ----------------------------------------------------------------------------- CRBA
@@ -941,91 +871,56 @@ def chain_mass(ints, reals, ws, theta, M):
 # ----------------------------------------------------------------------------- ABA
 
 @njit(**JIT)
-def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
-    """Contract 10: ddq = M^-1 (tau - C dq - g) for pi(theta); own kinematics in region F."""
+def _rigid_inertia(ws, o, oa):
+    """The 6 x 6 world spatial inertia [[I_O, [h x]], [[h x]^T, m 1]] (row-major) into
+    ws[o:o+36], from the world parameters at ws[oa:oa+10]."""
+    m = ws[oa]
+    hx = ws[oa + 1]
+    hy = ws[oa + 2]
+    hz = ws[oa + 3]
+    _put6(ws, o, ws[oa + 4], ws[oa + 5], ws[oa + 7], 0.0, -hz, hy)
+    _put6(ws, o + 6, ws[oa + 5], ws[oa + 6], ws[oa + 8], hz, 0.0, -hx)
+    _put6(ws, o + 12, ws[oa + 7], ws[oa + 8], ws[oa + 9], -hy, hx, 0.0)
+    _put6(ws, o + 18, 0.0, hz, -hy, m, 0.0, 0.0)
+    _put6(ws, o + 24, -hz, 0.0, hx, 0.0, m, 0.0)
+    _put6(ws, o + 30, hy, -hx, 0.0, 0.0, 0.0, m)
+
+
+@njit(**JIT)
+def _aba_rigid(ints, reals, ws, dq, theta):
+    """The ABA's first pass: velocities v_i, bias accelerations c_i = (v_{i-1} x S_i) dq_i,
+    rigid inertias IA_i of pi(theta) and bias forces pA_i = v_i x* (I_i v_i), per body into
+    the ABA scratch (IA 36, pA 6, c 6)."""
     n = ints[0]
     kb = KS * n
     z = 2 * KS * n
     oa = z + ABA_S * n  # 20 scratch values for _theta_params
-    _kin(ints, reals, ws, q, kb)
-    # pass 1: velocities, bias accelerations c_i = (v_{i-1} x S_i) dq_i, rigid inertias, bias forces
-    v0 = 0.0
-    v1 = 0.0
-    v2 = 0.0
-    v3 = 0.0
-    v4 = 0.0
-    v5 = 0.0
+    v0, v1, v2, v3, v4, v5 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         os_ = kb + KS * i + 12
         o = z + ABA_S * i
         qd = dq[i]
         c0, c1, c2, c3, c4, c5 = _motion_cross_s(v0, v1, v2, v3, v4, v5, ws, os_)
-        ws[o + 42] = c0 * qd
-        ws[o + 43] = c1 * qd
-        ws[o + 44] = c2 * qd
-        ws[o + 45] = c3 * qd
-        ws[o + 46] = c4 * qd
-        ws[o + 47] = c5 * qd
-        v0 += ws[os_] * qd
-        v1 += ws[os_ + 1] * qd
-        v2 += ws[os_ + 2] * qd
-        v3 += ws[os_ + 3] * qd
-        v4 += ws[os_ + 4] * qd
-        v5 += ws[os_ + 5] * qd
+        _put6(ws, o + 42, c0 * qd, c1 * qd, c2 * qd, c3 * qd, c4 * qd, c5 * qd)
+        v0, v1, v2, v3, v4, v5 = _advance(ws, os_, qd, v0, v1, v2, v3, v4, v5)
         _theta_params(ints, reals, ws, kb, i, theta, oa)
-        m = ws[oa]
-        hx = ws[oa + 1]
-        hy = ws[oa + 2]
-        hz = ws[oa + 3]
-        # IA = [[I_O, [h x]], [[h x]^T, m 1]]
-        ws[o] = ws[oa + 4]
-        ws[o + 1] = ws[oa + 5]
-        ws[o + 2] = ws[oa + 7]
-        ws[o + 3] = 0.0
-        ws[o + 4] = -hz
-        ws[o + 5] = hy
-        ws[o + 6] = ws[oa + 5]
-        ws[o + 7] = ws[oa + 6]
-        ws[o + 8] = ws[oa + 8]
-        ws[o + 9] = hz
-        ws[o + 10] = 0.0
-        ws[o + 11] = -hx
-        ws[o + 12] = ws[oa + 7]
-        ws[o + 13] = ws[oa + 8]
-        ws[o + 14] = ws[oa + 9]
-        ws[o + 15] = -hy
-        ws[o + 16] = hx
-        ws[o + 17] = 0.0
-        ws[o + 18] = 0.0
-        ws[o + 19] = hz
-        ws[o + 20] = -hy
-        ws[o + 21] = m
-        ws[o + 22] = 0.0
-        ws[o + 23] = 0.0
-        ws[o + 24] = -hz
-        ws[o + 25] = 0.0
-        ws[o + 26] = hx
-        ws[o + 27] = 0.0
-        ws[o + 28] = m
-        ws[o + 29] = 0.0
-        ws[o + 30] = hy
-        ws[o + 31] = -hx
-        ws[o + 32] = 0.0
-        ws[o + 33] = 0.0
-        ws[o + 34] = 0.0
-        ws[o + 35] = m
-        # pA = v x* (I v)
+        _rigid_inertia(ws, o, oa)
         h0, h1, h2, h3, h4, h5 = _inertia_apply(ws, oa, v0, v1, v2, v3, v4, v5)
         e0, e1, e2 = _cross(v0, v1, v2, h0, h1, h2)
         d0, d1, d2 = _cross(v3, v4, v5, h3, h4, h5)
         k0, k1, k2 = _cross(v0, v1, v2, h3, h4, h5)
-        ws[o + 36] = e0 + d0
-        ws[o + 37] = e1 + d1
-        ws[o + 38] = e2 + d2
-        ws[o + 39] = k0
-        ws[o + 40] = k1
-        ws[o + 41] = k2
-    # pass 2: articulated inertias (world frame: no transforms between bodies)
+        _put6(ws, o + 36, e0 + d0, e1 + d1, e2 + d2, k0, k1, k2)
+
+
+@njit(**JIT)
+def _aba_articulated(ints, reals, ws, tau):
+    """The ABA's second pass, from the tip: U_i = IA_i S_i, D_i = S_i . U_i (+ armature),
+    u_i = tau_i - S_i . pA_i, and the articulated inertia and bias force handed to the parent
+    (world frame: no transforms between bodies)."""
+    n = ints[0]
+    kb = KS * n
+    z = 2 * KS * n
+    ou = z + ABA_S * n + 20
     for i in range(n - 1, -1, -1):
         os_ = kb + KS * i + 12
         o = z + ABA_S * i
@@ -1037,25 +932,13 @@ def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
         s5 = ws[os_ + 5]
         for r in range(6):
             rr = o + 6 * r
-            ws[z + ABA_S * n + 20 + r] = (ws[rr] * s0 + ws[rr + 1] * s1 + ws[rr + 2] * s2
-                                          + ws[rr + 3] * s3 + ws[rr + 4] * s4 + ws[rr + 5] * s5)
-        ou = z + ABA_S * n + 20
-        U0 = ws[ou]
-        U1 = ws[ou + 1]
-        U2 = ws[ou + 2]
-        U3 = ws[ou + 3]
-        U4 = ws[ou + 4]
-        U5 = ws[ou + 5]
-        D = s0 * U0 + s1 * U1 + s2 * U2 + s3 * U3 + s4 * U4 + s5 * U5
+            ws[ou + r] = (ws[rr] * s0 + ws[rr + 1] * s1 + ws[rr + 2] * s2
+                          + ws[rr + 3] * s3 + ws[rr + 4] * s4 + ws[rr + 5] * s5)
+        D = s0 * ws[ou] + s1 * ws[ou + 1] + s2 * ws[ou + 2] + s3 * ws[ou + 3] + s4 * ws[ou + 4] + s5 * ws[ou + 5]
         if ints[6] != 0:
             D += reals[6 + 25 * n + 10 * ints[2] + i]
         uu = tau[i] - _dot_s(ws, o + 36, s0, s1, s2, s3, s4, s5)
-        ws[o + 48] = U0
-        ws[o + 49] = U1
-        ws[o + 50] = U2
-        ws[o + 51] = U3
-        ws[o + 52] = U4
-        ws[o + 53] = U5
+        _put6(ws, o + 48, ws[ou], ws[ou + 1], ws[ou + 2], ws[ou + 3], ws[ou + 4], ws[ou + 5])
         ws[o + 54] = D
         ws[o + 55] = uu
         if i > 0:
@@ -1075,13 +958,16 @@ def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
                                     + ws[rr + 5] * ws[o + 47])
                 for c in range(6):
                     ws[op + 6 * r + c] += ws[rr + c]
-    # pass 3: accelerations, a_{-1} = -gravity
-    a0 = -reals[3]
-    a1 = -reals[4]
-    a2 = -reals[5]
-    a3 = -reals[0]
-    a4 = -reals[1]
-    a5 = -reals[2]
+
+
+@njit(**JIT)
+def _aba_accelerations(ints, reals, ws, ddq):
+    """The ABA's third pass, from the base (a_{-1} = -gravity):
+    ddq_i = (u_i - U_i . (a_{i-1} + c_i)) / D_i, a_i = a_{i-1} + c_i + S_i ddq_i."""
+    n = ints[0]
+    kb = KS * n
+    z = 2 * KS * n
+    a0, a1, a2, a3, a4, a5 = _minus_gravity(reals)
     for i in range(n):
         os_ = kb + KS * i + 12
         o = z + ABA_S * i
@@ -1093,9 +979,14 @@ def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
         a5 += ws[o + 47]
         qdd = (ws[o + 55] - _dot_s(ws, o + 48, a0, a1, a2, a3, a4, a5)) / ws[o + 54]
         ddq[i] = qdd
-        a0 += ws[os_] * qdd
-        a1 += ws[os_ + 1] * qdd
-        a2 += ws[os_ + 2] * qdd
-        a3 += ws[os_ + 3] * qdd
-        a4 += ws[os_ + 4] * qdd
-        a5 += ws[os_ + 5] * qdd
+        a0, a1, a2, a3, a4, a5 = _advance(ws, os_, qdd, a0, a1, a2, a3, a4, a5)
+
+
+@njit(**JIT)
+def chain_forward(ints, reals, ws, q, dq, tau, theta, ddq):
+    """Contract 10: ddq = M^-1 (tau - C dq - g) for pi(theta) by the world-coordinate ABA
+    (Featherstone 2008, 7.3): its own kinematics in region F, then three passes."""
+    _kin(ints, reals, ws, q, KS * ints[0])
+    _aba_rigid(ints, reals, ws, dq, theta)
+    _aba_articulated(ints, reals, ws, tau)
+    _aba_accelerations(ints, reals, ws, ddq)
