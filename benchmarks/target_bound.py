@@ -14,8 +14,8 @@ from pathlib import Path
 
 from hsmc import Scenario
 from hsmc.sim.nonideal import Friction
-from hsmc.study.config import apply_settings
 from hsmc.study.compare import reidentification
+from hsmc.study.config import apply_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = {
@@ -52,7 +52,7 @@ def scenarios(which: str):
             ("hybrid, oracle criterion", oracle, True)]
     if which == "ur5":  # the plant's friction is viscous + Coulomb: the model can hold it exactly
         fv, fc = Friction.preset("ur_residual", 6).tables(6)[:2]
-        vec = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"  # noqa: E731
+        vec = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"
         exact = Scenario.from_dict(apply_settings(oracle_of(config), sets + [
             f"controller.friction.viscous0={vec(fv)}", f"controller.friction.coulomb0={vec(fc)}",
             "controller.adapt=false"]), config.parent)

@@ -763,15 +763,19 @@ def _compare_grid(C, spec: Path, out: Path, settings, seeds, workers: int, sched
     """``hsmc compare COMPARE.toml`` with scenarios: validate every cell (exit 2, nothing written),
     run on the sweep machinery (resumable; Ctrl-C keeps the records, exit 130), write the outputs;
     exit 1 when some run did not end ok."""
+    from .study import tune as T
     from .study.sweep import SweepFolderError
     try:
         grid = C.load_grid(spec, settings or (), seeds)
+        plan = T.plan_tuning(grid)
     except C.CompareError as exc:
         _fail(str(exc))
     _check_out(out)
     client = _dask_client(scheduler) if scheduler else None
     stop, restore = _stop_on_signals()
     try:
+        if plan is not None:
+            grid = _auto_tune(T, grid, plan, workers, stop)
         with _CompareProgress(grid.total) as prog:
             res, records, traces = C.run_grid(grid, out, workers=workers or None, client=client, stop=stop,
                                               progress=prog, force_new=force_new, warn=_warn)
@@ -781,7 +785,7 @@ def _compare_grid(C, spec: Path, out: Path, settings, seeds, workers: int, sched
                          "rerun to resume")
         result = C.build_grid_result(grid, records)
         written = C.write_grid_outputs(result, grid, traces, out, out / C.GRID_RECORDS, res.ids)
-    except SweepFolderError as exc:
+    except (SweepFolderError, C.CompareError) as exc:
         _fail(str(exc))
     except OSError as exc:
         _fail(f"--out: cannot write to {out} ({exc.strerror or exc}); the runs recorded so far are kept")
@@ -796,6 +800,22 @@ def _compare_grid(C, spec: Path, out: Path, settings, seeds, workers: int, sched
                                                                                       in bad}))
               + "); compare.md gives the metrics of the others", 1)
     return 0
+
+
+def _auto_tune(T, grid, plan, workers: int, stop):
+    """A grid's auto-tune on its training scenario (``study.tune``): one line per tuned
+    controller with its choice; Ctrl-C: nothing written, exit 130."""
+    with _CompareProgress(plan.total, "tune") as prog:
+        tuned = T.tune_grid(grid, plan, workers=workers or None, stop=stop, progress=prog)
+    if tuned is None or stop.is_set():
+        _ignore_signals()
+        _interrupted("interrupted during the auto-tune on the training scenario: nothing written; rerun to start "
+                     "it again")
+    for name, c in tuned.auto_tune["controllers"].items():
+        out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} (best of {len(c['trials'])} trials on "
+                          f"{Path(tuned.auto_tune['scenario']).name}, objective {c['objective']:.4g})",
+                          markup=False, emoji=False, highlight=False)
+    return tuned
 
 
 def _print_grid(C, result: dict, written: list, resumed: int) -> None:
@@ -855,16 +875,16 @@ def _remove_if_created(out: Path, created: bool) -> None:
 class _CompareProgress:
     """A progress bar on a terminal (nothing in a pipe or a log)."""
 
-    def __init__(self, total: int):
-        self.total, self.bar = total, None
+    def __init__(self, total: int, label: str = "compare"):
+        self.total, self.bar, self.label = total, None, label
 
     def __enter__(self):
         if err_console.is_terminal:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-            self.bar = Progress(TextColumn("compare"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            self.bar = Progress(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                                 console=err_console, transient=True)
             self.bar.start()
-            self.task = self.bar.add_task("compare", total=self.total)
+            self.task = self.bar.add_task(self.label, total=self.total)
         return self
 
     def __call__(self, done: int, total: int):

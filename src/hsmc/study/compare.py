@@ -671,8 +671,8 @@ def write_outputs(result, entries, trajectories, out) -> list[Path]:
 # A comparison file with ``scenarios``: scenarios x controllers x conditions x seeds (contract 6-12).
 
 #: the keys of a grid comparison file, and of each of its controllers and conditions
-GRID_KEYS = ("name", "description", "seeds", "scenarios", "set", "controllers", "conditions")
-ARM_KEYS = ("description", "set")
+GRID_KEYS = ("name", "description", "seeds", "scenarios", "set", "controllers", "conditions", "tuning")
+ARM_KEYS = ("description", "set", "tune", "tune_from")
 #: the grid's own files in OUT (besides the figures); the folder's identity and records
 GRID_OUTPUTS = ("compare.json", "compare.md", "results.parquet")
 GRID_IDENTITY, GRID_RECORDS = "compare_grid.json", "compare.jsonl"
@@ -692,6 +692,8 @@ class Arm:
     name: str
     description: str = ""
     settings: tuple = ()
+    tune: tuple = ()  #: (KEY, [values]) per key of a controller's auto-tune grid (``study.tune``)
+    tune_from: str = ""
 
 
 @dataclass
@@ -718,6 +720,10 @@ class Grid:
     controllers: list
     conditions: list
     cells: list
+    tuning_spec: dict | None = None  #: the file's [tuning] table (``study.tune``)
+    auto_tune: dict | None = None  #: the record of the auto-tune, once done (``study.tune.tune_grid``)
+    extra_settings: tuple = ()  #: --set, as given to load_grid
+    seeds_given: int | None = None  #: --seeds, as given to load_grid
 
     @property
     def total(self) -> int:
@@ -794,8 +800,27 @@ def _arms(data, key: str, src: str) -> list:
         desc = spec.get("description", "")
         if not isinstance(desc, str):
             raise ConfigError(f"{key}.{name}.description", "must be a string", src)
-        out.append(Arm(name, desc, _settings_of(spec.get("set"), f"{key}.{name}.set", src)))
+        out.append(Arm(name, desc, _settings_of(spec.get("set"), f"{key}.{name}.set", src),
+                       *_tune_of(spec, f"{key}.{name}", key == "controllers", src)))
     return out
+
+
+def _tune_of(spec: dict, where: str, controller: bool, src: str) -> tuple:
+    """(tune, tune_from) of a controller's table (``study.tune`` contract 1); ConfigError."""
+    tune, tune_from = spec.get("tune"), spec.get("tune_from", "")
+    if not controller and (tune is not None or tune_from):
+        raise ConfigError(f"{where}.{'tune' if tune is not None else 'tune_from'}",
+                          "a condition is not tuned (tune is a controller's)", src)
+    if tune_from and (not isinstance(tune_from, str) or tune is None):
+        raise ConfigError(f"{where}.tune_from", "must name an earlier tuned controller, beside a tune grid", src)
+    if tune is None:
+        return (), ""
+    if not isinstance(tune, dict) or not tune:
+        raise ConfigError(f"{where}.tune", 'must be a table { "controller.gamma" = [1.0, 4.0], ... }', src)
+    for k, v in tune.items():
+        if not isinstance(v, list) or not v:
+            raise ConfigError(f"{where}.tune.{k}", "must be a non-empty list of values", src)
+    return tuple((k, list(v)) for k, v in tune.items()), tune_from
 
 
 def _grid_header(path: Path, data: dict, seeds) -> tuple:
@@ -852,10 +877,12 @@ def _build(data: dict, path: Path, where: str, grid_src: str) -> Scenario:
         raise CompareError(f"{grid_src}: {where} (on {path.name}): {field_text}") from None
 
 
-def load_grid(path, settings=(), seeds: int | None = None) -> Grid:
+def load_grid(path, settings=(), seeds: int | None = None, tuned: dict | None = None) -> Grid:
     """Read a grid comparison file and validate every (scenario, controller, condition) before
     anything runs: CompareError, one line naming the file and the field.  ``settings``
-    (--set) come after the file's top-level ``set``; ``seeds`` (--seeds) replaces its ``seeds``."""
+    (--set) come after the file's top-level ``set``; ``seeds`` (--seeds) replaces its ``seeds``;
+    ``tuned``: per controller the ``KEY=VALUE`` settings its auto-tune chose, applied after its
+    ``set`` (``study.tune``)."""
     path = Path(path)
     src = str(path)
     try:
@@ -863,6 +890,8 @@ def load_grid(path, settings=(), seeds: int | None = None) -> Grid:
         name, desc, n, paths, top = _grid_header(path, data, seeds)
         controllers, conditions = _arms(data, "controllers", src), _arms(data, "conditions", src)
         top = top + tuple(settings or ())
+        controllers = [Arm(a.name, a.description, a.settings + tuple((tuned or {}).get(a.name, ())), a.tune,
+                           a.tune_from) for a in controllers]
     except ConfigError as exc:
         raise CompareError(" ".join(str(exc).split())) from None
     cells, labels = [], []
@@ -886,7 +915,8 @@ def load_grid(path, settings=(), seeds: int | None = None) -> Grid:
     per = len(controllers) * len(conditions)
     for i, cell in enumerate(cells):
         cell.scenario_label = labels[i // per]
-    return Grid(path, name, desc, n, top, labels, controllers, conditions, cells)
+    return Grid(path, name, desc, n, top, labels, controllers, conditions, cells, data.get("tuning"),
+                None, tuple(settings or ()), seeds)
 
 
 def _copy_data(data):
@@ -952,6 +982,8 @@ def run_grid(grid: Grid, out, *, workers=None, client=None, stop=None, progress=
     rerun for its trace (the same numbers: the runs are deterministic).  SweepFolderError for
     a folder holding another comparison (unless ``force_new``) or locked by another process."""
     from .batch import checkpoint_records, run_batch
+    if grid.tuning_spec is not None and grid.auto_tune is None:
+        raise CompareError(f"{grid.path}: tuning: the grid has an auto-tune; run study.tune.tune_grid first")
     seeds = grid.seeds
     traces: dict = {}
 
@@ -1055,7 +1087,8 @@ def build_grid_result(grid: Grid, records: list) -> dict:
     return {"kind": "compare_grid", "name": grid.name, "description": grid.description, "file": str(grid.path),
             "seeds": grid.seeds, "settings": list(grid.settings), "scenarios": list(grid.scenario_labels),
             "controllers": [arm(a) for a in grid.controllers], "conditions": [arm(a) for a in grid.conditions],
-            "runs": grid.total, "tuning": tuning(grid), "rows": rows, "units": units, "cells": cells}
+            "runs": grid.total, "tuning": tuning(grid), "auto_tune": grid.auto_tune, "rows": rows, "units": units,
+            "cells": cells}
 
 
 # ----------------------------------------------------------------------------- a grid's tables
@@ -1118,15 +1151,44 @@ def _arms_rows(result) -> list:
 
 def tuning_lines(result) -> list:
     """The fair-tuning procedure, stated, with what this grid's controllers actually ran."""
-    lines = ["Tuning procedure (the same for every controller, nothing auto-tuned): every controller runs each "
-             "scenario's own λ (`lam`), K_d (`kd`) and boundary layer φ (`phi`), and its own gains (K, Γ, the "
-             "candidates') as the scenario configures them, unless its `set` above changes them; the gains table "
-             "gives what each ran with."]
+    auto = result.get("auto_tune")
+    lines = ["Tuning procedure (the same for every controller" + (", nothing auto-tuned" if not auto else "")
+             + "): every controller runs each scenario's own λ (`lam`), K_d (`kd`) and boundary layer φ (`phi`), "
+             "and its own gains (K, Γ, the candidates') as the scenario configures them, unless its `set` above "
+             "changes them" + ("" if not auto else " or its auto-tune below chose them") + "; the gains table gives "
+             "what each ran with."]
     for s, t in result["tuning"].items():
         lines.append(f"- {s}: " + ("the same applied λ, K_d and φ for every controller and condition" if t["same"]
                                    else "λ, K_d, φ differ between controllers or conditions: "
                                         + ", ".join(t["differ"]) + " (see the gains table)"))
-    return lines
+    return lines + (["", *auto_tune_lines(auto)] if auto else [])
+
+
+def auto_tune_lines(auto: dict) -> list:
+    """The auto-tune (``study.tune``) in Markdown: the training scenario, the objective, per
+    tuned controller its grid's trials and the choice."""
+    windows = (", ".join(f"{k} {v}" for k, v in auto["windows"].items()) if auto["windows"]
+               else "the training scenario's own")
+    out = ["### Auto-tune on a training scenario", "",
+           "Each tuned controller's own gains are chosen by a grid search on the training scenario "
+           f"`{Path(auto['scenario']).name}`" + (" with " + ", ".join(f"`{x}`" for x in auto["set"]) if auto["set"]
+                                                 else "")
+           + f" (not an evaluation scenario). Objective: {auto['objective']}; windows: {windows}. The smallest "
+           "objective wins (the first in grid order on a tie)." + (f" {auto['description']}"
+                                                                   if auto.get("description") else "")]
+    for name, c in auto["controllers"].items():
+        start = (f", starting from {c['tune_from']}'s choice " + ", ".join(f"`{x}`" for x in c["start"])
+                 if c["tune_from"] else "")
+        out += ["", f"- **{name}**: {len(c['trials'])} trials over {', '.join(f'`{k}`' for k in c['keys'])}{start}; "
+                    f"chosen " + ", ".join(f"`{x}`" for x in c["chosen"]) + f" (objective {c['objective']:.4g})", ""]
+        wins = list(c["trials"][0]["rms_error"])
+        rows = [[("**" if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
+                 + ("**" if i == c["chosen_index"] else "")]
+                + [_num(t["rms_error"].get(w)) for w in wins] + [t["status"], _num(t["objective"])]
+                for i, t in enumerate(c["trials"])]
+        out.append(_md_table([", ".join(c["keys"])] + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"],
+                             rows))
+    return out
 
 
 def grid_figure_names(result) -> dict:

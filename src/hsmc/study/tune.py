@@ -1,0 +1,254 @@
+"""The auto-tune of a grid comparison: each controller's own gains chosen on a training
+scenario, by the same procedure for every controller (issue 16, item 4).  The contract:
+
+1. **The file.**  A grid comparison file (``study.compare``, contract 6) may have a
+   ``[tuning]`` table: ``scenario``, the training scenario's config (a path relative to the
+   file), ``set`` (dotted keys, as a controller's) applied to it after the grid's top-level
+   ``set``, and optionally ``windows``, the metrics windows of the objective (default: the
+   training scenario's own).  A controller may have ``tune = { KEY = [values, ...], ... }``,
+   the grid of its own gains (any key the config schema takes), and ``tune_from = "NAME"``,
+   an earlier controller whose chosen values of its keys it starts from (the hybrid
+   controller adapts with adaptive SMC's law: it can take adaptive SMC's tuned Γ and then
+   tune its criterion).  A controller without ``tune`` runs as configured.
+2. **Refused** (:class:`~hsmc.study.compare.CompareError`, one line naming the file and the
+   field), before anything runs: a training scenario equal to an evaluation scenario under
+   one of the conditions (the same resolved config: tuning on it would tune to the test); a
+   ``tune`` that is not a table of non-empty lists, more than :data:`MAX_TRIALS` points, a
+   ``tune_from`` that is not an earlier tuned controller, ``tune`` on a condition, a
+   ``[tuning]`` without any ``tune`` or a ``tune`` without ``[tuning]``, and any trial whose
+   config the schema or the components refuse.
+3. **The trials.**  Every point of a controller's grid (the product of its lists, in file
+   order, the last key fastest) is one run of the training scenario with, in this order:
+   the grid's top-level ``set``, ``tuning.set``, the controller's ``set``, the ``tune_from``
+   values, the point's values, the objective's windows.  Its noise seed is the training
+   scenario's: the trials have no other random part, so the same file gives the same trials.
+4. **The objective** of a trial is the mean over the windows of ln(RMS error) (the whole
+   run's RMS error when there are no windows): each window counts by its relative error, so
+   a transient window and a steady one weigh the same.  A trial that does not end ok scores
+   +inf.  The chosen point is the smallest objective, the first in grid order on a tie; a
+   controller none of whose trials ends ok is an error (nothing is run).
+5. :func:`tune_grid` runs every controller's trials (``run_batch``: the workers, ``stop``,
+   ``progress``), in file order (a ``tune_from`` needs its controller's choice), and returns
+   the grid rebuilt with each tuned controller's ``set`` extended by its ``tune_from`` values
+   and its choice (``load_grid(..., tuned=)``: every cell validated again), with
+   ``grid.auto_tune`` the record of the procedure: the training scenario, the windows and per
+   controller every trial's values, per-window RMS errors, status and objective, and the
+   choice.  ``stop`` set: None (nothing chosen).
+6. The tuned grid's identity holds its cells' resolved configs, so a rerun (a resumed grid)
+   repeats the trials (seconds), makes the same choice and finds its records;
+   ``run_grid`` refuses a grid with ``[tuning]`` that has not been tuned.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+from .compare import CompareError, Grid, _apply_or_fail, _build, _copy_data, _settings_of, load_grid, toml_value
+from .config import ConfigError, read_toml
+
+__all__ = ["MAX_TRIALS", "TUNING_KEYS", "TuningPlan", "plan_tuning", "tune_grid", "objective"]
+
+#: the most points one controller's ``tune`` grid may have
+MAX_TRIALS = 64
+#: the keys of ``[tuning]``
+TUNING_KEYS = ("description", "scenario", "set", "windows")
+
+
+class TuningPlan:
+    """A validated auto-tune: the training scenario's data, the windows and per tuned
+    controller its keys, its grid points (``KEY=VALUE`` tuples) and ``tune_from``."""
+
+    def __init__(self, grid: Grid, path: Path, base: dict, windows, description: str):
+        self.grid, self.path, self.base, self.windows, self.description = grid, path, base, windows, description
+        self.controllers = [ct for ct in grid.controllers if ct.tune]
+
+    def points(self, ct) -> list:
+        """The ``KEY=VALUE`` settings of each point of ``ct``'s grid, in grid order."""
+        keys = [k for k, _ in ct.tune]
+        return [tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo))
+                for combo in itertools.product(*(vals for _, vals in ct.tune))]
+
+    def trial_settings(self, ct, start: tuple, point: tuple) -> tuple:
+        return ct.settings + start + point + self._window_setting()
+
+    def _window_setting(self) -> tuple:
+        return () if self.windows is None else (f"metrics.windows={toml_value(self.windows)}",)
+
+    @property
+    def total(self) -> int:
+        return sum(len(self.points(ct)) for ct in self.controllers)
+
+
+def _spec(grid: Grid) -> dict:
+    src = str(grid.path)
+    spec = grid.tuning_spec
+    if not isinstance(spec, dict):
+        raise CompareError(f"{src}: tuning: must be a table [tuning] with {', '.join(TUNING_KEYS)}")
+    for key in spec:
+        if key not in TUNING_KEYS:
+            raise CompareError(f"{src}: tuning.{key}: unknown field ([tuning] has {', '.join(TUNING_KEYS)})")
+    if not isinstance(spec.get("scenario"), str) or not spec["scenario"]:
+        raise CompareError(f"{src}: tuning.scenario: must be the training scenario's config file (relative to "
+                           "this file)")
+    if not isinstance(spec.get("description", ""), str):
+        raise CompareError(f"{src}: tuning.description: must be a string")
+    windows = spec.get("windows")
+    if windows is not None and (not isinstance(windows, dict) or not windows):
+        raise CompareError(f"{src}: tuning.windows: must be a table of metrics windows, "
+                           "{ name = [start, end], ... }")
+    return spec
+
+
+def _check_controllers(grid: Grid) -> None:
+    src = str(grid.path)
+    done = []
+    for ct in grid.controllers:
+        if ct.tune_from and ct.tune_from not in done:
+            raise CompareError(f"{src}: controllers.{ct.name}.tune_from: {ct.tune_from!r} is not a tuned "
+                               f"controller before it (tuned before it: {', '.join(done) or 'none'})")
+        n = math.prod(len(vals) for _, vals in ct.tune) if ct.tune else 0
+        if n > MAX_TRIALS:
+            raise CompareError(f"{src}: controllers.{ct.name}.tune: {n} points; at most {MAX_TRIALS}")
+        if ct.tune:
+            done.append(ct.name)
+
+
+def plan_tuning(grid: Grid) -> TuningPlan | None:
+    """The validated auto-tune of ``grid`` (None: the file has none); CompareError (contract 2)."""
+    src = str(grid.path)
+    tuned = [ct.name for ct in grid.controllers if ct.tune]
+    if grid.tuning_spec is None:
+        if tuned:
+            raise CompareError(f"{src}: controllers.{tuned[0]}.tune: needs a [tuning] table (the training "
+                               "scenario)")
+        return None
+    spec = _spec(grid)
+    if not tuned:
+        raise CompareError(f"{src}: tuning: no controller has a tune grid")
+    _check_controllers(grid)
+    path = (grid.path.parent / spec["scenario"]).resolve()
+    try:
+        raw = read_toml(path)
+        extra = _settings_of(spec.get("set"), "tuning.set", src)
+    except ConfigError as exc:
+        raise CompareError(f"{src}: tuning: {' '.join(str(exc).split())}") from None
+    base = _apply_or_fail(raw, grid.settings + extra, {}, "tuning.set", path, src)
+    plan = TuningPlan(grid, path, base, spec.get("windows"), spec.get("description", ""))
+    _refuse_evaluation_scenario(plan)
+    for ct in plan.controllers:  # every trial validated (schema, consistency, components)
+        for point in plan.points(ct):
+            where = f"controllers.{ct.name}.tune ({', '.join(point)})"
+            data = _apply_or_fail(base, plan.trial_settings(ct, (), point), {}, where, path, src)
+            _build(data, path, where, src)
+    return plan
+
+
+def _refuse_evaluation_scenario(plan: TuningPlan) -> None:
+    """Contract 2: the training scenario (without any controller's settings) must differ from
+    every evaluation scenario under every condition."""
+    grid, src = plan.grid, str(plan.grid.path)
+    mine = _comparable(_build(_copy_data(plan.base), plan.path, "tuning.set", src).to_dict())
+    for path, label in dict.fromkeys((c.path, c.scenario_label) for c in grid.cells):
+        raw = read_toml(path)
+        for cd in grid.conditions:
+            where = f"conditions.{cd.name}.set"
+            data = _apply_or_fail(raw, grid.settings + cd.settings, {}, where, path, src)
+            if _comparable(_build(data, path, where, src).to_dict()) == mine:
+                raise CompareError(f"{src}: tuning.scenario: the training scenario is the evaluation scenario "
+                                   f"{label} under condition {cd.name}; tune on another one (tuning.set: "
+                                   "another reference, other payloads)")
+
+
+def _comparable(d: dict) -> dict:
+    """A resolved config without what does not make it another scenario: its name, description,
+    metrics windows and noise seed."""
+    d = {k: v for k, v in d.items() if k not in ("name", "description", "metrics")}
+    sim = dict(d.get("simulation") or {})
+    noise = dict(sim.get("noise") or {})
+    noise.pop("seed", None)
+    sim["noise"] = noise
+    d["simulation"] = sim
+    return d
+
+
+def objective(metrics: dict) -> float:
+    """Contract 4: the mean of ln(RMS error) over the windows (or of the whole run); +inf unless ok."""
+    if metrics.get("status", "ok") != "ok":
+        return math.inf
+    windows = metrics.get("windows") or {}
+    rms = [w.get("rms_error") for w in windows.values()] if windows else [metrics.get("rms_error")]
+    if not rms or any(r is None or not math.isfinite(r) or r <= 0.0 for r in rms):
+        return math.inf
+    return sum(math.log(r) for r in rms) / len(rms)
+
+
+def _trial_record(point: tuple, metrics: dict) -> dict:
+    windows = metrics.get("windows") or {}
+    return {"set": list(point), "status": metrics.get("status", "ok"), "error": metrics.get("error"),
+            "rms_error": {k: w.get("rms_error") for k, w in windows.items()} or {"whole run": metrics.get("rms_error")},
+            "objective": (lambda x: x if math.isfinite(x) else None)(objective(metrics))}  # strict JSON
+
+
+def _tune_one(plan: TuningPlan, ct, start: tuple, *, workers, stop, progress, offset: int):
+    """Run ``ct``'s trials; (chosen settings, record) or None when stopped."""
+    from .batch import run_batch
+    src = str(plan.grid.path)
+    points = plan.points(ct)
+    scenarios = []
+    for point in points:
+        where = f"controllers.{ct.name}.tune ({', '.join(point)})"
+        data = _apply_or_fail(plan.base, plan.trial_settings(ct, start, point), {}, where, plan.path, src)
+        scenarios.append(_build(data, plan.path, where, src))
+    tick = None if progress is None else (lambda k, _n: progress(offset + k, plan.total))
+    res = run_batch(scenarios, workers=workers, stop=stop, progress=tick)
+    if res.interrupted:
+        return None
+    trials = [_trial_record(p, m) for p, m in zip(points, res.metrics)]
+    scores = [objective(m) for m in res.metrics]
+    best = min(range(len(trials)), key=lambda i: (scores[i], i))
+    if not math.isfinite(scores[best]):
+        bad = next((t for t in trials if t["error"]), trials[0])
+        raise CompareError(f"{src}: controllers.{ct.name}.tune: no trial ended ok on the training scenario "
+                           f"(first: {bad['status']}{': ' + bad['error'] if bad['error'] else ''})")
+    chosen = start + points[best]
+    return chosen, {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
+                    "trials": trials, "chosen": list(points[best]), "chosen_index": best,
+                    "objective": trials[best]["objective"]}
+
+
+def tune_grid(grid: Grid, plan: TuningPlan | None = None, *, workers=None, stop=None, progress=None) -> Grid | None:
+    """Contract 5: the grid with each tuned controller's choice applied, ``auto_tune`` its record;
+    ``grid`` itself when the file has no ``[tuning]`` or the grid is tuned already; None when
+    ``stop`` was set.  ``plan``: :func:`plan_tuning`'s (validated once)."""
+    if grid.auto_tune is not None:
+        return grid
+    plan = plan if plan is not None else plan_tuning(grid)
+    if plan is None:
+        return grid
+    chosen: dict = {}
+    record = {"scenario": str(plan.path), "set": list(_settings_of(grid.tuning_spec.get("set"), "tuning.set",
+                                                                    str(grid.path))),
+              "description": plan.description, "windows": plan.windows,
+              "objective": "the mean over the windows of ln(RMS error), +inf for a run that did not end ok",
+              "controllers": {}}
+    offset = 0
+    for ct in plan.controllers:
+        start = _start_of(plan, ct, chosen)
+        out = _tune_one(plan, ct, start, workers=workers, stop=stop, progress=progress, offset=offset)
+        if out is None:
+            return None
+        chosen[ct.name], record["controllers"][ct.name] = out
+        offset += len(plan.points(ct))
+    tuned = load_grid(grid.path, grid.extra_settings, grid.seeds_given, tuned=chosen)
+    tuned.auto_tune = record
+    return tuned
+
+
+def _start_of(plan: TuningPlan, ct, chosen: dict) -> tuple:
+    """The ``tune_from`` controller's chosen values of the keys ``ct`` does not tune itself."""
+    if not ct.tune_from:
+        return ()
+    own = {k for k, _ in ct.tune}
+    return tuple(s for s in chosen[ct.tune_from] if s.split("=", 1)[0] not in own)

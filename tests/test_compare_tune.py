@@ -1,0 +1,142 @@
+"""The auto-tune of a grid comparison (``study.tune``): each controller's own gains chosen by a
+grid search on a training scenario that is not an evaluation scenario, the choice applied to
+every cell, the procedure recorded; bad files refused in one line before anything runs."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import hsmc
+from hsmc import Scenario
+from hsmc.study import tune as T
+from hsmc.study.compare import CompareError, load_grid, run_grid
+
+CONFIGS = Path(hsmc.__file__).parent / "configs"
+SHORT = ('set = { "simulation.duration" = 3.0, "events.0.time" = 1.0, "events.1.time" = 2.0, '
+         '"metrics.transient" = 0.2, "metrics.windows" = { a = [1.2, 2.0], b = [2.2, 3.0] } }')
+TRAIN = ('[tuning]\nscenario = "{cfg}"\n'
+         'set = {{ "events.0.theta" = [6.0, 6.0], "events.1.theta" = [3.0, 3.0], "reference.amplitude" = 0.8 }}\n')
+CONTROLLERS = '''
+[controllers.asmc]
+tune = { "controller.gamma" = [2.0, 10.0, 40.0] }
+
+[controllers.asmc_k]
+tune_from = "asmc"
+tune = { "controller.k" = [60.0, 125.0] }
+
+[controllers.asmc_as_configured]
+'''
+
+
+def _file(tmp_path, body: str = CONTROLLERS, tuning: str | None = None, name="tune.toml") -> Path:
+    cfg = CONFIGS / "fig3_asmc.toml"
+    text = (f'name = "t"\nscenarios = ["{cfg}"]\n{SHORT}\n'
+            + (TRAIN.format(cfg=cfg) if tuning is None else tuning) + body)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _trial(gamma=None, k=None):
+    """One trial by hand: the training scenario with the grid's settings and the point's."""
+    sets = ["simulation.duration=3.0", "events.0.time=1.0", "events.1.time=2.0", "metrics.transient=0.2",
+            'metrics.windows={"a" = [1.2, 2.0], "b" = [2.2, 3.0]}',
+            "events.0.theta=[6.0, 6.0]", "events.1.theta=[3.0, 3.0]", "reference.amplitude=0.8"]
+    sets += [f"controller.gamma={gamma}"] if gamma is not None else []
+    sets += [f"controller.k={k}"] if k is not None else []
+    sc = Scenario.from_toml(CONFIGS / "fig3_asmc.toml", settings=sets)
+    m = sc.metrics(sc.run())
+    return sum(math.log(w["rms_error"]) for w in m["windows"].values()) / 2
+
+
+def test_each_controller_gets_the_argmin_of_its_own_grid_on_the_training_scenario(tmp_path):
+    grid = load_grid(_file(tmp_path))
+    tuned = T.tune_grid(grid, workers=2)
+    rec = tuned.auto_tune["controllers"]
+    # the objective of every trial is the mean ln(RMS) of the training run, recomputed by hand
+    by_hand = [_trial(gamma=g) for g in (2.0, 10.0, 40.0)]
+    assert [t["objective"] for t in rec["asmc"]["trials"]] == pytest.approx(by_hand, rel=0, abs=1e-12)
+    best = min(range(3), key=lambda i: by_hand[i])
+    assert rec["asmc"]["chosen_index"] == best
+    g = (2.0, 10.0, 40.0)[best]
+    assert rec["asmc"]["chosen"] == [f"controller.gamma={g!r}"]
+    # tune_from: asmc_k starts from asmc's gamma and tunes only k
+    assert rec["asmc_k"]["start"] == [f"controller.gamma={g!r}"]
+    by_hand_k = [_trial(gamma=g, k=k) for k in (60.0, 125.0)]
+    assert [t["objective"] for t in rec["asmc_k"]["trials"]] == pytest.approx(by_hand_k, rel=0, abs=1e-12)
+    kk = (60.0, 125.0)[min(range(2), key=lambda i: by_hand_k[i])]
+    assert (g, kk) != (10.0, 125.0)  # the choice differs from the configured gains: the check below can fail
+    # the choice is what every cell runs; the untuned controller runs as configured
+    cells = {c.controller: c.scenario.config.controller for c in tuned.cells}
+    assert cells["asmc"].gamma == g and cells["asmc_k"].gamma == g and cells["asmc_k"].k == kk
+    assert cells["asmc_as_configured"].gamma == 10.0 and cells["asmc_as_configured"].k == 125.0
+    assert "asmc_as_configured" not in rec
+    # the evaluation cells are not the training runs (other events), and the grid's own windows apply
+    assert [e.theta for e in tuned.cells[0].scenario.config.events] == [[4.0, 4.0], [2.0, 2.0]]
+
+
+def test_an_untuned_grid_with_tuning_is_refused_by_run_grid(tmp_path):
+    grid = load_grid(_file(tmp_path))
+    with pytest.raises(CompareError, match="tune_grid first"):
+        run_grid(grid, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+BAD = [
+    ("tuning on the evaluation scenario", dict(tuning='[tuning]\nscenario = "{cfg}"\n'),
+     "tuning.scenario: the training scenario is the evaluation scenario"),
+    ("tune_from a later controller", dict(body=CONTROLLERS.replace('tune_from = "asmc"', 'tune_from = "nope"')),
+     "controllers.asmc_k.tune_from: 'nope' is not a tuned controller before it"),
+    ("a tune that is not a list", dict(body='[controllers.a]\ntune = { "controller.gamma" = 2.0 }\n'),
+     "controllers.a.tune.controller.gamma: must be a non-empty list"),
+    ("too many points", dict(body='[controllers.a]\ntune = { "controller.gamma" = ' + str([1.0 + i for i in range(9)])
+                             + ', "controller.k" = ' + str([50.0 + i for i in range(8)]) + ' }\n'),
+     "controllers.a.tune: 72 points; at most 64"),
+    ("tune on a condition", dict(body=CONTROLLERS + '[conditions.c]\ntune = { "controller.gamma" = [1.0] }\n'),
+     "conditions.c.tune: a condition is not tuned"),
+    ("no tune anywhere", dict(body="[controllers.a]\n"), "tuning: no controller has a tune grid"),
+    ("tune without [tuning]", dict(tuning=""), "controllers.asmc.tune: needs a [tuning] table"),
+    ("a bad value in the grid", dict(body='[controllers.a]\ntune = { "controller.gamma" = [1.0, -3.0] }\n'),
+     "controllers.a.tune (controller.gamma=-3.0)"),
+    ("an unknown [tuning] field", dict(tuning=TRAIN + 'seeds = 3\n'), "tuning.seeds: unknown field"),
+]
+
+
+@pytest.mark.parametrize("label,kw,message", BAD, ids=[b[0] for b in BAD])
+def test_a_bad_auto_tune_is_one_line_naming_the_field(tmp_path, label, kw, message):
+    if "tuning" in kw:
+        kw = dict(kw, tuning=kw["tuning"].format(cfg=CONFIGS / "fig3_asmc.toml").replace("{{", "{").replace("}}", "}"))
+    with pytest.raises(CompareError) as exc:
+        T.plan_tuning(load_grid(_file(tmp_path, **kw)))
+    text = str(exc.value)
+    assert message in text and "\n" not in text and text.startswith(str(tmp_path / "tune.toml"))
+
+
+def test_the_cli_tunes_then_runs_and_states_the_procedure(tmp_path):
+    path = _file(tmp_path)
+    out = tmp_path / "out"
+    cli = [str(Path(sys.executable).parent / "hsmc")]
+    r = subprocess.run(cli + ["compare", str(path), "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "auto-tune asmc: controller.gamma=" in r.stdout and "Traceback" not in r.stderr
+    result = json.loads((out / "compare.json").read_text())
+    rec = result["auto_tune"]["controllers"]
+    assert set(rec) == {"asmc", "asmc_k"} and len(rec["asmc"]["trials"]) == 3
+    md = (out / "compare.md").read_text()
+    assert "### Auto-tune on a training scenario" in md and "**" + rec["asmc"]["chosen"][0].split("=")[1] in md
+    # the gains table gives what each ran with: the chosen gamma
+    gains = {c["controller"]: c["gains"] for c in result["cells"]}
+    g = float(rec["asmc"]["chosen"][0].split("=")[1])
+    assert gains["asmc"]["applied"]["gamma"] in (g, [g, g]) and gains["asmc_as_configured"]["applied"]["gamma"] in (
+        10.0, [10.0, 10.0])
+    # a bad file: exit 2, one line, nothing written
+    bad = _file(tmp_path, body='[controllers.a]\ntune = { "controller.gamma" = [1.0, -3.0] }\n', name="bad.toml")
+    r = subprocess.run(cli + ["compare", str(bad), "--out", str(tmp_path / "out2")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out2").exists()
