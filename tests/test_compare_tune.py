@@ -105,6 +105,28 @@ BAD = [
     ("a bad value in the grid", dict(body='[controllers.a]\ntune = { "controller.gamma" = [1.0, -3.0] }\n'),
      "controllers.a.tune (controller.gamma=-3.0)"),
     ("an unknown [tuning] field", dict(tuning=TRAIN + 'seeds = 3\n'), "tuning.seeds: unknown field"),
+    ("tuning a key outside the controller", dict(body='[controllers.a]\ntune = { "metrics.transient" = [0.1, 0.2] }\n'),
+     "controllers.a.tune.metrics.transient: only a controller's own gains are tuned"),
+    ("tuning the controller's kind", dict(body='[controllers.a]\ntune = { "controller.kind" = ["smc", "adaptive_smc"] }\n'),
+     "controllers.a.tune.controller.kind: only a controller's own gains are tuned"),
+    ("a condition changing a tuned gain", dict(body=CONTROLLERS + '[conditions.c]\nset = { "controller.gamma" = 99.0 }\n'),
+     "conditions.c.set: sets controller.gamma, which the auto-tune chooses for controllers.asmc"),
+    ("a set clashing with tune_from", dict(body=CONTROLLERS.replace('tune_from = "asmc"',
+                                                                    'tune_from = "asmc"\nset = { "controller.gamma" = 3.0 }')),
+     "controllers.asmc_k.set: sets controller.gamma, which its auto-tune chooses"),
+    ("an empty tune_from", dict(body=CONTROLLERS.replace('tune_from = "asmc"', 'tune_from = ""')),
+     "controllers.asmc_k.tune_from: must name an earlier tuned controller"),
+    ("a malformed window", dict(tuning=TRAIN + 'windows = {{ a = [2.0, 1.0] }}\n'),
+     "tuning.windows.a: must be [start, end] in seconds with start < end"),
+    ("a window after the training run", dict(tuning=TRAIN + 'windows = {{ a = [5.0, 6.0] }}\n'),
+     "tuning.windows: window a = [5, 6] s starts at or after the end of the training run (3 s)"),
+    ("a missing training file", dict(tuning='[tuning]\nscenario = "nope.toml"\n'),
+     "tuning.scenario: no such config file"),
+    ("a comparison file as the training scenario", dict(tuning='[tuning]\nscenario = "tune.toml"\n'),
+     "tuning.scenario: tune.toml is a comparison file, not a scenario config"),
+    ("the evaluation scenario with another controller only",
+     dict(tuning='[tuning]\nscenario = "{cfg}"\nset = {{ "controller.lam" = 2.0001 }}\n'),
+     "tuning.scenario: the training scenario is the evaluation scenario"),
 ]
 
 
@@ -118,6 +140,14 @@ def test_a_bad_auto_tune_is_one_line_naming_the_field(tmp_path, label, kw, messa
     assert message in text and "\n" not in text and text.startswith(str(tmp_path / "tune.toml"))
 
 
+def test_the_objective_is_the_mean_log_rms_over_the_windows():
+    w = lambda *r: {"status": "ok", "windows": {f"w{i}": {"rms_error": x} for i, x in enumerate(r)}}  # noqa: E731
+    assert T.objective(w(0.01, 0.0001)) == pytest.approx(math.log(1e-3), abs=1e-15)  # each window by its ratio
+    assert T.objective({"status": "ok", "rms_error": 0.5}) == math.log(0.5)  # no windows: the whole run
+    assert T.objective({**w(0.1), "status": "diverged"}) == math.inf
+    assert T.objective(w(0.1, None)) == math.inf and T.objective(w(0.1, 0.0)) == -math.inf
+
+
 def test_the_cli_tunes_then_runs_and_states_the_procedure(tmp_path):
     path = _file(tmp_path)
     out = tmp_path / "out"
@@ -129,12 +159,17 @@ def test_the_cli_tunes_then_runs_and_states_the_procedure(tmp_path):
     rec = result["auto_tune"]["controllers"]
     assert set(rec) == {"asmc", "asmc_k"} and len(rec["asmc"]["trials"]) == 3
     md = (out / "compare.md").read_text()
-    assert "### Auto-tune on a training scenario" in md and "**" + rec["asmc"]["chosen"][0].split("=")[1] in md
+    assert "## Auto-tune on a training scenario" in md and "**" + rec["asmc"]["chosen"][0].split("=")[1] in md
     # the gains table gives what each ran with: the chosen gamma
     gains = {c["controller"]: c["gains"] for c in result["cells"]}
     g = float(rec["asmc"]["chosen"][0].split("=")[1])
     assert gains["asmc"]["applied"]["gamma"] in (g, [g, g]) and gains["asmc_as_configured"]["applied"]["gamma"] in (
         10.0, [10.0, 10.0])
+    # the HTML report renders the trials as tables, not raw Markdown
+    from hsmc.report import build_report
+    html = build_report(out)
+    assert html.count('data-table="compare_auto_tune"') == 2 and "(chosen)" in html
+    assert "<p>## Auto-tune" not in html and "<p>- asmc" not in html
     # a bad file: exit 2, one line, nothing written
     bad = _file(tmp_path, body='[controllers.a]\ntune = { "controller.gamma" = [1.0, -3.0] }\n', name="bad.toml")
     r = subprocess.run(cli + ["compare", str(bad), "--out", str(tmp_path / "out2")], capture_output=True, text=True,

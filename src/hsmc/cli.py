@@ -812,9 +812,10 @@ def _auto_tune(T, grid, plan, workers: int, stop):
         _interrupted("interrupted during the auto-tune on the training scenario: nothing written; rerun to start "
                      "it again")
     for name, c in tuned.auto_tune["controllers"].items():
-        out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} (best of {len(c['trials'])} trials on "
-                          f"{Path(tuned.auto_tune['scenario']).name}, objective {c['objective']:.4g})",
-                          markup=False, emoji=False, highlight=False)
+        score = "-inf" if c["objective"] is None else f"{c['objective']:.4g}"
+        out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} (the best of {len(c['trials'])} trials on the "
+                          f"training scenario, {Path(tuned.auto_tune['scenario']).name} with tuning.set; objective "
+                          f"{score})", markup=False, emoji=False, highlight=False, soft_wrap=True)
     return tuned
 
 

@@ -816,7 +816,8 @@ def _compare_grid_report(folder: Path, data: dict) -> tuple[str, list, list]:
     """A grid comparison's folder (scenarios x controllers x conditions x seeds): the controllers
     and conditions, the tuning statement and gains, per scenario and condition the table of
     mean ± 95 % CI and its box plots and traces, compare.md."""
-    from .study.compare import _arms_rows, grid_figure_names, grid_gains_rows, grid_table, tuning_lines
+    from .study.compare import (_arms_rows, auto_tune_parts, grid_figure_names, grid_gains_rows, grid_table,
+                                tuning_lines)
     try:
         arms = _arms_rows(data)
         gh, gr = grid_gains_rows(data)
@@ -824,6 +825,7 @@ def _compare_grid_report(folder: Path, data: dict) -> tuple[str, list, list]:
                   for k in data["conditions"]}
         figs = grid_figure_names(data)
         tune = tuning_lines(data)
+        auto = auto_tune_parts(data["auto_tune"], mark=("", " (chosen)")) if data.get("auto_tune") else None
     except (KeyError, TypeError, AttributeError, IndexError) as exc:
         raise ValueError(f"{folder / 'compare.json'}: not a comparison this hsmc reads ({exc!r})") from None
     runs = (f"{len(data['scenarios'])} scenario(s) × {len(data['controllers'])} controllers × "
@@ -833,6 +835,9 @@ def _compare_grid_report(folder: Path, data: dict) -> tuple[str, list, list]:
                 ("gains", "Tuning and gains", "".join(f"<p>{_e(x)}</p>" for x in tune)
                  + _table(gh, gr, caption="the gains each controller ran with (applied, per joint after scaling)",
                           kind="compare_gains"))]
+    if auto is not None:
+        sections.append(("auto-tune", "Auto-tune on a training scenario", f"<p>{_e(auto[0])}</p>" + "".join(
+            f"<p>{_e(line)}</p>" + _table(header, rows, kind="compare_auto_tune") for line, header, rows in auto[1])))
     for (s, k), (header, rows) in tables.items():
         body = _table(header, rows, kind="compare", caption=f"mean ± half-width of the 95 % confidence interval "
                       f"over {data['seeds']} seeds (Student t); in parentheses the ratio to "

@@ -807,11 +807,11 @@ def _arms(data, key: str, src: str) -> list:
 
 def _tune_of(spec: dict, where: str, controller: bool, src: str) -> tuple:
     """(tune, tune_from) of a controller's table (``study.tune`` contract 1); ConfigError."""
-    tune, tune_from = spec.get("tune"), spec.get("tune_from", "")
-    if not controller and (tune is not None or tune_from):
+    tune, tune_from = spec.get("tune"), spec.get("tune_from")
+    if not controller and (tune is not None or tune_from is not None):
         raise ConfigError(f"{where}.{'tune' if tune is not None else 'tune_from'}",
                           "a condition is not tuned (tune is a controller's)", src)
-    if tune_from and (not isinstance(tune_from, str) or tune is None):
+    if tune_from is not None and (not isinstance(tune_from, str) or not tune_from or tune is None):
         raise ConfigError(f"{where}.tune_from", "must name an earlier tuned controller, beside a tune grid", src)
     if tune is None:
         return (), ""
@@ -819,8 +819,9 @@ def _tune_of(spec: dict, where: str, controller: bool, src: str) -> tuple:
         raise ConfigError(f"{where}.tune", 'must be a table { "controller.gamma" = [1.0, 4.0], ... }', src)
     for k, v in tune.items():
         if not isinstance(v, list) or not v:
-            raise ConfigError(f"{where}.tune.{k}", "must be a non-empty list of values", src)
-    return tuple((k, list(v)) for k, v in tune.items()), tune_from
+            hint = ' (a dotted key must be quoted: "controller.gamma" = [...])' if isinstance(v, dict) else ""
+            raise ConfigError(f"{where}.tune.{k}", f"must be a non-empty list of values{hint}", src)
+    return tuple((k, list(v)) for k, v in tune.items()), tune_from or ""
 
 
 def _grid_header(path: Path, data: dict, seeds) -> tuple:
@@ -1161,33 +1162,41 @@ def tuning_lines(result) -> list:
         lines.append(f"- {s}: " + ("the same applied λ, K_d and φ for every controller and condition" if t["same"]
                                    else "λ, K_d, φ differ between controllers or conditions: "
                                         + ", ".join(t["differ"]) + " (see the gains table)"))
-    return lines + (["", *auto_tune_lines(auto)] if auto else [])
+    return lines
+
+
+def auto_tune_parts(auto: dict, mark=("**", "**")) -> tuple[str, list]:
+    """The auto-tune (``study.tune``) as (its statement, per tuned controller (its line, the
+    trials' header, rows)); the chosen trial's values between ``mark``."""
+    windows = (", ".join(f"{k} {v}" for k, v in auto["windows"].items()) if auto["windows"]
+               else "the training scenario's metrics windows (the whole run without any)")
+    intro = ("Each tuned controller's own gains are chosen by a grid search on the training scenario "
+             f"{Path(auto['scenario']).name}" + (" with " + ", ".join(auto["set"]) if auto["set"] else "")
+             + f" (another scenario than the evaluated ones). Objective: {auto['objective']}; windows: {windows}. "
+             "The smallest objective wins (the first in grid order on a tie)."
+             + (f" {auto['description']}" if auto.get("description") else ""))
+    parts = []
+    for name, c in auto["controllers"].items():
+        start = (f", starting from {c['tune_from']}'s choice " + ", ".join(c["start"]) if c["tune_from"] else "")
+        line = (f"{name}: {len(c['trials'])} trials over {', '.join(c['keys'])}{start}; chosen "
+                + ", ".join(c["chosen"]) + f" (objective {_num(c['objective'])})")
+        wins = list(c["trials"][0]["rms_error"])
+        rows = [[(mark[0] if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
+                 + (mark[1] if i == c["chosen_index"] else "")]
+                + [_num(t["rms_error"].get(w)) for w in wins] + [t["status"], _num(t["objective"])]
+                for i, t in enumerate(c["trials"])]
+        parts.append((line, [", ".join(c["keys"])] + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"],
+                      rows))
+    return intro, parts
 
 
 def auto_tune_lines(auto: dict) -> list:
-    """The auto-tune (``study.tune``) in Markdown: the training scenario, the objective, per
-    tuned controller its grid's trials and the choice."""
-    windows = (", ".join(f"{k} {v}" for k, v in auto["windows"].items()) if auto["windows"]
-               else "the training scenario's own")
-    out = ["### Auto-tune on a training scenario", "",
-           "Each tuned controller's own gains are chosen by a grid search on the training scenario "
-           f"`{Path(auto['scenario']).name}`" + (" with " + ", ".join(f"`{x}`" for x in auto["set"]) if auto["set"]
-                                                 else "")
-           + f" (not an evaluation scenario). Objective: {auto['objective']}; windows: {windows}. The smallest "
-           "objective wins (the first in grid order on a tie)." + (f" {auto['description']}"
-                                                                   if auto.get("description") else "")]
-    for name, c in auto["controllers"].items():
-        start = (f", starting from {c['tune_from']}'s choice " + ", ".join(f"`{x}`" for x in c["start"])
-                 if c["tune_from"] else "")
-        out += ["", f"- **{name}**: {len(c['trials'])} trials over {', '.join(f'`{k}`' for k in c['keys'])}{start}; "
-                    f"chosen " + ", ".join(f"`{x}`" for x in c["chosen"]) + f" (objective {c['objective']:.4g})", ""]
-        wins = list(c["trials"][0]["rms_error"])
-        rows = [[("**" if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
-                 + ("**" if i == c["chosen_index"] else "")]
-                + [_num(t["rms_error"].get(w)) for w in wins] + [t["status"], _num(t["objective"])]
-                for i, t in enumerate(c["trials"])]
-        out.append(_md_table([", ".join(c["keys"])] + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"],
-                             rows))
+    """The auto-tune in Markdown (compare.md): the statement, per tuned controller its line and
+    its trials' table, the choice in bold."""
+    intro, parts = auto_tune_parts(auto)
+    out = ["## Auto-tune on a training scenario", "", intro]
+    for line, header, rows in parts:
+        out += ["", f"- {line}", "", _md_table(header, rows)]
     return out
 
 
@@ -1211,6 +1220,8 @@ def grid_markdown(result) -> str:
         out += ["Settings applied to every run: " + ", ".join(f"`{x}`" for x in r["settings"]), ""]
     out += ["## Controllers and conditions", "", _md_table(["", "name", "description", "set"], _arms_rows(r)), "",
             "## Tuning and gains", ""] + tuning_lines(r) + ["", _md_table(*grid_gains_rows(r)), ""]
+    if r.get("auto_tune"):
+        out += auto_tune_lines(r["auto_tune"]) + [""]
     figs = grid_figure_names(r)
     for s in r["scenarios"]:
         for k in r["conditions"]:

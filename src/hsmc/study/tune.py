@@ -6,17 +6,23 @@ scenario, by the same procedure for every controller (issue 16, item 4).  The co
    file), ``set`` (dotted keys, as a controller's) applied to it after the grid's top-level
    ``set``, and optionally ``windows``, the metrics windows of the objective (default: the
    training scenario's own).  A controller may have ``tune = { KEY = [values, ...], ... }``,
-   the grid of its own gains (any key the config schema takes), and ``tune_from = "NAME"``,
-   an earlier controller whose chosen values of its keys it starts from (the hybrid
-   controller adapts with adaptive SMC's law: it can take adaptive SMC's tuned Γ and then
-   tune its criterion).  A controller without ``tune`` runs as configured.
+   the grid of its own gains (keys under ``controller.``, not a ``kind``: what is scored must
+   stay the same for every trial and every controller), and ``tune_from = "NAME"``, an
+   earlier controller whose chosen values it starts from (the hybrid controller adapts with
+   adaptive SMC's law: it can take adaptive SMC's tuned Γ and then tune its criterion).  A
+   controller without ``tune`` runs as configured.
 2. **Refused** (:class:`~hsmc.study.compare.CompareError`, one line naming the file and the
-   field), before anything runs: a training scenario equal to an evaluation scenario under
-   one of the conditions (the same resolved config: tuning on it would tune to the test); a
-   ``tune`` that is not a table of non-empty lists, more than :data:`MAX_TRIALS` points, a
-   ``tune_from`` that is not an earlier tuned controller, ``tune`` on a condition, a
-   ``[tuning]`` without any ``tune`` or a ``tune`` without ``[tuning]``, and any trial whose
-   config the schema or the components refuse.
+   field), before anything runs: a training scenario whose plant, reference, events and
+   simulation are an evaluation scenario's under one of the conditions (tuning on it would
+   tune to the test; a scenario that differs only by its controller is the same scenario);
+   a ``tune`` that is not a table of non-empty lists, a key outside ``controller.`` or a
+   ``kind``, more than :data:`MAX_TRIALS` points; a ``tune_from`` that is not an earlier
+   tuned controller; a controller ``set`` or a condition ``set`` that sets a key the
+   auto-tune chooses for that controller (the choice would be overridden or would override
+   it); ``tune`` on a condition; a ``[tuning]`` without any ``tune`` or a ``tune`` without
+   ``[tuning]``; objective windows that are not ``[start, end]`` with start < end or that
+   start after the training run ends; and any trial whose config the schema or the
+   components refuse.
 3. **The trials.**  Every point of a controller's grid (the product of its lists, in file
    order, the last key fastest) is one run of the training scenario with, in this order:
    the grid's top-level ``set``, ``tuning.set``, the controller's ``set``, the ``tune_from``
@@ -25,7 +31,7 @@ scenario, by the same procedure for every controller (issue 16, item 4).  The co
 4. **The objective** of a trial is the mean over the windows of ln(RMS error) (the whole
    run's RMS error when there are no windows): each window counts by its relative error, so
    a transient window and a steady one weigh the same.  A trial that does not end ok scores
-   +inf.  The chosen point is the smallest objective, the first in grid order on a tie; a
+   +inf; a window with an RMS error of exactly 0 scores -inf (no trial is better).  The chosen point is the smallest objective, the first in grid order on a tie; a
    controller none of whose trials ends ok is an error (nothing is run).
 5. :func:`tune_grid` runs every controller's trials (``run_batch``: the workers, ``stop``,
    ``progress``), in file order (a ``tune_from`` needs its controller's choice), and returns
@@ -36,7 +42,9 @@ scenario, by the same procedure for every controller (issue 16, item 4).  The co
    choice.  ``stop`` set: None (nothing chosen).
 6. The tuned grid's identity holds its cells' resolved configs, so a rerun (a resumed grid)
    repeats the trials (seconds), makes the same choice and finds its records;
-   ``run_grid`` refuses a grid with ``[tuning]`` that has not been tuned.
+   ``run_grid`` refuses a grid with ``[tuning]`` that has not been tuned.  The trials run on
+   this machine's threads (with ``--scheduler`` only the grid runs on the cluster), and a
+   folder holding another comparison is refused after them (its identity needs the choice).
 """
 
 from __future__ import annotations
@@ -46,7 +54,7 @@ import math
 from pathlib import Path
 
 from .compare import CompareError, Grid, _apply_or_fail, _build, _copy_data, _settings_of, load_grid, toml_value
-from .config import ConfigError, read_toml
+from .config import ConfigError, parse_setting, read_toml
 
 __all__ = ["MAX_TRIALS", "TUNING_KEYS", "TuningPlan", "plan_tuning", "tune_grid", "objective"]
 
@@ -101,18 +109,38 @@ def _spec(grid: Grid) -> dict:
     return spec
 
 
-def _check_controllers(grid: Grid) -> None:
+def _check_controllers(grid: Grid) -> dict:
+    """Contract 2 for the controllers and conditions; returns per tuned controller the keys its
+    auto-tune sets (its own and those taken with ``tune_from``)."""
     src = str(grid.path)
-    done = []
+    chosen: dict = {}
     for ct in grid.controllers:
-        if ct.tune_from and ct.tune_from not in done:
+        if ct.tune_from and ct.tune_from not in chosen:
             raise CompareError(f"{src}: controllers.{ct.name}.tune_from: {ct.tune_from!r} is not a tuned "
-                               f"controller before it (tuned before it: {', '.join(done) or 'none'})")
+                               f"controller before it (tuned before it: {', '.join(chosen) or 'none'})")
+        for key, _ in ct.tune:
+            if not key.startswith("controller.") or key.rsplit(".", 1)[-1] == "kind":
+                raise CompareError(f"{src}: controllers.{ct.name}.tune.{key}: only a controller's own gains are "
+                                   "tuned (keys under controller., not a kind): the scenario, the windows and the "
+                                   "controller scored stay the same for every trial")
         n = math.prod(len(vals) for _, vals in ct.tune) if ct.tune else 0
         if n > MAX_TRIALS:
             raise CompareError(f"{src}: controllers.{ct.name}.tune: {n} points; at most {MAX_TRIALS}")
-        if ct.tune:
-            done.append(ct.name)
+        if not ct.tune:
+            continue
+        keys = {k for k, _ in ct.tune} | (chosen[ct.tune_from] if ct.tune_from else set())
+        clash = sorted(keys & {parse_setting(x)[0] for x in ct.settings})
+        if clash:
+            raise CompareError(f"{src}: controllers.{ct.name}.set: sets {clash[0]}, which its auto-tune chooses "
+                               "(tune or tune_from); remove one")
+        chosen[ct.name] = keys
+    for cd in grid.conditions:
+        for key in (parse_setting(x)[0] for x in cd.settings):
+            who = next((name for name, keys in chosen.items() if key in keys), None)
+            if who is not None:
+                raise CompareError(f"{src}: conditions.{cd.name}.set: sets {key}, which the auto-tune chooses for "
+                                   f"controllers.{who}; a condition must not change a tuned gain")
+    return chosen
 
 
 def plan_tuning(grid: Grid) -> TuningPlan | None:
@@ -130,13 +158,15 @@ def plan_tuning(grid: Grid) -> TuningPlan | None:
     _check_controllers(grid)
     path = (grid.path.parent / spec["scenario"]).resolve()
     try:
-        raw = read_toml(path)
+        raw = _training_data(path, src)
         extra = _settings_of(spec.get("set"), "tuning.set", src)
     except ConfigError as exc:
-        raise CompareError(f"{src}: tuning: {' '.join(str(exc).split())}") from None
+        raise CompareError(f"{src}: {exc.field}: {' '.join(exc.problem.split())}") from None
     base = _apply_or_fail(raw, grid.settings + extra, {}, "tuning.set", path, src)
     plan = TuningPlan(grid, path, base, spec.get("windows"), spec.get("description", ""))
-    _refuse_evaluation_scenario(plan)
+    train = _build(_copy_data(base), path, "tuning.set", src)
+    _check_windows(plan, train, src)
+    _refuse_evaluation_scenario(plan, train)
     for ct in plan.controllers:  # every trial validated (schema, consistency, components)
         for point in plan.points(ct):
             where = f"controllers.{ct.name}.tune ({', '.join(point)})"
@@ -145,11 +175,42 @@ def plan_tuning(grid: Grid) -> TuningPlan | None:
     return plan
 
 
-def _refuse_evaluation_scenario(plan: TuningPlan) -> None:
-    """Contract 2: the training scenario (without any controller's settings) must differ from
-    every evaluation scenario under every condition."""
+def _training_data(path: Path, src: str) -> dict:
+    """The training scenario's raw config; ConfigError naming ``tuning.scenario``."""
+    if not path.is_file():
+        raise ConfigError("tuning.scenario", f"no such config file: {path}", src)
+    try:
+        raw = read_toml(path)
+    except ConfigError as exc:
+        raise ConfigError("tuning.scenario", f"{path.name}: {exc.field}: {exc.problem}", src) from None
+    if "scenarios" in raw or "configs" in raw:
+        raise ConfigError("tuning.scenario", f"{path.name} is a comparison file, not a scenario config", src)
+    return raw
+
+
+def _check_windows(plan: TuningPlan, train, src: str) -> None:
+    """Contract 2: every objective window is [start, end], start < end, starting within the run."""
+    duration = train.config.simulation.duration
+    given = plan.windows is not None
+    windows = plan.windows if given else (train.to_dict().get("metrics") or {}).get("windows") or {}
+    where = "tuning.windows" if given else "tuning.windows (none given: the training scenario's metrics.windows)"
+    for name, w in windows.items():
+        ok = (isinstance(w, (list, tuple)) and len(w) == 2
+              and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in w)
+              and w[0] < w[1])
+        if not ok:
+            raise CompareError(f"{src}: tuning.windows.{name}: must be [start, end] in seconds with start < end "
+                               f"(got {w!r})")
+        if w[0] >= duration:
+            raise CompareError(f"{src}: {where}: window {name} = [{w[0]:g}, {w[1]:g}] s starts at or after the end "
+                               f"of the training run ({duration:g} s): it has no samples")
+
+
+def _refuse_evaluation_scenario(plan: TuningPlan, train) -> None:
+    """Contract 2: the training scenario's plant, reference, events and simulation must differ
+    from every evaluation scenario's under every condition."""
     grid, src = plan.grid, str(plan.grid.path)
-    mine = _comparable(_build(_copy_data(plan.base), plan.path, "tuning.set", src).to_dict())
+    mine = _comparable(train.to_dict())
     for path, label in dict.fromkeys((c.path, c.scenario_label) for c in grid.cells):
         raw = read_toml(path)
         for cd in grid.conditions:
@@ -163,8 +224,8 @@ def _refuse_evaluation_scenario(plan: TuningPlan) -> None:
 
 def _comparable(d: dict) -> dict:
     """A resolved config without what does not make it another scenario: its name, description,
-    metrics windows and noise seed."""
-    d = {k: v for k, v in d.items() if k not in ("name", "description", "metrics")}
+    metrics windows, controller and noise seed."""
+    d = {k: v for k, v in d.items() if k not in ("name", "description", "metrics", "controller")}
     sim = dict(d.get("simulation") or {})
     noise = dict(sim.get("noise") or {})
     noise.pop("seed", None)
@@ -179,8 +240,10 @@ def objective(metrics: dict) -> float:
         return math.inf
     windows = metrics.get("windows") or {}
     rms = [w.get("rms_error") for w in windows.values()] if windows else [metrics.get("rms_error")]
-    if not rms or any(r is None or not math.isfinite(r) or r <= 0.0 for r in rms):
+    if not rms or any(r is None or not math.isfinite(r) or r < 0.0 for r in rms):
         return math.inf
+    if any(r == 0.0 for r in rms):
+        return -math.inf
     return sum(math.log(r) for r in rms) / len(rms)
 
 
@@ -208,10 +271,12 @@ def _tune_one(plan: TuningPlan, ct, start: tuple, *, workers, stop, progress, of
     trials = [_trial_record(p, m) for p, m in zip(points, res.metrics)]
     scores = [objective(m) for m in res.metrics]
     best = min(range(len(trials)), key=lambda i: (scores[i], i))
-    if not math.isfinite(scores[best]):
-        bad = next((t for t in trials if t["error"]), trials[0])
-        raise CompareError(f"{src}: controllers.{ct.name}.tune: no trial ended ok on the training scenario "
-                           f"(first: {bad['status']}{': ' + bad['error'] if bad['error'] else ''})")
+    if scores[best] == math.inf:
+        bad = next((t for t in trials if t["status"] != "ok"), trials[0])
+        why = (f"{bad['status']}{': ' + bad['error'] if bad['error'] else ''}" if bad["status"] != "ok"
+               else f"ok, but an RMS error per window of {bad['rms_error']}")
+        raise CompareError(f"{src}: controllers.{ct.name}.tune: no trial gave a finite objective on the training "
+                           f"scenario (the first: {why})")
     chosen = start + points[best]
     return chosen, {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
                     "trials": trials, "chosen": list(points[best]), "chosen_index": best,
