@@ -17,8 +17,6 @@ the path they run on.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -369,9 +367,9 @@ def _toml(kind: str) -> str:
 
 
 def _cli(*args):
+    from helpers import run_cli  # `hsmc ARGS` in this process, as a subprocess would report it
     env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
-    return subprocess.run([sys.executable, "-m", "hsmc.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=300, env=env)
+    return run_cli(args, timeout=300, env=env)
 
 
 def test_cli_runs_a_baseline_and_rejects_a_bad_one_in_one_line(tmp_path):

@@ -1,4 +1,6 @@
-"""The command-line interface, run as a subprocess (the installed console script).
+"""The command-line interface: its entry point run in this process (tests/helpers.run_cli, the
+same code as the console script without a new interpreter's ~2 s), and as the installed
+console script / ``python -m hsmc.cli`` where the process matters (a run, a validate, Ctrl-C).
 
 * ``hsmc run CONFIG --out DIR`` writes trajectory.csv, metrics.json and trajectory.png;
   the CSV has the documented columns, one row per control step, and the metrics agree
@@ -9,7 +11,7 @@
 * a diverging run exits with code 1 and writes its (shorter) outputs marked diverged.
 
 The same validation through the Python API is in tests/test_config.py; here only a
-representative subset of bad configs goes through the CLI (each subprocess costs ~1 s).
+representative subset of bad configs goes through the CLI.
 """
 
 from __future__ import annotations
@@ -26,14 +28,14 @@ import pytest
 
 import hsmc
 
-from helpers import set_toml
+from helpers import run_cli, set_toml
 
 CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
 BUNDLED = sorted(p.stem for p in CONFIG_DIR.glob("*.toml"))
 ASMC_TEXT = (CONFIG_DIR / "asmc_theta8.toml").read_text()
 
 # the console script next to the interpreter (the venv's bin/); `python -m hsmc.cli` is
-# the same entry point and is used for one call below
+# the same entry point; cli(..., cmd=CLI or MODULE_CLI) runs them, cli(...) runs it in this process
 SCRIPT = Path(sys.executable).parent / "hsmc"
 CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
 MODULE_CLI = [sys.executable, "-m", "hsmc.cli"]
@@ -46,10 +48,13 @@ RTOL = 1e-8  # the CSV keeps 10 significant digits
 
 
 def cli(*args, cmd=None, cwd=None) -> subprocess.CompletedProcess:
+    """``hsmc ARGS``: in this process, or with ``cmd`` (CLI, MODULE_CLI) as a new process."""
     # a narrow terminal: a long message must still be one line (no wrapping)
     env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
-    return subprocess.run((cmd or CLI) + [str(a) for a in args], capture_output=True, text=True, timeout=300,
-                          cwd=cwd, env=env)
+    if cmd is None:
+        return run_cli(args, cwd=cwd, env=env, timeout=300)
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, timeout=300, cwd=cwd,
+                          env=env)
 
 
 def edit(*changes):
@@ -148,7 +153,8 @@ def test_run_rejects_infinite_duration(tmp_path):
 @pytest.mark.parametrize("name", BUNDLED)
 def test_validate_accepts_bundled_config(name):
     cfg = hsmc.load_config(CONFIG_DIR / f"{name}.toml")
-    proc = cli("validate", CONFIG_DIR / f"{name}.toml")
+    # one through the console script: `hsmc validate` in a new process (its URDF loaded there)
+    proc = cli("validate", CONFIG_DIR / f"{name}.toml", cmd=CLI if name == "xarm7_payload" else None)
     assert proc.returncode == 0, proc.stderr
     # no warning, but the coupling the third arm's config is shipped to show (docs/robots.md)
     expected = 2 if name == "xarm7_payload" else 0
@@ -172,7 +178,7 @@ def good_run(tmp_path_factory):
     config = tmp / "asmc_short.toml"
     config.write_text(text)
     out = tmp / "results" / "run1"  # created with its parents
-    proc = cli("run", config, "--out", out)
+    proc = cli("run", config, "--out", out, cmd=CLI)  # `hsmc run` through the console script, a new process
     return proc, out
 
 
@@ -349,3 +355,71 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130 and stderr.splitlines() == ["interrupted"], stderr
+
+
+# ----------------------------------------------------------------------------- the in-process runner
+
+def test_in_process_runner_prints_what_the_console_script_prints(tmp_path):
+    """run_cli is the console script without the new process: the same exit code, stdout and
+    stderr; a message longer than COLUMNS=80 is one line both ways (the Consoles are built
+    for the call, with its environment)."""
+    bad = tmp_path / ("a_config_file_with_a_long_name_" * 3 + ".toml")
+    bad.write_text(edit(("controller", "phi", "0.0"))(ASMC_TEXT))
+    for args, code in ((["example", "no_such_scenario"], 2), (["validate", bad], 2), (["example", "--list"], 0),
+                       (["--help"], 0), ([], 0), (["run", bad, "--out", tmp_path / "o"], 2)):
+        here, there = cli(*args), cli(*args, cmd=CLI)
+        assert (here.returncode, here.stdout, here.stderr) == (there.returncode, there.stdout, there.stderr), args
+        assert here.returncode == code, (args, here.stderr)
+        if code == 2:
+            line = assert_one_line_error(here, "error:")
+            assert len(line) > 80, line
+    assert "\x1b[" not in here.stdout  # NO_COLOR, not a terminal
+
+
+def test_in_process_runner_puts_back_what_the_cli_changes(tmp_path, monkeypatch):
+    """Signal handlers (sweep installs its own; main() un-ignores SIGINT), os.environ, the
+    working directory, sys.argv/stdout/stderr, warnings, matplotlib's rcParams and the
+    Consoles are as before each call, also after a crash (exit 1, its traceback on stderr);
+    a warning or a write to fd 2 during the call is on its stderr, as in a new process."""
+    import signal
+    import warnings
+
+    import matplotlib
+
+    from hsmc import cli as cli_mod
+
+    def state():
+        sigs = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGPIPE)}
+        return (sigs, dict(os.environ), os.getcwd(), list(sys.argv), sys.stdout, sys.stderr, list(warnings.filters),
+                warnings.showwarning, dict(matplotlib.rcParams), cli_mod.out_console, cli_mod.err_console,
+                list(cli_mod._INTERRUPT_SAID))
+
+    old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell's background job starts
+    try:
+        before = state()
+        res = run_cli(["sweep", CONFIG_DIR / "fig2_asmc.toml", "--vary", "plant.theta=uniform:4:6", "--runs", "2",
+                       "--set", "simulation.duration=0.2", "--out", "s"], cwd=tmp_path,
+                      env=dict(os.environ, HSMC_TEST_VAR="1"))
+        assert res.returncode == 0, res.stderr
+        assert (tmp_path / "s" / "summary.json").is_file() and "outputs:" in res.stdout
+        assert state() == before
+        real = cli_mod._bundled
+
+        def noisy():
+            warnings.warn("careful", RuntimeWarning)
+            os.write(2, b"written to fd 2\n")
+            return real()
+        monkeypatch.setattr(cli_mod, "_bundled", noisy)
+        res = run_cli(["example", "--list"])
+        assert res.returncode == 0 and "RuntimeWarning: careful" in res.stderr and "written to fd 2" in res.stderr
+        assert state() == before
+
+        def crash():
+            raise RuntimeError("boom")
+        monkeypatch.setattr(cli_mod, "_bundled", crash)
+        res = run_cli(["example", "--list"], cwd=tmp_path)
+        assert res.returncode == 1 and "Traceback (most recent call last)" in res.stderr
+        assert res.stderr.strip().endswith("RuntimeError: boom")
+        assert state() == before
+    finally:
+        signal.signal(signal.SIGINT, old_int)

@@ -16,8 +16,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +27,6 @@ from hsmc.study.config import ConfigError
 
 CONFIGS = Path(hsmc.__file__).parent / "configs"
 PAPER = CONFIGS / "design" / "paper.toml"
-SCRIPT = Path(sys.executable).parent / "hsmc"
-CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
 
 
 def _paper(**settings) -> D.Design:
@@ -267,8 +263,10 @@ def test_designs_that_make_no_sense_are_refused_with_the_reason(tmp_path):
 
 def _cli(*args, cwd=None):
     import os
+
+    from helpers import run_cli  # `hsmc ARGS` in this process, as a subprocess would report it
     env = dict(os.environ, COLUMNS="80", NO_COLOR="1")
-    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True, timeout=600, cwd=cwd, env=env)
+    return run_cli(args, timeout=600, cwd=cwd, env=env)
 
 
 def test_cli_design_writes_its_outputs(tmp_path):

@@ -4,8 +4,6 @@ Every test here runs the paper's two-link arm (the loop compiled for it is warm 
 UR5 and the Panda presets are checked on their own kernels and in test_nonideal_arms (slow).
 """
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -224,13 +222,13 @@ def test_bad_settings_name_the_field(field, value, words):
 
 
 def test_validate_refuses_a_delay_longer_than_the_run(tmp_path):
-    from helpers import set_toml
+    from helpers import run_cli, set_toml
     from hsmc.paper.experiments import config_path
     text = open(config_path("fig3", "alg2")).read()
     text += "\n[plant.timing]\ndelay = 50000\n"
     cfg = tmp_path / "late.toml"
     cfg.write_text(text)
-    out = subprocess.run([sys.executable, "-m", "hsmc.cli", "validate", str(cfg)], capture_output=True, text=True)
+    out = run_cli(["validate", cfg])
     assert out.returncode == 2
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "plant.timing.delay" in lines[0] and "Traceback" not in out.stderr

@@ -18,15 +18,14 @@ import hsmc
 from hsmc.study.build import apparent_inertia, design_model, gain_warnings, inertia_scale
 
 CONFIGS = Path(hsmc.__file__).parent / "configs"
-SCRIPT = Path(sys.executable).parent / "hsmc"
-CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
 SHORT = {"simulation.duration": 2.0,
          "events": [{"time": 0.5, "theta": [3.0]}, {"time": 1.2, "theta": [1.0]}],
          "metrics.windows": {"after_pickup": [0.8, 1.2], "after_drop": [1.5, 2.0]}}
 
 
 def cli(*args, cwd=None):
-    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True, timeout=600, cwd=cwd)
+    from helpers import run_cli  # `hsmc ARGS` in this process, as a subprocess would report it
+    return run_cli(args, timeout=600, cwd=cwd)
 
 
 def _toml(name):

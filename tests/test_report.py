@@ -11,7 +11,6 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,11 +21,9 @@ import hsmc
 from hsmc.report import cli_report, detect_kind, write_report
 from hsmc.study.sweep_plots import cli_plot, load_sweep, plot_sweep
 
-from helpers import set_toml
+from helpers import run_cli, set_toml
 
 CONFIG_DIR = Path(hsmc.__file__).parent / "configs"
-SCRIPT = Path(sys.executable).parent / "hsmc"
-CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 IMG = re.compile(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 HOSTILE = 'run <script>alert("x")</script> & <b>bold</b>'  # user text that must come out escaped
@@ -96,7 +93,7 @@ def run_dir(tmp_path_factory):
     config = tmp / "scenario.toml"
     config.write_text(text)
     out = tmp / "run1"
-    proc = subprocess.run(CLI + ["run", str(config), "--out", str(out)], capture_output=True, text=True, timeout=300)
+    proc = run_cli(["run", config, "--out", out], timeout=300)
     assert proc.returncode == 0, proc.stderr
     shutil.copy(config, out / "config.toml")
     return out

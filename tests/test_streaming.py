@@ -24,7 +24,9 @@ from hsmc import cli as cli_mod
 from hsmc.paper.experiments import config_path
 from hsmc.sim.results import CHUNK_ROWS, TrajectoryWriter, output_size
 
-CLI = [sys.executable, "-m", "hsmc.cli"]
+from helpers import cli_args, run_cli
+
+CLI = [sys.executable, "-m", "hsmc.cli"]  # a new process: the Ctrl-C tests
 
 
 def synthetic(rows, n=2, p=2, seed=0):
@@ -151,15 +153,14 @@ def test_cli_max_output_and_format(tmp_path):
     cfg = tmp_path / "f.toml"
     cfg.write_text(text.replace("time = 30.0", "time = 13.0").replace("after_second_jump = [34.0, 40.0]",
                                                                       "after_second_jump = [13.0, 14.0]"))
-    proc = subprocess.run(CLI + ["run", str(cfg), "--out", str(tmp_path / "pq"), "--format", "parquet",
-                                 "--max-output", "1MB"], capture_output=True, text=True)
+    proc = run_cli(cli_args(CLI + ["run", str(cfg), "--out", str(tmp_path / "pq"), "--format", "parquet",
+                                   "--max-output", "1MB"]))
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "warning: trajectory.parquet will be about 2.58 MB (14,000 samples x 23 columns), more than --max-output 1 MB"]
     table = pq.read_table(tmp_path / "pq" / "trajectory.parquet")
     assert table.num_rows == 14_000 and "theta_hat1" in table.column_names
-    bad = subprocess.run(CLI + ["run", str(cfg), "--out", str(tmp_path / "bad"), "--max-output", "lots"],
-                         capture_output=True, text=True)
+    bad = run_cli(cli_args(CLI + ["run", str(cfg), "--out", str(tmp_path / "bad"), "--max-output", "lots"]))
     assert bad.returncode == 2 and bad.stderr.strip().startswith("error: --max-output: expected a size")
     assert "Traceback" not in bad.stderr and not (tmp_path / "bad").exists()
 

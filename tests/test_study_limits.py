@@ -4,8 +4,6 @@ numpy warning); header-only and UTF-8-BOM CSVs; with_overrides indexing into lis
 taking numpy values; empty and reversed metric windows alike in rms and iae;
 run(path="bogus")."""
 
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -19,7 +17,7 @@ from hsmc.study import build as config_mod  # the sampled-reference cache lives 
 from hsmc.study.batch import run_batch
 from hsmc.study.sweep import Axis, Sweep
 
-CLI = [sys.executable, "-m", "hsmc.cli"]
+from helpers import run_cli  # `hsmc ...` in this process, as a subprocess would report it
 
 
 # ----------------------------------------------------------------------------- a sampled reference, parsed once
@@ -102,7 +100,7 @@ def test_a_header_only_csv_is_a_clear_error_without_a_numpy_warning(tmp_path):
         with pytest.raises(ConfigError) as info:
             Scenario.from_toml(cfg)
     assert info.value.field == "reference.file" and "no data rows" in info.value.problem
-    proc = subprocess.run(CLI + ["validate", str(cfg)], capture_output=True, text=True)
+    proc = run_cli(["validate", cfg])
     assert proc.returncode == 2 and "Warning" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [proc.stderr.strip()] and "reference.file" in proc.stderr
 
@@ -155,7 +153,7 @@ def test_cli_run_with_a_reference_bandwidth_of_1e300_exits_2_naming_the_field(tm
     cfg = tmp_path / "wn.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
-    proc = subprocess.run(CLI + ["run", str(cfg), "--out", str(out)], capture_output=True, text=True)
+    proc = run_cli(["run", cfg, "--out", out])
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "reference.wn" in lines[0] and "overflows" in lines[0]

@@ -1,11 +1,12 @@
 """Monte Carlo sweeps: seeded draws, validation, resumable CLI."""
 
 import json
-import subprocess
 import sys
 
 import numpy as np
 import pytest
+
+from helpers import cli_args, run_cli
 
 from hsmc import ConfigError
 from hsmc.paper.experiments import config_path, paper_scenario
@@ -52,16 +53,15 @@ def test_cli_sweep_resumes(tmp_path):
     cfg.write_text(config_path("fig2", "asmc").read_text().replace("duration = 40.0", "duration = 4.0"))
     cmd = [sys.executable, "-m", "hsmc.cli", "sweep", str(cfg), "--out", str(tmp_path / "out"),
            "--vary", "plant.theta=uniform:1:9", "--runs", "12", "--seed", "5"]
-    first = subprocess.run(cmd, capture_output=True, text=True)
+    first = run_cli(cli_args(cmd))
     assert first.returncode == 0, first.stderr
     lines = (tmp_path / "out" / "sweep.jsonl").read_text().splitlines()
     assert len(lines) == 12
-    again = subprocess.run(cmd, capture_output=True, text=True)
+    again = run_cli(cli_args(cmd))
     assert again.returncode == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"] == 12 and summary["resumed"] == 12
     assert summary["metrics"]["rms_error"]["q05"] <= summary["metrics"]["rms_error"]["median"]
-    bad = subprocess.run(cmd[:-6] + ["--vary", "plant.theta=uniform:9:1"] + ["--out", str(tmp_path / "bad")],
-                         capture_output=True, text=True)
+    bad = run_cli(cli_args(cmd[:-6] + ["--vary", "plant.theta=uniform:9:1"] + ["--out", str(tmp_path / "bad")]))
     assert bad.returncode == 2 and not (tmp_path / "bad").exists()
     assert bad.stderr.strip().count("\n") == 0 and "--vary" in bad.stderr

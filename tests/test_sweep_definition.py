@@ -1,11 +1,10 @@
 """SWEEP.toml: grids and seeded draws over any key, event schedules varied with θ, kept
 trajectories; the --vary flags are a shortcut for the same sweep."""
 
-import subprocess
-
 import numpy as np
 import pytest
 
+from helpers import cli_args, run_cli
 from test_sweep_records import CLI, records, short_config
 
 from hsmc import ConfigError, Scenario
@@ -22,10 +21,10 @@ def _write(tmp_path, body, name="SWEEP.toml"):
 def test_sweep_file_equals_the_vary_shortcut(tmp_path):
     spec = _write(tmp_path, 'runs = 4\nseed = 5\naxes = [{key = "plant.theta", dist = "uniform", low = 0.5, '
                             'high = 9.0}]\n')
-    a = subprocess.run(CLI + [str(spec), "--out", str(tmp_path / "a")], capture_output=True, text=True)
+    a = run_cli(cli_args(CLI + [str(spec), "--out", str(tmp_path / "a")]))
     assert a.returncode == 0, a.stderr
-    c = subprocess.run(CLI + [str(tmp_path / "short.toml"), "--out", str(tmp_path / "c"), "--vary",
-                              "plant.theta=uniform:0.5:9", "--runs", "4", "--seed", "5"], capture_output=True, text=True)
+    c = run_cli(cli_args(CLI + [str(tmp_path / "short.toml"), "--out", str(tmp_path / "c"), "--vary",
+                                "plant.theta=uniform:0.5:9", "--runs", "4", "--seed", "5"]))
     assert c.returncode == 0
     assert records(tmp_path / "a") == records(tmp_path / "c")
     assert (tmp_path / "a" / "sweep.json").read_text() == (tmp_path / "c" / "sweep.json").read_text()
@@ -37,7 +36,7 @@ def test_grid_times_draws_with_controller_choice_and_kept_trajectories(tmp_path)
                             '  {key = "plant.theta", dist = "uniform", low = 1.0, high = 9.0},\n'
                             '  {key = "simulation.noise.seed", dist = "integers", low = 0, high = 1000},\n]\n')
     out = tmp_path / "out"
-    res = subprocess.run(CLI + [str(spec), "--out", str(out)], capture_output=True, text=True)
+    res = run_cli(cli_args(CLI + [str(spec), "--out", str(out)]))
     assert res.returncode == 0, res.stderr
     recs = records(out)
     assert sorted(recs) == [0, 1, 2, 3] and all(r["status"] == "ok" for r in recs.values())
@@ -85,6 +84,6 @@ def test_bad_sweep_files_are_one_line_errors(tmp_path, body, field):
     with pytest.raises(ConfigError) as info:
         load_sweep(spec)
     assert info.value.field == field
-    res = subprocess.run(CLI + [str(spec), "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    res = run_cli(cli_args(CLI + [str(spec), "--out", str(tmp_path / "o")]))
     assert res.returncode == 2 and res.stderr.strip().count("\n") == 0 and field in res.stderr
     assert not (tmp_path / "o").exists()

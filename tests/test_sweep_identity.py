@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from helpers import cli_args, run_cli
 from test_sweep_records import CLI, records, short_config, sweep
 
 from hsmc import Scenario
@@ -38,8 +39,8 @@ def test_a_different_sweep_is_refused_unless_force_new(tmp_path):
         assert res.returncode == 2
         assert res.stderr.strip().count("\n") == 0 and "different sweep" in res.stderr and "--force-new" in res.stderr
         assert (out / "sweep.jsonl").read_bytes() == before
-    other_vary = subprocess.run(CLI + [str(cfg), "--out", str(out), "--vary", "plant.q0=normal:2:0.1", "--runs", "4",
-                                       "--seed", "5"], capture_output=True, text=True)
+    other_vary = run_cli(cli_args(CLI + [str(cfg), "--out", str(out), "--vary", "plant.q0=normal:2:0.1", "--runs",
+                                         "4", "--seed", "5"]))
     assert other_vary.returncode == 2 and "different sweep" in other_vary.stderr
     # the same sweep again is fine (resumes everything) ...
     same = sweep(cfg, out, runs=4, seed=5)
@@ -59,11 +60,11 @@ def test_a_locked_folder_is_refused(tmp_path):
     out.mkdir()
     with open(out / ".lock", "w") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        res = sweep(cfg, out, runs=3)
+        res = sweep(cfg, out, runs=3, process=True)  # the lock is another process's
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip().count("\n") == 0 and "another hsmc sweep is running" in res.stderr
     assert not (out / "sweep.jsonl").exists()
-    assert sweep(cfg, out, runs=3).returncode == 0  # the lock is gone with its holder
+    assert sweep(cfg, out, runs=3, process=True).returncode == 0  # the lock is gone with its holder
 
 
 @pytest.mark.slow
@@ -88,7 +89,6 @@ def test_two_concurrent_sweeps_do_not_duplicate_work(tmp_path):
 
 def test_bad_input_leaves_no_folder(tmp_path):
     cfg = short_config(tmp_path)
-    res = subprocess.run(CLI + [str(cfg), "--out", str(tmp_path / "o"), "--vary", "plant.nope=uniform:0:1"],
-                         capture_output=True, text=True)
+    res = run_cli(cli_args(CLI + [str(cfg), "--out", str(tmp_path / "o"), "--vary", "plant.nope=uniform:0:1"]))
     assert res.returncode == 2 and "plant.nope" in res.stderr and not (tmp_path / "o").exists()
     assert not os.path.exists(tmp_path / "o")

@@ -12,9 +12,11 @@ import time
 
 import pytest
 
+from helpers import cli_args, run_cli
+
 from hsmc.paper.experiments import config_path
 
-CLI = [sys.executable, "-m", "hsmc.cli", "sweep"]
+CLI = [sys.executable, "-m", "hsmc.cli", "sweep"]  # a new process: the signal and concurrency tests
 
 
 def short_config(tmp_path, duration=3.0, name="short.toml"):
@@ -30,9 +32,12 @@ def short_config(tmp_path, duration=3.0, name="short.toml"):
     return path
 
 
-def sweep(cfg, out, *extra, runs=12, seed=5, **kw):
+def sweep(cfg, out, *extra, runs=12, seed=5, process=False, **kw):
+    """``hsmc sweep`` in this process (tests/helpers.run_cli), or with ``process`` a new one."""
     cmd = CLI + [str(cfg), "--out", str(out), "--vary", "plant.theta=uniform:0.5:10", "--runs", str(runs),
                  "--seed", str(seed), *extra]
+    if not process:
+        return run_cli(cli_args(cmd), timeout=120, **kw)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120, **kw)
 
 
@@ -163,7 +168,7 @@ def test_a_signal_stops_the_sweep_and_a_rerun_completes_it(tmp_path, sig, count)
     import pyarrow.parquet as pq
     table = pq.read_table(out / "results.parquet")
     assert table.num_rows == n and sorted(table.column("run_id").to_pylist()) == sorted(r["id"] for r in records(out).values())
-    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    again = run_cli(cli_args(cmd), timeout=120)  # the rerun needs no new process
     assert again.returncode == 0, again.stderr
     resumed = records(out)
     summary = json.loads((out / "summary.json").read_text())
@@ -171,8 +176,7 @@ def test_a_signal_stops_the_sweep_and_a_rerun_completes_it(tmp_path, sig, count)
     assert pq.read_table(out / "results.parquet").num_rows == RUNS
     if (sig, count) != (signal.SIGINT, 1):
         return
-    fresh = subprocess.run(cmd[:6] + [str(tmp_path / "fresh")] + cmd[7:], capture_output=True, text=True,
-                           timeout=120)
+    fresh = run_cli(cli_args(cmd[:6] + [str(tmp_path / "fresh")] + cmd[7:]), timeout=120)
     assert fresh.returncode == 0
     assert resumed == records(tmp_path / "fresh")
 
@@ -200,7 +204,7 @@ def test_bad_numbers_are_one_line_errors_and_leave_nothing(tmp_path):
         out = tmp_path / f"out{field}{extra[1]}"
         cmd = CLI + [str(cfg), "--out", str(out), "--vary", "plant.theta=uniform:0.5:10", *extra]
         start = time.monotonic()
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        res = run_cli(cli_args(cmd), timeout=60)
         assert res.returncode == 2, (extra, res.stderr)
         assert res.stderr.strip().count("\n") == 0 and field in res.stderr and "Traceback" not in res.stderr
         assert not out.exists()

@@ -3,10 +3,10 @@ schema, drawn values in every record, window metrics in summary.json, rich outpu
 without emoji or markup."""
 
 import json
-import subprocess
 
 import pyarrow.parquet as pq
 
+from helpers import cli_args, run_cli
 from test_sweep_records import CLI, records, short_config, sweep
 
 from hsmc import Scenario, run_batch
@@ -62,8 +62,7 @@ def test_no_emoji_or_markup_in_messages(tmp_path):
     cfg = short_config(tmp_path)
     text = cfg.read_text().replace('name = "fig3_alg2"', 'name = "x:a:y [bold]z[/bold]"')
     cfg.write_text(text)
-    bad = subprocess.run(CLI + [str(cfg), "--out", str(tmp_path / "o"), "--vary", "plant.theta=uniform:a:b"],
-                         capture_output=True, text=True)
+    bad = run_cli(cli_args(CLI + [str(cfg), "--out", str(tmp_path / "o"), "--vary", "plant.theta=uniform:a:b"]))
     assert bad.returncode == 2 and "'uniform:a:b'" in bad.stderr and "\U0001f170" not in bad.stderr
     ok = sweep(cfg, tmp_path / "o2", runs=2)
     assert ok.returncode == 0, ok.stderr

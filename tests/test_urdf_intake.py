@@ -16,8 +16,6 @@ Runs are 0.05 s long on the loop specialisations the other URDF tests use.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,8 +26,6 @@ from hsmc.models.catalog import RobotSpecError, make_robot
 
 pin = pytest.importorskip("pinocchio")
 
-SCRIPT = Path(sys.executable).parent / "hsmc"
-CLI = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "hsmc.cli"]
 
 
 # ----------------------------------------------------------------------------- tiny URDFs
@@ -82,7 +78,8 @@ def _write_config(tmp_path, data) -> Path:
 
 
 def cli(*args, cwd=None):
-    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True, timeout=300, cwd=cwd)
+    from helpers import run_cli  # `hsmc ARGS` in this process, as a subprocess would report it
+    return run_cli(args, timeout=300, cwd=cwd)
 
 
 def assert_one_line(proc, *fragments):
