@@ -417,10 +417,16 @@ def test_grid_resumes_after_an_interruption_with_the_same_records(grid_run, tmp_
     from hsmc.study.sweep import SweepFolderError
     spec, _, data, _ = grid_run
     grid = C.load_grid(spec)
-    stop = threading.Event()
-    out = tmp_path / "out"
-    res, records, _ = C.run_grid(grid, out, workers=1, stop=stop,
-                                 progress=lambda done, total: stop.set() if done >= 3 else None)
+    # the stop must land while runs are in flight: the 8 runs (about 2.5 ms each) are handed to
+    # the pool at once, and on a loaded machine all of them may end before it does; then the
+    # batch is complete, not interrupted, and the attempt is repeated in a fresh folder
+    for attempt in range(5):
+        stop = threading.Event()
+        out = tmp_path / f"out{attempt}"
+        res, records, _ = C.run_grid(grid, out, workers=1, stop=stop,
+                                     progress=lambda done, total, stop=stop: stop.set() if done >= 3 else None)
+        if res.interrupted:
+            break
     assert res.interrupted and records is None
     kept = (out / C.GRID_RECORDS).read_text().splitlines()
     assert 3 <= len(kept) < 8
