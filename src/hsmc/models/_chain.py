@@ -401,6 +401,12 @@ def _put6(ws, o, x0, x1, x2, x3, x4, x5):
 
 
 @njit(**JIT)
+def _add6(x0, x1, x2, x3, x4, x5, y0, y1, y2, y3, y4, y5):
+    """x + y for two 6-vectors (a sum of spatial forces)."""
+    return x0 + y0, x1 + y1, x2 + y2, x3 + y3, x4 + y4, x5 + y5
+
+
+@njit(**JIT)
 def _advance(ws, o, x, v0, v1, v2, v3, v4, v5):
     """v + S x for the motion S = ws[o:o+6] (a velocity or acceleration across one joint)."""
     return (v0 + ws[o] * x, v1 + ws[o + 1] * x, v2 + ws[o + 2] * x,
@@ -440,26 +446,24 @@ def _add_column(ws, W, k, b, f0, f1, f2, f3, f4, f5):
 # ----------------------------------------------------------------------------- kinematics
 
 @njit(**JIT)
+def _mat3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b00, b01, b02, b10, b11, b12, b20, b21, b22):
+    """The 3 x 3 product A B, both row-major, as 9 values."""
+    return (a00 * b00 + a01 * b10 + a02 * b20,
+            a00 * b01 + a01 * b11 + a02 * b21,
+            a00 * b02 + a01 * b12 + a02 * b22,
+            a10 * b00 + a11 * b10 + a12 * b20,
+            a10 * b01 + a11 * b11 + a12 * b21,
+            a10 * b02 + a11 * b12 + a12 * b22,
+            a20 * b00 + a21 * b10 + a22 * b20,
+            a20 * b01 + a21 * b11 + a22 * b21,
+            a20 * b02 + a21 * b12 + a22 * b22)
+
+
+@njit(**JIT)
 def _pre_motion(reals, oj, r00, r01, r02, r10, r11, r12, r20, r21, r22):
     """R_par E for joint placement E = reals[oj:oj+9] (row-major) and the parent's rotation R_par."""
-    e00 = reals[oj]
-    e01 = reals[oj + 1]
-    e02 = reals[oj + 2]
-    e10 = reals[oj + 3]
-    e11 = reals[oj + 4]
-    e12 = reals[oj + 5]
-    e20 = reals[oj + 6]
-    e21 = reals[oj + 7]
-    e22 = reals[oj + 8]
-    return (r00 * e00 + r01 * e10 + r02 * e20,
-            r00 * e01 + r01 * e11 + r02 * e21,
-            r00 * e02 + r01 * e12 + r02 * e22,
-            r10 * e00 + r11 * e10 + r12 * e20,
-            r10 * e01 + r11 * e11 + r12 * e21,
-            r10 * e02 + r11 * e12 + r12 * e22,
-            r20 * e00 + r21 * e10 + r22 * e20,
-            r20 * e01 + r21 * e11 + r22 * e21,
-            r20 * e02 + r21 * e12 + r22 * e22)
+    return _mat3(r00, r01, r02, r10, r11, r12, r20, r21, r22, reals[oj], reals[oj + 1], reals[oj + 2],
+                 reals[oj + 3], reals[oj + 4], reals[oj + 5], reals[oj + 6], reals[oj + 7], reals[oj + 8])
 
 
 @njit(**JIT)
@@ -488,15 +492,7 @@ def _revolute(kd, c, s, ax, ay, az, b00, b01, b02, b10, b11, b12, b20, b21, b22)
     g20 = t * ax * az - s * ay
     g21 = t * ay * az + s * ax
     g22 = c + t * az * az
-    return (b00 * g00 + b01 * g10 + b02 * g20,
-            b00 * g01 + b01 * g11 + b02 * g21,
-            b00 * g02 + b01 * g12 + b02 * g22,
-            b10 * g00 + b11 * g10 + b12 * g20,
-            b10 * g01 + b11 * g11 + b12 * g21,
-            b10 * g02 + b11 * g12 + b12 * g22,
-            b20 * g00 + b21 * g10 + b22 * g20,
-            b20 * g01 + b21 * g11 + b22 * g21,
-            b20 * g02 + b21 * g12 + b22 * g22)
+    return _mat3(b00, b01, b02, b10, b11, b12, b20, b21, b22, g00, g01, g02, g10, g11, g12, g20, g21, g22)
 
 
 @njit(**JIT)
@@ -636,12 +632,7 @@ def _sl_known(ints, reals, ws, a, y0):
                 g0, g1, g2, g3, g4, g5 = _sl_force(ws, KS * i + 18, ws[o + 12], ws[o + 13], ws[o + 14],
                                                    ws[o + 15] + l0, ws[o + 16] + l1, ws[o + 17] + l2,
                                                    p00, p11, p22, p01, p02, p12)
-                f0 += g0
-                f1 += g1
-                f2 += g2
-                f3 += g3
-                f4 += g4
-                f5 += g5
+                f0, f1, f2, f3, f4, f5 = _add6(f0, f1, f2, f3, f4, f5, g0, g1, g2, g3, g4, g5)
             y0[i] = _dot_s(ws, KS * i + 12, f0, f1, f2, f3, f4, f5)
     else:
         for i in range(n):
@@ -710,12 +701,7 @@ def chain_momentum(ints, reals, ws, x, W, w0):
                 o = z + 6 * i
                 g0, g1, g2, g3, g4, g5 = _inertia_apply(ws, KS * i + 18, ws[o], ws[o + 1], ws[o + 2],
                                                         ws[o + 3], ws[o + 4], ws[o + 5])
-                f0 += g0
-                f1 += g1
-                f2 += g2
-                f3 += g3
-                f4 += g4
-                f5 += g5
+                f0, f1, f2, f3, f4, f5 = _add6(f0, f1, f2, f3, f4, f5, g0, g1, g2, g3, g4, g5)
             w0[i] = _dot_s(ws, KS * i + 12, f0, f1, f2, f3, f4, f5)
     else:
         for i in range(n):
@@ -779,20 +765,10 @@ def _fb_known(ints, reals, ws, w20):
         if ints[ohp + i] != 0:
             ow = KS * i + 18
             e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, g0, g1, g2, g3, g4, g5)
-            G0 += e0
-            G1 += e1
-            G2 += e2
-            G3 += e3
-            G4 += e4
-            G5 += e5
+            G0, G1, G2, G3, G4, G5 = _add6(G0, G1, G2, G3, G4, G5, e0, e1, e2, e3, e4, e5)
             e0, e1, e2, e3, e4, e5 = _inertia_apply(ws, ow, ws[o], ws[o + 1], ws[o + 2],
                                                     ws[o + 3], ws[o + 4], ws[o + 5])
-            H0 += e0
-            H1 += e1
-            H2 += e2
-            H3 += e3
-            H4 += e4
-            H5 += e5
+            H0, H1, H2, H3, H4, H5 = _add6(H0, H1, H2, H3, H4, H5, e0, e1, e2, e3, e4, e5)
         w20[i] = _dot_s(ws, KS * i + 12, G0, G1, G2, G3, G4, G5) - _dot_s(ws, o + 6, H0, H1, H2, H3, H4, H5)
 
 
