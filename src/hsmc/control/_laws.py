@@ -388,13 +388,20 @@ def weighted_distance(theta, ref, weight):
 
 
 @njit(**JIT)
+def payload_into(thetas, i, keep, out):
+    """out[:keep] = candidate i's first ``keep`` entries (its payload; ``control._step``
+    contract 2b); the rest of ``out`` is left as it is."""
+    for a in range(keep):
+        out[a] = thetas[i, a]
+
+
+@njit(**JIT)
 def candidate_into(thetas, i, theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out):
     """Candidate i as the measured criterion sees it, into ``out``: its first ``keep`` entries
     (the payload), and for the rest (the model's friction, ``control._step`` contract 2b) the
     friction the data prefer for that payload (:func:`friction_profile_into`).  keep = p: the
     candidate as it is.  work_a, work_l are p x p and work_r p scratch buffers."""
-    for a in range(keep):
-        out[a] = thetas[i, a]
+    payload_into(thetas, i, keep, out)
     if keep < bvec.shape[0]:
         friction_profile_into(theta_hat, keep, rmat, bvec, mu, lo, hi, work_a, work_l, work_r, out)
 

@@ -245,10 +245,8 @@ def _reset(P, X, W, target, tau):
     if P.law.fric_at < X.theta_hat.shape[0] and P.crit.kind == CRIT_MEASURED and P.sup.algorithm != SUP_ALG1:
         _candidate(P, X, W, target, W.th_cand)  # the payload and the friction its data prefer (2b)
         L.copy_into(W.th_cand, X.theta_hat)
-    else:
-        row = P.table.thetas[target]
-        for i in range(P.law.fric_at):  # the payload's entries; the estimate keeps its friction (2b)
-            X.theta_hat[i] = row[i]
+    else:  # the payload's entries; the estimate keeps its friction (2b)
+        L.payload_into(P.table.thetas, target, P.law.fric_at, X.theta_hat)
     _law(P, W, X.theta_hat, target, tau)
     return target
 
@@ -257,9 +255,8 @@ def _reset(P, X, W, target, tau):
 def _judged(P, X, W, idx):
     """Candidate idx's own law tau^i(theta_i) of eq. (5) into W.tau_i; with friction in the model
     theta_i is its payload with the estimate's friction (the friction in the loop; 2b)."""
-    row = P.table.thetas[idx]
-    for i in range(W.th_cand.shape[0]):
-        W.th_cand[i] = row[i] if i < P.law.fric_at else X.theta_hat[i]
+    L.copy_into(X.theta_hat, W.th_cand)
+    L.payload_into(P.table.thetas, idx, P.law.fric_at, W.th_cand)
     _law(P, W, W.th_cand, idx, W.tau_i)
 
 

@@ -376,10 +376,10 @@ class Scenario:
             eff = np.asarray(base.kd, float)
             if getattr(base, "boundary", "sat") != "sign":  # inside the boundary layer K sat(S/phi) = (K/phi) S
                 eff = eff + np.asarray(base.k, float) / np.asarray(base.phi, float)
-            pv = {"theta": np.asarray(comp.theta)[:design.p], "q0": comp.q0}
-            plant_theta = np.asarray(comp.theta)[:design.p] if model.p == len(comp.theta) else None
-            out += gain_warnings(design, comp.q0, design_theta(c, pv), eff, comp.timing.control_period, upper,
-                                 scaled=c.gains == "scaled", plant_theta=plant_theta)
+            theta = np.asarray(comp.theta)[:design.p]
+            out += gain_warnings(design, comp.q0, design_theta(c, {"theta": theta, "q0": comp.q0}), eff,
+                                 comp.timing.control_period, upper, scaled=c.gains == "scaled",
+                                 plant_theta=theta if model.p == len(comp.theta) else None)
         out += self._friction_warnings(comp)
         self._warnings = tuple(out)
         return out
