@@ -16,6 +16,7 @@ the path they run on.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -63,7 +64,7 @@ def max_step(tau, after: int) -> float:
 def test_pd_gravity_ur5_exact_hold_with_true_model_and_predicted_offset_with_wrong_payload():
     hold = {"kind": "sinusoid", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "offset": Q0}
     sc, tr = run(ur5({"kind": "pd_gravity", "theta_hat": [3.0]}, ref=hold, dur=1.0))
-    assert tr.path == "general"
+    assert tr.path == "fast"
     # the true model's gravity balances the plant at rest: the pose is held to rounding
     assert np.abs(tr.e).max() < 1e-12
     sc, tr = run(ur5({"kind": "pd_gravity", "theta_hat": [0.0]}, ref=hold, dur=4.0))
@@ -323,15 +324,83 @@ KINDS = {"pd_gravity": {"kind": "pd_gravity"},
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
 def test_baseline_paths(kind):
-    sc = Scenario(parse_config(paper(KINDS[kind], dur=0.05)))
-    if kind == "computed_torque_nominal":  # the built-in law with a fixed estimate: compiled
-        assert sc.run().path == "fast"
-        return
-    assert sc.run().path == "general"  # "auto" picks the general path
-    with pytest.raises(ValueError) as info:
-        sc.run(path="fast")
-    msg = str(info.value)
-    assert "\n" not in msg and "is a Python controller" in msg, msg
+    """Every baseline runs compiled ("auto" picks the fast path; control._baselines) and the
+    numpy law on the general path gives the same trajectory: the paper's arm through a
+    parameter jump (switching and tuning switches), to 1e-9."""
+    sc = Scenario(parse_config(paper(KINDS[kind], dur=2.5, events=[{"time": 1.0, "theta": [4.0, 4.0]}])))
+    fast = sc.run()
+    assert fast.path == "fast"
+    general = sc.run(path="general")
+    assert general.path == "general"
+    _same(fast, general)
+    if kind == "switching_tuning":
+        assert len(fast.switches) >= 1  # the comparison covers a switch and the re-initialisation
+        assert [(w.source, w.target) for w in fast.switches] == [(w.source, w.target) for w in general.switches]
+
+
+def _same(a, b, tol=1e-9):
+    """The states to ``tol``; torques and estimates to ``tol`` of their largest value (composite adaptation
+    with p = 13 inverts an ill-conditioned P^-1 each sample: numpy's and numba's LAPACK calls then differ
+    by 2e-10 to 4e-10 of the largest torque and estimate, bounded over the run)."""
+    assert a.status == b.status == "ok"
+    for name in ("q", "dq", "e"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=tol, err_msg=name)
+    for name in ("tau", "theta_hat"):
+        ref = getattr(b, name)
+        np.testing.assert_allclose(getattr(a, name), ref, rtol=0, atol=tol * max(1.0, float(np.abs(ref).max())),
+                                   err_msg=name)
+    np.testing.assert_array_equal(a.candidate, b.candidate)
+
+
+UR5_BASELINES = {"pd_gravity": {"kind": "pd_gravity"},
+                 "super_twisting": {"kind": "super_twisting"},
+                 "switching_tuning": {"kind": "switching_tuning", "k": 5.0, "phi": 0.05, "gamma": 2.0,
+                                      "theta_hat0": [0.0], "lower": [0.0], "upper": [5.0], "delta": [0.25],
+                                      "candidates": {"kind": "diagonal", "lower": 0.0, "upper": 5.0, "step": 0.25}},
+                 "composite_adaptive": {"kind": "composite_adaptive", "k": 5.0, "phi": 0.05, "gamma": 2.0,
+                                        "lower": [0.0], "upper": [5.0], "delta": [0.25]},
+                 "concurrent_learning": {"kind": "concurrent_learning", "k": 5.0, "phi": 0.05, "gamma": 2.0,
+                                         "lower": [0.0], "upper": [5.0], "delta": [0.25], "window": 0.05}}
+
+#: the UR5's real-arm non-idealities at once (docs/nonidealities.md): friction, the URDF's limits with a lag, a
+#: 500 Hz period with a delay and drops, noisy applied torque and measurements (no encoders: a rounding
+#: difference between the two forms can flip a count, which a discontinuous quantizer then amplifies)
+UR5_REAL = {"plant": {"friction": {"preset": "ur_residual"}, "actuator": {"torque_limit": "urdf", "lag_ms": 2.0},
+                      "timing": {"delay": 1, "drop_rate": 0.02}}}
+
+
+@pytest.mark.parametrize("kind", sorted(UR5_BASELINES) + ["composite_adaptive+friction", "concurrent_learning+friction"])
+def test_baseline_compiled_matches_numpy_law_on_the_ur5_with_non_idealities(kind):
+    """The compiled sample and the numpy law agree to 1e-9 on the UR5 through a payload pick-up, with
+    friction, actuator limits and lag, delay, drops and noise all on (and so does the model with
+    friction in it for the adaptive ones)."""
+    ctrl = dict(UR5_BASELINES[kind.removesuffix("+friction")])
+    if kind.endswith("+friction"):  # p = 13: the payload and each joint's viscous and Coulomb friction
+        ctrl.update({"friction": {"terms": "viscous+coulomb"}, "lower": 0.0, "upper": 30.0, "delta": 0.25})
+    data = ur5(ctrl, dur=1.2, theta=0.0, events=[{"time": 0.4, "theta": [3.0]}],
+               noise={"q": 1e-5, "dq": 1e-4, "seed": 3})
+    data["plant"].update(UR5_REAL["plant"])
+    data["simulation"].update({"control_period": 0.002, "dt": 0.0005})
+    sc = Scenario(parse_config(data))
+    fast, general = sc.run(), sc.run(path="general")
+    assert fast.path == "fast"
+    _same(fast, general)
+    assert fast.theta_hat.shape[1] == (13 if kind.endswith("+friction") else 1)
+    assert np.ptp(fast.theta_hat) > 0 or kind in ("pd_gravity", "super_twisting")  # the estimate moved
+
+
+def test_a_subclass_of_a_baseline_runs_its_own_law_on_the_general_path():
+    """The compiled sample is the built-in law's: a subclass, which may change it, is not compiled."""
+    from hsmc.control.super_twisting import SuperTwisting
+    from hsmc.sim.compiled import unsupported_reason
+
+    class Mine(SuperTwisting):
+        pass
+
+    comp = Scenario(parse_config(paper(KINDS["super_twisting"], dur=0.05))).components()
+    assert unsupported_reason(comp) is None
+    mine = dataclasses.replace(comp, controller=Mine(comp.controller.model))
+    assert "Mine is not built in" in unsupported_reason(mine)
 
 
 @pytest.mark.parametrize("change, field, words", [

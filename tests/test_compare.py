@@ -496,24 +496,41 @@ def test_grid_takes_any_dotted_override_as_set_does(tmp_path):
 
 @pytest.mark.slow
 def test_the_documented_paper_grid_is_what_the_code_gives(tmp_path):
-    """docs/comparison.md's Fig. 3 grid (docs/results/compare_paper/compare.json) reproduces."""
+    """docs/comparison.md's Fig. 3 grid (docs/results/compare_paper/compare.json, ten controllers x two
+    conditions x 20 seeds) reproduces: every cell's gains and the per-seed value of every metric on the
+    first 2 seeds (seeds = 2: 40 of its 400 runs), and what the docs say of it."""
     root = Path(__file__).resolve().parents[1]
     doc = json.loads((root / "docs" / "results" / "compare_paper" / "compare.json").read_text())
-    grid = C.load_grid(CONFIG_DIR / "compare" / "paper.toml")
+    assert doc["seeds"] == 20 and len(doc["controllers"]) == 10
+    grid = C.load_grid(CONFIG_DIR / "compare" / "paper.toml", seeds=2)
     res, records, _ = C.run_grid(grid, tmp_path / "out")
     fresh = C.build_grid_result(grid, records)
     from hsmc.study.batch import strict_json
     fresh = json.loads(json.dumps(strict_json(fresh)))
     for old, new in zip(doc["cells"], fresh["cells"], strict=True):
-        assert new["metrics"] == old["metrics"] and new["gains"] == old["gains"], (old["controller"], old["condition"])
+        where = (old["controller"], old["condition"])
+        assert new["gains"] == old["gains"], where
+        assert set(new["metrics"]) == set(old["metrics"]), where
+        for key, m in new["metrics"].items():
+            assert m["values"] == old["metrics"][key]["values"][:2], (where, key)
     assert fresh["tuning"] == {"fig3_alg2": {"same": True, "differ": []}}
-    by = {(c["controller"], c["condition"]): c["metrics"] for c in fresh["cells"]}
+    by = {(c["controller"], c["condition"]): c["metrics"] for c in doc["cells"]}
     # what the docs say of it
     h, a = by["hybrid", "ideal"], by["adaptive_smc", "ideal"]
     assert a["windows.before_jump.rms_error"]["mean"] > 200 * h["windows.before_jump.rms_error"]["mean"]
     assert h["change_1.peak_error"]["mean"] < a["change_1.peak_error"]["mean"]
     assert h["change_2.peak_error"]["mean"] > a["change_2.peak_error"]["mean"]  # where the hybrid loses
-    assert h["change_2.reidentification"]["values"] == pytest.approx([2.087] * 5, abs=1e-9)
+    assert h["change_2.reidentification"]["values"] == pytest.approx([2.087] * 20, abs=1e-9)
+    rms = {k: {w: by[k][f"windows.{w}.rms_error"]["mean"] for w in ("before_jump", "between_jumps",
+                                                                     "after_second_jump")} for k in by}
+    for cond in ("ideal", "noisy"):
+        # after the second jump the hybrid has the lowest error of all ten, computed torque with the true model
+        # included; between the jumps switching and tuning beats it, and before the first jump composite
+        # adaptation does (docs/comparison.md)
+        assert all(rms["hybrid", cond]["after_second_jump"] < rms[k]["after_second_jump"]
+                   for k in rms if k[1] == cond and k[0] != "hybrid"), cond
+        assert rms["switching_tuning", cond]["between_jumps"] < rms["hybrid", cond]["between_jumps"]
+        assert rms["composite_adaptive", cond]["before_jump"] < rms["hybrid", cond]["before_jump"]
 
 
 @pytest.mark.slow

@@ -5,7 +5,9 @@ compiled source) each loop specialisation costs 60-90 s of CPU to compile.  Run 
 two processes, one per core, they compile side by side instead of one after another inside
 the first tests that need them (and in both test workers at once); the test workers then
 load them from the disk cache (``_jit.py``).  The groups split the compiled entry points
-between them, none compiled twice, at about the same CPU time each.  Nothing is asserted: the tests check the numbers.
+between them, none compiled twice, at about the same CPU time each (the baselines' sample,
+which both need, is compiled by one while the other compiles what does not need it, and
+waits for it: ``_baselines_first``).  Nothing is asserted: the tests check the numbers.
 
     python tests/warm_cache.py            # both groups, in two processes
     python tests/warm_cache.py two_link   # one group in this process
@@ -13,12 +15,16 @@ between them, none compiled twice, at about the same CPU time each.  Nothing is 
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 CONFIGS = Path(__file__).resolve().parents[1] / "src" / "hsmc" / "configs"
+#: the file the two-link group writes once the baselines' sample is in the cache (_baselines_first)
+SYNC = "HSMC_WARM_CACHE_BASELINES"
 
 
 def two_link() -> None:
@@ -29,6 +35,7 @@ def two_link() -> None:
     import numpy as np
 
     import hsmc
+    _baselines_first()
     sc = hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
@@ -49,11 +56,31 @@ def two_link() -> None:
                           hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))
     hsmc.simulate(robot, [8.0, 8.0], [2.0, 2.0], [0.0, 0.0], hsmc.PrefilteredSquareWave(), ctrl,
                   hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))  # init_state, sliding, decide
-    # last, when the chain group has cached the chain kernels its loop calls (loaded here, not
-    # compiled twice): the chain kernels' Python entry points, 44 s of the chain group's 365 s
-    from hsmc.models.serial_chain import SerialChain
-    from hsmc.testing import check_robot
-    check_robot(SerialChain.example("ur5"), n_states=1)
+
+
+def _baselines_first() -> None:
+    """The baselines' compiled sample (control._baselines: about 45 s of CPU), which every loop
+    and control-sample entry point calls: compiled here first, then the chain group, which
+    waited for it, loads it from the cache instead of compiling it a second time."""
+    import numpy as np
+
+    import hsmc
+    from hsmc.control import _baselines as BL
+    from hsmc.control import _step as S
+    from hsmc.control.pd_gravity import PDGravity
+    P = PDGravity(hsmc.TwoLinkPlanar()).params(1e-3)
+    X, W = S.new_state(2, 2, P), S.new_work(2, 2)
+    BL.start(P, X, W)
+    BL.sample(P, X, W, 0, np.zeros(2))
+    if SYNC in os.environ:
+        Path(os.environ[SYNC]).write_text("ready")
+
+
+def _wait_for_baselines(timeout: float = 240.0) -> None:
+    flag = os.environ.get(SYNC)
+    t0 = time.perf_counter()
+    while flag and not Path(flag).exists() and time.perf_counter() - t0 < timeout:
+        time.sleep(0.5)
 
 
 def chain() -> None:
@@ -61,6 +88,12 @@ def chain() -> None:
     from Python (the general path), the deployed step."""
     import hsmc
     from hsmc.deploy import RealtimeController
+    from hsmc.models.serial_chain import SerialChain
+    from hsmc.testing import check_robot
+    # first, while the two-link group compiles the baselines' sample (_baselines_first): the
+    # chain kernels' Python entry points, which need none of it (about 44 s)
+    check_robot(SerialChain.example("ur5"), n_states=1)
+    _wait_for_baselines()
     sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
@@ -81,8 +114,10 @@ def main(argv) -> int:
             GROUPS[name]()
         return 0
     t0 = time.perf_counter()
-    procs = [subprocess.Popen([sys.executable, __file__, name]) for name in GROUPS]
-    codes = [p.wait() for p in procs]
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, **{SYNC: str(Path(tmp) / "baselines")})
+        procs = [subprocess.Popen([sys.executable, __file__, name], env=env) for name in GROUPS]
+        codes = [p.wait() for p in procs]
     print(f"warm_cache: {', '.join(GROUPS)} in {time.perf_counter() - t0:.0f} s (exit codes {codes})", flush=True)
     return 0  # a failure here shows again, with its message, in the tests
 

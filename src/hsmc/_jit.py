@@ -36,6 +36,7 @@ COMPILED_MODULES = (
     "models/_chain.py",
     "models/_dynamics.py",
     "control/_laws.py",
+    "control/_baselines.py",
     "control/_step.py",
     "sim/_loop.py",
     "sim/_nonideal.py",

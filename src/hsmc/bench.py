@@ -24,6 +24,10 @@ Targets:
   C++ at every step (``benchmarks/peer_pinocchio.py``), whose tracking error must agree
   within 20 %; 1000 runs on 2 cores < 120 s;
 * Panda (7 joints), the same controller structure: >= 60x real time;
+* a 960-run UR5 comparison (8 controllers x 6 conditions x 20 seeds, 20 s each: the shipped
+  ``configs/compare/ur5.toml`` without its two references, classical SMC and computed torque
+  with the true model) as ``hsmc compare`` runs it, a whole process, < 3 minutes on 2 cores
+  (2 seeds, 96 runs, with ``--quick``, against the target scaled by the runs);
 * hsmc.deploy: the guarded real-time step of the UR5 (21 candidates, measured criterion)
   paced at 1 kHz for 60 s: p99 <= 20 us, max <= 100 us (with ordinary scheduling, and
   under SCHED_FIFO); the rehearsal of the UR5 at 500 Hz and the Panda at 1 kHz for 20 s:
@@ -549,6 +553,45 @@ def _fig3_sweep(rows, log, quick, rep):
                           f"{r['rss_mb']['tables']:.0f} MB after the tables; peak {r['peak_rss_mb']:.0f} MB"))
 
 
+#: the comparison benchmark: configs/compare/ur5.toml without its two reference controllers
+COMPARE_DROPPED = ("smc", "computed_torque_true")
+
+
+def _compare_grid(folder: Path) -> tuple[Path, int, int]:
+    """configs/compare/ur5.toml without :data:`COMPARE_DROPPED`, written in ``folder`` (its
+    scenario made absolute); (path, controllers, conditions)."""
+    from .study.config import read_toml
+    src = _benchmarks_config("compare/ur5")
+    text = src.read_text()
+    blocks = text.split("\n[")
+    kept = [b for b in blocks if not any(b.startswith(f"controllers.{name}]") for name in COMPARE_DROPPED)]
+    text = "\n[".join(kept).replace('"../ur5_payload.toml"', json.dumps(str(src.parent.parent / "ur5_payload.toml")))
+    path = folder / "compare_ur5_bench.toml"
+    path.write_text(text)
+    data = read_toml(path)
+    return path, len(data["controllers"]), len(data["conditions"])
+
+
+def _compare(rows, log, quick, rep):
+    """Issue 16: the 960-run UR5 comparison as ``hsmc compare`` runs it, a fresh process."""
+    seeds = 2 if quick else 20
+    with tempfile.TemporaryDirectory() as tmp:
+        grid, n_ctrl, n_cond = _compare_grid(Path(tmp))
+        runs = n_ctrl * n_cond * seeds
+        log(f"hsmc compare: {n_ctrl} controllers x {n_cond} conditions x {seeds} seeds = {runs} UR5 runs ...")
+
+        def compare(n, out):
+            subprocess.run([sys.executable, "-m", "hsmc.cli", "compare", str(grid), "--out", str(Path(tmp) / out),
+                            "--seeds", str(n)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        compare(1, "warm")  # the compile cache, the page cache
+        t0 = time.perf_counter()
+        compare(seeds, "timed")
+        wall = time.perf_counter() - t0
+    rows.append(_row(f"hsmc compare: {runs} UR5 runs of 20 s ({n_ctrl} controllers x {n_cond} conditions x {seeds} "
+                     f"seeds), whole process, {os.cpu_count()} cores", wall, "s", 180.0 * runs / 960, "<",
+                     f"{runs / wall:.1f} runs/s; the shipped ur5 grid without {', '.join(COMPARE_DROPPED)}"))
+
+
 def _process(rows, log, quick, rep):
     from .paper.experiments import config_path
     log("hsmc run configs/fig3_alg2.toml as a whole process ...")
@@ -649,7 +692,7 @@ def _needs_pinocchio(section):
 #: the suite, in order; each section appends its rows
 SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
             _needs_pinocchio(_ur5), _needs_pinocchio(_nonideal_cost), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
-            _needs_pinocchio(_ur5_batch), _process, _startup, _needs_pinocchio(_deploy_step),
+            _needs_pinocchio(_ur5_batch), _needs_pinocchio(_compare), _process, _startup, _needs_pinocchio(_deploy_step),
             _needs_pinocchio(_rehearsal))
 
 

@@ -56,8 +56,9 @@ class Choices:
 
 
 #: controller laws (eq. 2/5); "smc" is adaptive SMC with Gamma = 0 and no Omega in the engine; after
-#: "hybrid", the baselines of docs/method.md "Baselines" (Python controllers on the general path, except
-#: computed_torque_nominal, which is the built-in law with a fixed estimate): appended, never renumbered
+#: "hybrid", the baselines of docs/method.md "Baselines" (each a numpy law on the general path and a compiled
+#: sample in control/_baselines.py; computed_torque_nominal is the built-in law with a fixed estimate):
+#: appended, never renumbered
 CONTROLLER = Choices("controller kind", "computed_torque", "smc", "adaptive_smc", "hybrid", "pd_gravity",
                      "computed_torque_nominal", "super_twisting", "switching_tuning", "composite_adaptive",
                      "concurrent_learning")
@@ -97,6 +98,11 @@ CTRL_COMPUTED_TORQUE = CONTROLLER.code("computed_torque")
 CTRL_SMC = CONTROLLER.code("smc")
 CTRL_ADAPTIVE = CONTROLLER.code("adaptive_smc")
 CTRL_HYBRID = CONTROLLER.code("hybrid")
+CTRL_PD_GRAVITY = CONTROLLER.code("pd_gravity")
+CTRL_SUPER_TWISTING = CONTROLLER.code("super_twisting")
+CTRL_SWITCHING_TUNING = CONTROLLER.code("switching_tuning")
+CTRL_COMPOSITE = CONTROLLER.code("composite_adaptive")
+CTRL_CONCURRENT = CONTROLLER.code("concurrent_learning")
 BOUNDARY_SIGN = BOUNDARY.code("sign")
 BOUNDARY_SAT = BOUNDARY.code("sat")
 BOUNDARY_LINEAR = BOUNDARY.code("linear")

@@ -1,21 +1,25 @@
-"""Shared pieces of the baseline controllers (issue 16 item 3): plain Python, not compiled.
+"""Shared pieces of the baseline controllers (issue 16 item 3).
 
 The baselines (``control/pd_gravity.py``, ``control/super_twisting.py``,
 ``control/switching_tuning.py``, ...) are controllers of the contract of
-``control/controllers.py`` written in Python on the robot model's methods
-(``Robot.affine_regressor``, ``momentum_regressor``, ``bias_regressor``).  Contract:
+``control/controllers.py``, each with two forms of one law: a readable numpy law on the
+robot model's methods (``Robot.affine_regressor``, ``momentum_regressor``,
+``bias_regressor``), which the general path runs, and its compiled sample
+(``control._baselines``), which the compiled loop runs.  Contract:
 
 1. :class:`Baseline` is a frozen dataclass holding the robot model and the gains every
    law shares (lam, kd, tau_max: scalars or per joint, validated once, the errors naming
    the parameter); ``requires_plant_truth`` is False; ``init`` and ``step`` are the
-   controller contract, ``step`` pure (the state is an immutable NamedTuple of fresh
-   arrays).  A subclass implements ``_start(q0, dq0, period)`` and ``_advance(state,
-   obs, sl, period)``.
-2. ``params(period)`` checks the control period and returns the controller's
-   period-dependent coefficients (``_coefficients``; cached per period): what config
-   validation calls, like the built-ins' compiled bundle.
-3. They run on the general path only: ``compiled_reason`` is the sentence
-   ``sim.compiled.unsupported_reason`` gives for them.
+   controller contract on the numpy law, ``step`` pure (the state is an immutable
+   NamedTuple of fresh arrays).  A subclass implements ``_start(q0, dq0, period)``,
+   ``_advance(state, obs, sl, period)`` and ``_bundle(period)``.
+2. ``coefficients(period)`` checks the control period and returns the numpy law's
+   period-dependent coefficients (``_coefficients``; cached per period).  ``params(period)``
+   is the compiled bundle (``control._step.Params``, with the baseline's ``Base``; cached),
+   built from them: what config validation and the compiled path call, as for the built-ins.
+3. ``compiled_reason`` is None: ``sim.compiled.unsupported_reason`` runs them compiled
+   when the robot has a compiled form.  The two forms agree to 1e-9
+   (tests/test_baselines_compiled.py).
 4. :class:`FilterState` / :func:`filter_start` / :func:`filter_update` are the measured
    criterion's first-order filters (docs/method.md section 6, ``_laws.monitor_update``)
    in numpy: the filtered regressor Yf and known part yf0 with tau_f = Yf theta + yf0
@@ -35,14 +39,17 @@ import numpy as np
 
 from .._errors import ParameterError
 from ..models.robot import Robot
+from ..registry import BOUNDARY, CONTROLLER
 from . import _laws
-from .controllers import ControlOutput, Observation, sliding_variables, vector
+from . import _step as S
+from ._baselines import no_base
+from .controllers import ControlOutput, Observation, _normalised, friction_layout, sliding_variables, vector
+from .criteria import neutral_criterion
+from .supervisors import neutral_supervision
 
 __all__ = ["Baseline", "FilterState", "affine_flow", "filter_start", "filter_update", "filter_coefficients", "project",
            "show"]
 
-#: why a baseline runs on the general path (sim.compiled.unsupported_reason)
-PYTHON_LAW = "is a Python controller (its law is not in the compiled control sample, control._step)"
 
 
 def show(a):
@@ -76,7 +83,7 @@ class Baseline(ABC):
     tau_max: Any = np.inf
     requires_plant_truth = False
     kind = "baseline"
-    compiled_reason = PYTHON_LAW
+    compiled_reason = None  # contract 3
 
     def __post_init__(self):
         if not isinstance(self.model, Robot):
@@ -119,17 +126,48 @@ class Baseline(ABC):
         return frozen(vector(x, self.model.p, name, "parameter"))
 
     # ----- the controller contract ------------------------------------------------
-    def params(self, period: float):
-        """The period's coefficients (contract 2); ValueError for a bad period."""
+    def coefficients(self, period: float):
+        """The numpy law's coefficients for the period (contract 2); ValueError for a bad period."""
         if not (np.isfinite(period) and period > 0):
             raise ValueError(f"the control period must be finite and > 0 (got {period})")
-        cache = self.__dict__.setdefault("_params_cache", {})
+        cache = self.__dict__.setdefault("_coefficients_cache", {})
         if period not in cache:
             cache[period] = self._coefficients(float(period))
         return cache[period]
 
+    def params(self, period: float) -> S.Params:
+        """The compiled bundle for the period (contract 2), after :meth:`coefficients` checked it."""
+        self.coefficients(period)
+        cache = self.__dict__.setdefault("_params_cache", {})
+        if period not in cache:
+            cache[period] = _normalised(self._bundle(float(period)))
+        return cache[period]
+
     def _coefficients(self, period):
         return period
+
+    @abstractmethod
+    def _bundle(self, period) -> S.Params:
+        """The compiled bundle (``control._baselines``, contract 1)."""
+
+    def bundle_of(self, period, thetas, k, phi, gamma=None, boundary="sat", base=(), sup=(), filters=None):
+        """A ``control._step.Params`` for the baseline's compiled sample: the law's kind and
+        shared gains, Gamma and Omega_delta when it adapts, the table (row 0 the estimate at
+        t = 0), ``base`` / ``sup`` the fields of its ``Base`` / ``Supervision`` that differ
+        from a built-in's, ``filters`` the FilterCoefficients of its a/(s + a)."""
+        n, p = self.model.n, self.model.p
+        adapts = gamma is not None
+        gamma = np.zeros(p) if gamma is None else np.asarray(gamma, float)
+        lower, upper, delta = ((self.lower, self.upper, self.delta) if adapts else
+                               (np.full(p, -np.inf), np.full(p, np.inf), np.ones(p)))
+        at, viscous, coulomb, eps = friction_layout(self.model)
+        law = S.Law(CONTROLLER.code(self.kind), BOUNDARY.code(boundary), self.lam, self.kd, self.tau_max, gamma,
+                    lower, upper, delta, False, bool(np.any(gamma > 0)), at, viscous, coulomb, eps)
+        table = S.Table(np.atleast_2d(thetas), np.atleast_2d(k), np.atleast_2d(phi))
+        crit = neutral_criterion(p)
+        if filters is not None:
+            crit = crit._replace(bandwidth=filters.a, alpha=filters.alpha, g0=filters.g0, g1=filters.g1)
+        return S.Params(law, table, _typed(neutral_supervision(), sup), crit, period, _typed(no_base(n), base))
 
     def init(self, q0, dq0, period):
         q0, dq0 = _vec(q0), _vec(dq0)
@@ -167,6 +205,15 @@ class Baseline(ABC):
         """(Y, y0) at (q, q̇, q̇r, q̈r): Y theta + y0 = M q̈r + C q̇r + g."""
         y, y0 = self.model.affine_regressor(_vec(obs.q), _vec(obs.dq), sl.dqr, sl.ddqr)
         return np.asarray(y, dtype=np.float64), np.asarray(y0, dtype=np.float64)
+
+
+def _typed(bundle, fields):
+    """``bundle`` with ``fields`` replaced, each of its field's type (one numba type per bundle)."""
+    out = {}
+    for name, v in dict(fields).items():
+        like = getattr(bundle, name)
+        out[name] = np.asarray(v, dtype=like.dtype) if isinstance(like, np.ndarray) else type(like)(v)
+    return bundle._replace(**out)
 
 
 def _vec(x) -> np.ndarray:

@@ -46,6 +46,9 @@ Contract:
    candidate in the loop keeps the paper's rule.  With ``Supervision.detect`` also, right
    after the monitor update (dwell passed): a change of plant detected on two horizons
    (``_laws.change_detected``) discounts the moments the same way, with no switch.
+2c. A baseline (``registry`` kinds from ``pd_gravity`` on; docs/method.md section 10) is
+   phase (c) by its own compiled sample instead (``control._baselines``, its contract),
+   with its gains in ``Params.base`` and its state in ``State.base``.
 3. Parameters are named bundles, one per component (:class:`Law` and :class:`Table`
    from the controller, :class:`Supervision` from the supervisor, :class:`Criterion` from
    the criterion, gathered in :class:`Params`), built by the component objects, which own
@@ -71,6 +74,7 @@ from numba import njit
 from .._jit import JIT, LOOP, borrowed
 from ..models import _dynamics as D
 from ..registry import (CRIT_MEASURED, CRIT_ORACLE, CTRL_COMPUTED_TORQUE, CTRL_HYBRID, JUDGE_CANDIDATE, SUP_ALG1)
+from . import _baselines as BL
 from . import _laws as L
 
 
@@ -139,6 +143,7 @@ class Params(NamedTuple):
     sup: Supervision
     crit: Criterion
     period: float
+    base: BL.Base  # a baseline's own gains (control._baselines); never read by the built-ins
 
 
 class State(NamedTuple):
@@ -151,6 +156,7 @@ class State(NamedTuple):
     bvec: np.ndarray  # p
     cval: np.ndarray  # 4: c; w, the forgotten data's total weight (R / w is their mean); the change
                       # detector's short-memory residual sum and weight
+    base: BL.BaseState  # a baseline's own state (control._baselines); empty for the built-ins
 
 
 class Work(NamedTuple):
@@ -177,22 +183,25 @@ class Work(NamedTuple):
     yf: np.ndarray  # n x p
     yf0: np.ndarray  # n
     th_cand: np.ndarray  # p, a candidate as the criterion sees it (contract 2b)
+    zero: np.ndarray  # n zeros (PD plus gravity's regressor at rest)
 
 
-def new_state(n: int, p: int) -> State:
+def new_state(n: int, p: int, params: Params | None = None) -> State:
+    """A fresh state; a baseline's own arrays sized by ``params.base`` (none without ``params``)."""
+    base = None if params is None else params.base
     return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((6, n, p)), np.zeros((8, n)),
-                 np.zeros((p, p)), np.zeros(p), np.zeros(4))
+                 np.zeros((p, p)), np.zeros(p), np.zeros(4), BL.new_base_state(n, p, base))
 
 
 def copy_state(st: State) -> State:
-    return State(*(np.array(a, copy=True) for a in st))
+    return State(*(np.array(a, copy=True) for a in st[:-1]), BL.BaseState(*(np.array(a, copy=True) for a in st.base)))
 
 
 def new_work(n: int, p: int) -> Work:
     v = lambda: np.zeros(n)  # noqa: E731
     m = lambda: np.zeros((n, p))  # noqa: E731
     return Work(v(), v(), v(), v(), v(), m(), v(), m(), v(), m(), v(), m(), v(), v(), np.zeros(p), np.zeros(p),
-                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v(), np.zeros(p))
+                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v(), np.zeros(p), v())
 
 
 NO_SWITCH = (0, 0, 0, np.nan, np.nan, np.nan, np.nan)
@@ -200,8 +209,9 @@ NO_SWITCH = (0, 0, 0, np.nan, np.nan, np.nan, np.nan)
 
 @njit(**JIT)
 def needs_filters(P):
-    """The measured criterion filters the momentum and bias regressors."""
-    return P.law.kind == CTRL_HYBRID and P.crit.kind == CRIT_MEASURED
+    """The measured criterion filters the momentum and bias regressors, and so do the
+    identifying baselines (``_baselines.uses_filters``)."""
+    return (P.law.kind == CTRL_HYBRID and P.crit.kind == CRIT_MEASURED) or BL.uses_filters(P.law.kind)
 
 
 @njit(**JIT)
@@ -227,6 +237,8 @@ def init_state(P, X, W):
         X.rmat[:, :] = 0.0
         L.fill(X.bvec, 0.0)
         L.fill(X.cval, 0.0)
+    if BL.is_baseline(P.law.kind):
+        BL.start(P, X, W)
 
 
 @njit(**JIT)
@@ -290,6 +302,8 @@ def decide(P, X, W, k, theta_true, tau):
     lw, tab, sup, crit = P.law, P.table, P.sup, P.crit
     th = X.theta_hat
     ctr = X.counters
+    if BL.is_baseline(lw.kind):  # its own sample (control._baselines)
+        return BL.sample(P, X, W, k, tau)
     if lw.kind == CTRL_COMPUTED_TORQUE:  # simulation only: theta_hat = the plant's theta
         L.copy_into(theta_true, th)
         _law(P, W, th, 0, tau)
@@ -387,16 +401,19 @@ def sliding(P, W, q, dq, qd, dqd, ddqd):
 def measure_robot(rob, rws, P, W, q, dq, mass_at_s):
     """Phase (b) for a compiled robot at the measured (q, q̇): kinematics once, then the
     regressor at (q̇r, q̈r), the filter regressors if the criterion needs them, and the
-    momentum regressor at S (for V) when ``mass_at_s``."""
+    momentum regressor at S (for V) when ``mass_at_s``.  PD plus gravity reads the
+    regressor at rest, q̇ = q̇r = q̈r = 0: g(q) (``_baselines`` contract 3)."""
     D.kinematics(rob, rws, q)
-    D.regressor(rob, rws, dq, W.dqr, W.ddqr, W.y, W.y0)
+    at_rest = BL.gravity_only(P.law.kind)
+    v = W.zero if at_rest else dq
+    D.regressor(rob, rws, v, W.zero if at_rest else W.dqr, W.zero if at_rest else W.ddqr, W.y, W.y0)
     if needs_filters(P):
         D.momentum(rob, rws, dq, W.w1, W.w10)
         D.filter_bias(rob, rws, dq, W.w2, W.w20)
     if mass_at_s:
         D.momentum(rob, rws, W.s, W.wsm, W.wsm0)
     if P.law.fric_at < W.y.shape[1]:
-        model_friction(P, W, dq)
+        model_friction(P, W, v)
 
 
 @njit(**LOOP)

@@ -17,7 +17,7 @@ Contract (docs/method.md, "Baselines"):
    The projection acts per component on the composite rate: Section 3's inequality holds
    as stated for a diagonal P (always for p = 1).
 5. From the second sample on (the filters need one period of torque); before, tracking only.
-6. Runs on the general path (``control._baseline``); the state is a NamedTuple of fresh arrays.
+6. The state is a NamedTuple of fresh arrays; the compiled sample is ``control._baselines._sample_composite``.
 """
 
 from __future__ import annotations
@@ -69,6 +69,11 @@ class CompositeAdaptive(AdaptiveBaseline):
     def _coefficients(self, period):
         return filter_coefficients(self.filter_bandwidth, period)
 
+    def _bundle(self, period):
+        base = {"weight": self.prediction_weight, "forgetting": self.forgetting, "gain_bound": self.gain_bound}
+        return self.bundle_of(period, self.theta_hat0, self.k, self.phi, self.gamma, self.boundary, base,
+                              filters=self.coefficients(period))
+
     def _start(self, q0, dq0, period):
         return _State(0, filter_start(self.model, q0, dq0), np.zeros(self.model.n), self.theta_hat0.copy(),
                       np.diag(1.0 / self.gamma))
@@ -84,7 +89,7 @@ class CompositeAdaptive(AdaptiveBaseline):
         c = -P @ (y.T @ sl.s)
         if st.k > 0:
             filters, yf, yf0, tauf = filter_update(self.model, st.filters, obs.q, obs.dq, applied_torque(obs, st.tau_prev),
-                                                    self.params(period))
+                                                    self.coefficients(period))
             w = self.prediction_weight
             info = w * (yf.T @ yf)
             c = c - w * P @ (yf.T @ (yf0 - tauf))

@@ -18,7 +18,8 @@ Contract (docs/method.md, "Baselines"):
    (``_baseline.affine_flow``) and kept in Omega_delta.  With a stack whose
    sum Yi_j^T Yi_j is positive definite, theta_hat converges without persistent excitation.
 5. The stack is kept across parameter jumps (no purge): after a jump it holds the old
-   plant's data.  Runs on the general path; the state is a NamedTuple of fresh arrays.
+   plant's data.  The state is a NamedTuple of fresh arrays; the compiled sample is
+   ``control._baselines._sample_concurrent``.
 """
 
 from __future__ import annotations
@@ -86,8 +87,14 @@ class ConcurrentLearning(AdaptiveBaseline):
                                            f"got {self.window:g})")
         return _Coefficients(m, max(1, int(round(self.record_period / period))))
 
+    def _bundle(self, period):
+        c = self.coefficients(period)
+        base = {"window": c.m, "every": c.every, "stack_size": int(self.stack_size), "cl_gain": self.cl_gain,
+                "novelty": self.novelty, "min_norm": self.min_norm}
+        return self.bundle_of(period, self.theta_hat0, self.k, self.phi, self.gamma, self.boundary, base)
+
     def _start(self, q0, dq0, period):
-        n, p, m = self.model.n, self.model.p, self.params(period).m
+        n, p, m = self.model.n, self.model.p, self.coefficients(period).m
         w1, w10 = (np.array(x, float) for x in self.model.momentum_regressor(q0, dq0))
         w2, w20 = (np.array(x, float) for x in self.model.bias_regressor(q0, dq0))
         ring_w1, ring_w10 = np.zeros((m + 1, n, p)), np.zeros((m + 1, n))
@@ -96,7 +103,7 @@ class ConcurrentLearning(AdaptiveBaseline):
                       w2, w20, np.zeros(n), np.zeros((self.stack_size, n, p)), np.zeros((self.stack_size, n)), 0)
 
     def _advance(self, st, obs, sl, period):
-        c = self.params(period)
+        c = self.coefficients(period)
         y, y0 = self.regressor(obs, sl)
         x = sl.s / self.phi
         sw = np.sign(x) if self.boundary == "sign" else np.clip(x, -1.0, 1.0)

@@ -33,6 +33,7 @@ from ..models.robot import Robot
 from ..registry import BOUNDARY, CONTROLLER
 from . import _laws
 from . import _step as S
+from ._baselines import no_base
 from .candidates import CandidateFamily
 from .criteria import MeasuredCriterion, OracleCriterion, neutral_criterion
 from .supervisors import Instantaneous, PreRouted, neutral_supervision
@@ -148,7 +149,7 @@ class _Compiled(ABC):
         _check_joint_vector(q0, m.n, "q0")
         _check_joint_vector(dq0, m.n, "dq0")
         P = self.params(period)
-        X = S.new_state(m.n, m.p)
+        X = S.new_state(m.n, m.p, P)
         W = S.new_work(m.n, m.p)
         form = self._robot_record()
         if form is not None:
@@ -301,7 +302,7 @@ class ComputedTorque(_SMC):
         p = self.model.p
         return S.Params(self._law("computed_torque", np.zeros(p), np.full(p, -np.inf), np.full(p, np.inf), np.ones(p)),
                         _single_table(np.zeros(p), self.k, self.phi), neutral_supervision(),
-                        neutral_criterion(p), period)
+                        neutral_criterion(p), period, no_base(self.model.n))
 
 
 @dataclass(frozen=True)
@@ -341,7 +342,7 @@ class AdaptiveSMC(_SMC):
     def _bundle(self, period):
         return S.Params(self._law("adaptive_smc", self.gamma, self.lower, self.upper, self.delta),
                         _single_table(self.theta_hat0, self.k, self.phi), neutral_supervision(),
-                        neutral_criterion(self.model.p), period)
+                        neutral_criterion(self.model.p), period, no_base(self.model.n))
 
     def adapt(self, theta_hat, y, s, period) -> np.ndarray:
         """theta_hat after one period of the projected law with Psi = -Y^T S held."""
@@ -429,7 +430,7 @@ class HybridSMC(_Compiled):
         law = b._law("hybrid", b.gamma, b.lower, b.upper, b.delta, self.adapt)
         table = S.Table(self.thetas, self.k_table, self.phi_table)
         return S.Params(law, table, self.supervisor.bundle(period, len(self.candidates)),
-                        self.criterion.bundle(period, b), period)
+                        self.criterion.bundle(period, b), period, no_base(self.model.n))
 
 
 __all__ += ["vector"]

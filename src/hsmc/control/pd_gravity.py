@@ -8,7 +8,7 @@ Contract (docs/method.md, "Baselines"):
    ``Robot.affine_regressor(q, 0, 0, 0)``.
 2. No feedforward of the reference: for a constant q_d and the true model the closed loop
    has its equilibrium at e = 0; with a wrong model at Kp e = g(q; theta_hat) - g(q; theta).
-3. Stateless: the state is the empty tuple (); runs on the general path (``control._baseline``).
+3. Stateless: the state is the empty tuple (); its compiled sample is ``control._baselines._sample_pd``.
 """
 
 from __future__ import annotations
@@ -49,6 +49,10 @@ class PDGravity(Baseline):
 
     def _start(self, q0, dq0, period):
         return ()
+
+    def _bundle(self, period):
+        n = self.model.n
+        return self.bundle_of(period, self.theta_hat, np.zeros(n), np.ones(n))
 
     def _advance(self, state, obs, sl, period):
         tau = self.saturate(self.gravity(obs.q) - self.kp * sl.e - self.kd * sl.de)

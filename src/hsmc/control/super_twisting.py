@@ -12,7 +12,7 @@ Contract (docs/method.md, "Baselines"):
    k1 = K / sqrt(phi) (the |S|^(1/2) term equals the boundary-layer SMC's K at |S| = phi),
    k2 = lam K (v can build up the whole budget K within 1/lam, the sliding surface's time
    constant).  A heuristic rule, stated, not a convergence proof for a given plant.
-4. The state is v (a fresh array per sample); runs on the general path (``control._baseline``).
+4. The state is v (a fresh array per sample); its compiled sample is ``control._baselines._sample_st``.
 """
 
 from __future__ import annotations
@@ -59,6 +59,9 @@ class SuperTwisting(Baseline):
 
     def _start(self, q0, dq0, period):
         return np.zeros(self.model.n)
+
+    def _bundle(self, period):
+        return self.bundle_of(period, self.theta_hat, self.k, self.phi, base={"k1": self.k1, "k2": self.k2})
 
     def _advance(self, v, obs, sl, period):
         y, y0 = self.regressor(obs, sl)

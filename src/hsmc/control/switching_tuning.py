@@ -21,7 +21,7 @@ Contract (docs/method.md, "Baselines"):
 5. Tuning of the adaptive models by the normalised gradient of the prediction error,
    d(theta)/dt = Proj(theta, Gamma Yf^T e / (1 + |Yf|^2)), held over the period and
    integrated exactly in Omega_delta (``_laws.projection_flow_inplace``).
-6. Runs on the general path (``control._baseline``); the state is a NamedTuple of fresh arrays.
+6. The state is a NamedTuple of fresh arrays; the compiled sample is ``control._baselines._sample_switching``.
 """
 
 from __future__ import annotations
@@ -117,6 +117,13 @@ class SwitchingTuning(AdaptiveBaseline):
         return _Coefficients(filter_coefficients(self.filter_bandwidth, period), float(np.exp(-self.forgetting * period)),
                              int(np.ceil(self.dwell / period - 1e-9)))
 
+    def _bundle(self, period):
+        c = self.coefficients(period)
+        base = {"alpha": self.alpha, "beta": self.beta, "beta_t": c.beta_t, "fixed": len(self.candidates),
+                "free_running": bool(self.free_running), "models": len(self._thetas0)}
+        return self.bundle_of(period, self._thetas0, self._k_table, self._phi_table, self.gamma, self.boundary, base,
+                              {"dwell_steps": c.dwell, "hysteresis": self.hysteresis}, c.filters)
+
     def _start(self, q0, dq0, period):
         m = len(self._thetas0)
         return _State(0, filter_start(self.model, q0, dq0), np.zeros(self.model.n), np.zeros(m),
@@ -130,7 +137,7 @@ class SwitchingTuning(AdaptiveBaseline):
         return th
 
     def _advance(self, st, obs, sl, period):
-        c = self.params(period)
+        c = self.coefficients(period)
         sigma, last, integral, theta_a, theta_f = st.sigma, st.last, st.integral, st.theta_a, st.theta_f
         filters, switch, yf = st.filters, None, None
         if st.k > 0:

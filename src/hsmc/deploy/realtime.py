@@ -139,7 +139,7 @@ class RealtimeController:
         if rows < 0:
             raise ValueError(f"log_samples must be >= 0 (got {log_samples})")
         self._P = controller.params(self.period)
-        self._X, self._W = S.new_state(n, p), S.new_work(n, p)
+        self._X, self._W = S.new_state(n, p, self._P), S.new_work(n, p)
         form = model.compiled()
         self._rec, self._rws = form.record, form.workspace()
         self._ref = _rt.Ref(qd, dqd, ddqd)

@@ -59,7 +59,7 @@ def dispatch_costs(scenario, calls: int = 20000) -> dict:
     rt = RealtimeController(sc)
     c = rt.controller
     n, p = rt.n, rt.p
-    P, X, W = rt._P, S.new_state(n, p), S.new_work(n, p)
+    P, X, W = rt._P, S.new_state(n, p, rt._P), S.new_work(n, p)
     rec, rws = rt._rec, rt._rws
     S.start_py(rec, rws, P, X, W, q, dq)
     qd, dqd, ddqd = (np.ascontiguousarray(a[100]) for a in rt._ref)

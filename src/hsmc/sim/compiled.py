@@ -6,7 +6,8 @@ Contract:
 1. :func:`unsupported_reason` says why a set of components cannot run compiled (None:
    it can): the plant and the controller's model must be one robot with a compiled form
    (``Robot.compiled()``), the controller a built-in one (``ComputedTorque``,
-   ``AdaptiveSMC`` / ``ClassicalSMC``, ``HybridSMC``).
+   ``AdaptiveSMC`` / ``ClassicalSMC``, ``HybridSMC``) or a baseline with its compiled
+   sample (``control._baselines``), of exactly that type.
 2. :func:`check_shapes` is the boundary of the compiled code: every array that enters it
    is checked against the robot's n joints and p parameters (theta, events, q0, q̇0, the
    reference and noise samples, every array of the controller's parameter bundle), with
@@ -26,7 +27,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..control.composite_adaptive import CompositeAdaptive
+from ..control.concurrent_learning import ConcurrentLearning
 from ..control.controllers import AdaptiveSMC, ComputedTorque, HybridSMC, SwitchRecord
+from ..control.pd_gravity import PDGravity
+from ..control.super_twisting import SuperTwisting
+from ..control.switching_tuning import SwitchingTuning
 from ..registry import FORM_TWOLINK
 from . import _loop
 from .nonideal import NonIdealities, extras_of
@@ -37,7 +43,8 @@ from .simulator import (DivergenceError, check_initial_state, divergence_message
 
 __all__ = ["unsupported_reason", "simulate_fast", "simulate_fast_segments", "check_shapes"]
 
-BUILT_IN_CONTROLLERS = (ComputedTorque, AdaptiveSMC, HybridSMC)
+BUILT_IN_CONTROLLERS = (ComputedTorque, AdaptiveSMC, HybridSMC, PDGravity, SuperTwisting, CompositeAdaptive,
+                        SwitchingTuning, ConcurrentLearning)  # exact types: a subclass may change the law
 
 
 def _same_record(a, b) -> bool:
@@ -113,7 +120,8 @@ def check_shapes(comp, params, qd=None, dqd=None, ddqd=None, noise_q=None, noise
         if arr is not None and np.shape(arr)[0]:
             _shape(name, arr, (N, n))
     law, table, sup, crit = params.law, params.table, params.sup, params.crit
-    for name, arr in (("lam", law.lam), ("kd", law.kd), ("tau_max", law.tau_max)):
+    for name, arr in (("lam", law.lam), ("kd", law.kd), ("tau_max", law.tau_max), ("k1", params.base.k1),
+                      ("k2", params.base.k2)):
         _shape(f"controller {name}", arr, (n,))
     for name, arr in (("gamma", law.gamma), ("lower", law.lower), ("upper", law.upper), ("delta", law.delta),
                       ("criterion weight", crit.weight), ("criterion lower", crit.lower),
@@ -176,7 +184,7 @@ def _segments(comp, segment, reference_samples, metrics_only):
     plant = _loop.Plant(f(comp.theta), f(comp.q0), f(comp.dq0), np.ascontiguousarray(ev_steps, np.int64),
                         f(ev_thetas).reshape(len(comp.events), p))
     from ..control import _step
-    X, W, B = _step.new_state(n, p), _step.new_work(n, p), _loop.new_buffers(n, p)
+    X, W, B = _step.new_state(n, p, params), _step.new_work(n, p), _loop.new_buffers(n, p)
     rec, rws = form.record, form.workspace()
     two_link = form.record[0] == FORM_TWOLINK and n == 2 and p == 2  # contract 3: the loop compiled for these sizes
     ni = getattr(comp, "nonideal", None) or NonIdealities()

@@ -1056,12 +1056,13 @@ def _cell_result(grid: Grid, cell: Cell, recs: list) -> dict:
 
 def tuning(grid: Grid) -> dict:
     """The fair-tuning statement: per scenario, whether every controller (in every condition)
-    runs the same applied λ, K_d and φ, and which differ."""
+    that has the gain runs the same applied λ, K_d and φ, and which differ (PD plus gravity
+    has no φ: it is not compared there)."""
     out = {}
     for label in grid.scenario_labels:
-        cells = [c for c in grid.cells if c.scenario_label == label]
-        applied = {g: {f"{c.controller}/{c.condition}": gains_of(c.scenario)["applied"].get(g) for c in cells}
-                   for g in SHARED_GAINS}
+        cells = [(f"{c.controller}/{c.condition}", gains_of(c.scenario)["applied"]) for c in grid.cells
+                 if c.scenario_label == label]
+        applied = {g: {key: gains[g] for key, gains in cells if gains.get(g) is not None} for g in SHARED_GAINS}
         differ = [g for g, v in applied.items() if len({json_key(x) for x in v.values()}) > 1]
         out[label] = {"same": not differ, "differ": differ}
     return out
@@ -1159,7 +1160,8 @@ def tuning_lines(result) -> list:
              "changes them" + ("" if not auto else " or its auto-tune below chose them") + "; the gains table gives "
              "what each ran with."]
     for s, t in result["tuning"].items():
-        lines.append(f"- {s}: " + ("the same applied λ, K_d and φ for every controller and condition" if t["same"]
+        lines.append(f"- {s}: " + ("the same applied λ, K_d and φ for every controller and condition that has "
+                                   "them" if t["same"]
                                    else "λ, K_d, φ differ between controllers or conditions: "
                                         + ", ".join(t["differ"]) + " (see the gains table)"))
     return lines
