@@ -42,6 +42,23 @@ def test_replay_gives_the_simulators_torques_to_the_bit(config):
     assert [(s.t, s.source, s.target) for s in log.switches] == [(s.t, s.source, s.target) for s in traj.switches]
 
 
+@pytest.mark.parametrize("kind", ["pd_gravity", "super_twisting", "switching_tuning", "composite_adaptive",
+                                  "concurrent_learning"])
+def test_a_compiled_baseline_replays_to_the_bit(kind):
+    """The baselines' compiled samples run on a robot too: the UR5 through a pick-up at 1 s, 2 s."""
+    from hsmc.study.compare import load_grid
+    grid = load_grid("configs/compare/ur5.toml", settings=("simulation.duration=2.0",
+                                                           "events=[{time = 1.0, theta = [3.0]}]"))
+    sc = next(c.scenario for c in grid.cells if (c.controller, c.condition) == (kind, "ideal"))
+    traj = sc.run()
+    assert traj.path == "fast"
+    rt = RealtimeController(sc)
+    tau, log = _replay(rt, traj)
+    assert np.array_equal(tau, traj.tau)
+    assert np.array_equal(log.theta_hat, traj.theta_hat) and np.array_equal(log.candidate, traj.candidate)
+    assert [(s.t, s.source, s.target) for s in log.switches] == [(s.t, s.source, s.target) for s in traj.switches]
+
+
 def test_replay_with_noise_replays_what_the_controller_measured():
     """With measurement noise the loop's controller saw q + n_q: replaying the measured
     values (the noise redrawn from the config's seed) gives its torques to the bit;

@@ -9,9 +9,11 @@ Contract:
 
 1. Built from a scenario (a :class:`hsmc.Scenario` or its TOML file) or from a controller
    object with a reference, a control period and a duration.  The controller must be a
-   built-in compiled one that needs nothing from the plant: adaptive / classical SMC, or
-   the hybrid SMC with the measured criterion.  Computed torque and the oracle criterion
-   read the plant's true theta, which a robot does not have: refused in one line.
+   built-in compiled one that needs nothing from the plant: adaptive / classical SMC, the
+   hybrid SMC with the measured criterion, or a baseline with its compiled sample (PD plus
+   gravity, super-twisting, switching and tuning, composite adaptation, concurrent
+   learning: ``control._baselines``).  Computed torque and the oracle criterion read the
+   plant's true theta, which a robot does not have: refused in one line.
 2. ``step`` is one call of the compiled sample (``deploy._rt``, contracts 1-6): the same
    control sample as ``Scenario.run()``, so fed the simulator's measured q, q̇ in order at
    t_k = k T it returns the simulator's torques to the bit (tests/test_deploy.py).  The
@@ -44,7 +46,12 @@ import numpy as np
 
 from .._io import atomic_open
 from ..control import _step as S
+from ..control.composite_adaptive import CompositeAdaptive
+from ..control.concurrent_learning import ConcurrentLearning
 from ..control.controllers import AdaptiveSMC, HybridSMC, SwitchRecord
+from ..control.pd_gravity import PDGravity
+from ..control.super_twisting import SuperTwisting
+from ..control.switching_tuning import SwitchingTuning
 from ..registry import TRIP
 from ..sim.results import FORMATS, Trajectory
 from ..study.batch import strict_json
@@ -56,13 +63,16 @@ __all__ = ["RealtimeController", "RingLog", "unsupported_reason", "DEFAULT_LOG_S
 DEFAULT_LOG_SAMPLES = 120_000
 #: switches kept in the log
 SWITCH_SLOTS = 4096
+#: the controllers a robot can run (contract 1): exact types, as sim.compiled runs them
+DEPLOYABLE = (AdaptiveSMC, HybridSMC, PDGravity, SuperTwisting, SwitchingTuning, CompositeAdaptive, ConcurrentLearning)
 
 
 def unsupported_reason(controller) -> str | None:
     """Why ``controller`` cannot run on a robot (None: it can), contract 1."""
-    if type(controller) not in (AdaptiveSMC, HybridSMC):
+    if type(controller) not in DEPLOYABLE:
         return (f"controller {type(controller).__name__} has no compiled control sample that runs without the "
-                "plant (adaptive SMC, classical SMC and the hybrid SMC with the measured criterion do)")
+                "plant (adaptive SMC, classical SMC, the hybrid SMC with the measured criterion and the compiled "
+                "baselines do)")
     if controller.requires_plant_truth:
         return "the oracle criterion reads the plant's true parameters, which a robot does not have; use kind = " \
                "\"measured\""
