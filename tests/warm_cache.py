@@ -36,11 +36,14 @@ def two_link() -> None:
 
     import hsmc
     _baselines_first()
+    _stamp("two_link: baselines' sample")
     sc = hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
+    _stamp("two_link: the two-link loop and metrics")
     comp = sc.components()
     comp.controller.init(comp.q0, comp.dq0, 1e-3)  # start_py
+    _stamp("two_link: start_py")
 
     class PythonArm(hsmc.TwoLinkPlanar):  # no compiled form: the general path's Python robot
         def compiled(self):
@@ -76,6 +79,13 @@ def _baselines_first() -> None:
         Path(os.environ[SYNC]).write_text("ready")
 
 
+def _stamp(what: str) -> None:
+    print(f"warm_cache: {what} done at {time.perf_counter() - T0:.0f} s", flush=True)
+
+
+T0 = time.perf_counter()
+
+
 def _wait_for_baselines(timeout: float = 240.0) -> None:
     flag = os.environ.get(SYNC)
     t0 = time.perf_counter()
@@ -93,11 +103,15 @@ def chain() -> None:
     # first, while the two-link group compiles the baselines' sample (_baselines_first): the
     # chain kernels' Python entry points, which need none of it (about 44 s)
     check_robot(SerialChain.example("ur5"), n_states=1)
+    _stamp("chain: check_robot")
     _wait_for_baselines()
+    _stamp("chain: waited for the baselines' sample")
     sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
     sc.metrics(sc.run())
+    _stamp("chain: the chain loop")
     sc.run(path="general")
+    _stamp("chain: the general path")
     rt = RealtimeController(sc)  # the deployed step: one compiled signature for every robot, cheapest to
     comp = sc.components()       # compile in the process that has compiled the chain's control sample
     rt.reset(comp.q0, comp.dq0)
@@ -111,7 +125,9 @@ GROUPS = {"two_link": two_link, "chain": chain}
 def main(argv) -> int:
     if argv:
         for name in argv:
+            t = time.perf_counter()
             GROUPS[name]()
+            print(f"warm_cache: group {name} in {time.perf_counter() - t:.0f} s", flush=True)
         return 0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
