@@ -238,6 +238,9 @@ def affine_flow_inplace(theta, pm, info, c, period, lw):
     if not np.any(info != 0.0):
         L.projection_flow_inplace(theta, c, lw.lower, lw.upper, lw.delta, period)
         return
+    if p == 1:  # the same flow in closed form, no LAPACK call: mu = P info, free = e^{-x} theta + gain c
+        _affine_flow_scalar(theta, pm[0, 0], info[0, 0], c[0], period, lw)
+        return
     lo = np.linalg.cholesky(0.5 * (pm + pm.T))
     mu, vec = np.linalg.eigh(lo.T @ info @ lo)
     to_u = vec.T @ np.linalg.inv(lo)
@@ -254,6 +257,17 @@ def affine_flow_inplace(theta, pm, info, c, period, lw):
     L.projection_flow_inplace(theta, rate, lw.lower, lw.upper, lw.delta, period)
 
 
+@njit(**JIT)
+def _affine_flow_scalar(theta, pm, info, c, period, lw):
+    """:func:`affine_flow_inplace` for p = 1 (the UR5's and the Panda's payload mass)."""
+    m = max(pm * info, 0.0)
+    x = m * period
+    gain = -np.expm1(-x) / m if x > 1e-12 else period
+    rate = np.empty(1)
+    rate[0] = (np.exp(-x) * theta[0] + gain * c - theta[0]) / period
+    L.projection_flow_inplace(theta, rate, lw.lower, lw.upper, lw.delta, period)
+
+
 # ----- composite adaptation -------------------------------------------------------------------
 @njit(**JIT)
 def _sample_composite(P, X, W, k, tau):
@@ -262,8 +276,12 @@ def _sample_composite(P, X, W, k, tau):
     _smc_law(P, W, th, 0, tau)
     copy_into(th, W.th_used)
     p_inv = X.base.p_inv
-    pm = np.linalg.inv(p_inv)
     p = th.shape[0]
+    pm = np.empty_like(p_inv)
+    if p == 1:  # no LAPACK call for a 1 x 1 inverse
+        pm[0, 0] = 1.0 / p_inv[0, 0]
+    else:
+        pm[:, :] = np.linalg.inv(p_inv)
     info = np.zeros((p, p))
     c = -(pm @ _yts(W.y, W.s))
     if k > 0:
@@ -278,7 +296,8 @@ def _sample_composite(P, X, W, k, tau):
 @njit(**JIT)
 def _gain_update(p_inv, pm, info, b, period):
     """P^-1 after the period, d(P^-1)/dt = -l P^-1 + info, l = l0 (1 - |P|_2 / k0) held."""
-    lam = max(0.0, b.forgetting * (1.0 - np.linalg.norm(pm, 2) / b.gain_bound))
+    norm = abs(pm[0, 0]) if pm.shape[0] == 1 else np.linalg.norm(pm, 2)
+    lam = max(0.0, b.forgetting * (1.0 - norm / b.gain_bound))
     if lam * period < 1e-12:
         new = p_inv + period * info
     else:
