@@ -39,11 +39,10 @@ import numpy as np
 
 from .._errors import ParameterError
 from ..models.robot import Robot
-from ..registry import BOUNDARY, CONTROLLER
 from . import _laws
 from . import _step as S
 from ._baselines import no_base
-from .controllers import ControlOutput, Observation, _normalised, friction_layout, sliding_variables, vector
+from .controllers import ControlOutput, Observation, _normalised, law_bundle, sliding_variables, table_bundle, vector
 from .criteria import neutral_criterion
 from .supervisors import neutral_supervision
 
@@ -160,10 +159,8 @@ class Baseline(ABC):
         gamma = np.zeros(p) if gamma is None else np.asarray(gamma, float)
         lower, upper, delta = ((self.lower, self.upper, self.delta) if adapts else
                                (np.full(p, -np.inf), np.full(p, np.inf), np.ones(p)))
-        at, viscous, coulomb, eps = friction_layout(self.model)
-        law = S.Law(CONTROLLER.code(self.kind), BOUNDARY.code(boundary), self.lam, self.kd, self.tau_max, gamma,
-                    lower, upper, delta, False, bool(np.any(gamma > 0)), at, viscous, coulomb, eps)
-        table = S.Table(np.atleast_2d(thetas), np.atleast_2d(k), np.atleast_2d(phi))
+        law = law_bundle(self, self.kind, boundary, gamma, lower, upper, delta)
+        table = table_bundle(thetas, k, phi)
         crit = neutral_criterion(p)
         if filters is not None:
             crit = crit._replace(bandwidth=filters.a, alpha=filters.alpha, g0=filters.g0, g1=filters.g1)

@@ -261,10 +261,7 @@ class _SMC(_Compiled):
                 raise ParameterError(name, f"must be >= 0 (got {_show(getattr(self, name))})")
 
     def _law(self, kind: str, gamma, lower, upper, delta, adapt=False) -> S.Law:
-        gamma = _f(gamma)
-        at, viscous, coulomb, eps = friction_layout(self.model)
-        return S.Law(CONTROLLER.code(kind), BOUNDARY.code(self.boundary), self.lam, self.kd, self.tau_max, gamma,
-                     _f(lower), _f(upper), _f(delta), bool(adapt), bool(np.any(gamma > 0)), at, viscous, coulomb, eps)
+        return law_bundle(self, kind, self.boundary, gamma, lower, upper, delta, adapt)
 
     def law(self, y, theta_hat, s, k, phi, y0=None) -> np.ndarray:
         """Sat[Y theta_hat + y0 - Kd S - K sw(S/phi)] (``control._laws.smc_law_into``)."""
@@ -285,7 +282,17 @@ def friction_layout(model) -> tuple:
     return int(lay[0]), bool(lay[1]), bool(lay[2]), float(lay[3])
 
 
-def _single_table(theta, k, phi) -> S.Table:
+def law_bundle(ctrl, kind: str, boundary: str, gamma, lower, upper, delta, adapt=False) -> S.Law:
+    """The ``control._step.Law`` of controller ``ctrl`` (its model, lam, kd, tau_max) for law
+    ``kind``: the built-ins' and the baselines' (``control._baseline.Baseline.bundle_of``)."""
+    gamma = _f(gamma)
+    at, viscous, coulomb, eps = friction_layout(ctrl.model)
+    return S.Law(CONTROLLER.code(kind), BOUNDARY.code(boundary), ctrl.lam, ctrl.kd, ctrl.tau_max, gamma, _f(lower),
+                 _f(upper), _f(delta), bool(adapt), bool(np.any(gamma > 0)), at, viscous, coulomb, eps)
+
+
+def table_bundle(theta, k, phi) -> S.Table:
+    """A ``control._step.Table`` from rows (or one row) of theta, K, phi."""
     return S.Table(_f(np.atleast_2d(theta)), _f(np.atleast_2d(k)), _f(np.atleast_2d(phi)))
 
 
@@ -301,7 +308,7 @@ class ComputedTorque(_SMC):
     def _bundle(self, period):
         p = self.model.p
         return S.Params(self._law("computed_torque", np.zeros(p), np.full(p, -np.inf), np.full(p, np.inf), np.ones(p)),
-                        _single_table(np.zeros(p), self.k, self.phi), neutral_supervision(),
+                        table_bundle(np.zeros(p), self.k, self.phi), neutral_supervision(),
                         neutral_criterion(p), period, no_base(self.model.n))
 
 
@@ -341,7 +348,7 @@ class AdaptiveSMC(_SMC):
 
     def _bundle(self, period):
         return S.Params(self._law("adaptive_smc", self.gamma, self.lower, self.upper, self.delta),
-                        _single_table(self.theta_hat0, self.k, self.phi), neutral_supervision(),
+                        table_bundle(self.theta_hat0, self.k, self.phi), neutral_supervision(),
                         neutral_criterion(self.model.p), period, no_base(self.model.n))
 
     def adapt(self, theta_hat, y, s, period) -> np.ndarray:
