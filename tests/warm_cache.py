@@ -29,9 +29,7 @@ SYNC = "HSMC_WARM_CACHE_BASELINES"
 
 def two_link() -> None:
     """The paper's arm: the loop's two-link specialisation, metrics, the control sample's start
-    for a compiled robot, a Python robot's path through the control sample (init_state,
-    sliding, decide) with the two-link kernels' Python entry points; then the serial chain's
-    kernels' Python entry points (this group is the shorter one)."""
+    for a compiled robot, the two-link kernels' Python entry points."""
     import numpy as np
 
     import hsmc
@@ -54,11 +52,23 @@ def two_link() -> None:
     robot.coriolis_matrix(comp.q0, comp.dq0, comp.theta)
     robot.forward_dynamics(comp.q0, comp.dq0, np.zeros(2), comp.theta)
     robot.advance(comp.q0.copy(), comp.dq0.copy(), np.zeros(2), comp.theta, 1e-3)
+
+
+def _python_robot() -> None:
+    """A Python robot's path through the control sample (init_state, sliding, decide_py),
+    which calls the compiled decide (``decide_called``) that the general path compiled."""
+    import hsmc
+
+    class PythonArm(hsmc.TwoLinkPlanar):  # no compiled form: the general path's Python robot
+        def compiled(self):
+            return None
+
+    robot = PythonArm()
     ctrl = hsmc.HybridSMC(hsmc.AdaptiveSMC(robot, gamma=10.0),
                           hsmc.CandidateFamily.diagonal(-10, 10, 0.5, p=2, n=2, k=15.0, phi=0.7),
                           hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))
     hsmc.simulate(robot, [8.0, 8.0], [2.0, 2.0], [0.0, 0.0], hsmc.PrefilteredSquareWave(), ctrl,
-                  hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))  # init_state, sliding, decide
+                  hsmc.Timing(duration=0.01, dt=1e-3, control_period=1e-3))
 
 
 def _baselines_first() -> None:
@@ -94,8 +104,9 @@ def _wait_for_baselines(timeout: float = 240.0) -> None:
 
 
 def chain() -> None:
-    """A serial chain (the UR5): the generic loop, the control sample for a compiled robot
-    from Python (the general path), the deployed step."""
+    """A serial chain (the UR5): the chain kernels' Python entry points, the generic loop, the
+    control sample for a compiled robot from Python (the general path, which compiles
+    ``decide_called``), a Python robot's path (which calls it too), the deployed step."""
     import hsmc
     from hsmc.deploy import RealtimeController
     from hsmc.models.serial_chain import SerialChain
@@ -112,6 +123,8 @@ def chain() -> None:
     _stamp("chain: the chain loop")
     sc.run(path="general")
     _stamp("chain: the general path")
+    _python_robot()
+    _stamp("chain: a Python robot")
     rt = RealtimeController(sc)  # the deployed step: one compiled signature for every robot, cheapest to
     comp = sc.components()       # compile in the process that has compiled the chain's control sample
     rt.reset(comp.q0, comp.dq0)

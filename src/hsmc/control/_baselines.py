@@ -25,9 +25,13 @@ here the same law for the compiled path.  Contract:
    the torque to ``X.tau_prev``; :func:`sample` returns the control sample's switch record
    (switching and tuning's switch: (1, from, to, NaN, NaN, J_from, J_to)).
 5. :func:`sample` and :func:`start` are compiled once, not inlined into each caller: the
-   loop's specialisations compile one call each, whatever the number of baselines.  The two
-   compile in about 45 s of CPU (measured alone; the array expressions of the history
-   stack and the affine flow are most of it).
+   loop's specialisations compile one call each, whatever the number of baselines.
+6. A sample allocates nothing for p = 1 (the payload mass; element loops, 1 x 1 inverse,
+   norm and eigenvalue in closed form); for p > 1 only LAPACK's factorisations allocate
+   (composite adaptation's inverse and norm, the affine flow, the stack's eigenvalues).
+   Scratch is the built-ins' part of ``Work`` (``rate``, ``th_est``, ``wr``: p; ``wa``,
+   ``wl``: p x p; ``tau_i``: n), which no baseline reads across samples, and
+   ``BaseState.yi``, ``ui``.
 """
 
 from __future__ import annotations
@@ -82,6 +86,8 @@ class BaseState(NamedTuple):
     stack_y: np.ndarray  # stack_size x n x p, the history stack
     stack_u: np.ndarray  # stack_size x n
     count: np.ndarray  # int64 (1,), pairs in the stack
+    yi: np.ndarray  # n x p, scratch: the pair offered to the stack
+    ui: np.ndarray  # n
 
 
 def no_base(n: int) -> Base:
@@ -95,7 +101,7 @@ def new_base_state(n: int, p: int, base: Base | None = None) -> BaseState:
     s = 0 if base is None else base.stack_size
     return BaseState(np.zeros(n), np.zeros((p, p)), np.zeros(m), np.zeros(m), np.zeros((m, p)), np.zeros((r, n, p)),
                      np.zeros((r, n)), np.zeros((r, n, p)), np.zeros((r, n)), np.zeros((n, p)), np.zeros(n),
-                     np.zeros((s, n, p)), np.zeros((s, n)), np.zeros(1, np.int64))
+                     np.zeros((s, n, p)), np.zeros((s, n)), np.zeros(1, np.int64), np.zeros((n, p)), np.zeros(n))
 
 
 @njit(**JIT)
@@ -221,25 +227,39 @@ def _smc_law(P, W, theta, i, tau):
 
 
 @njit(**JIT)
-def _yts(y, s):
-    """Y^T S."""
-    out = np.zeros(y.shape[1])
+def _yts_into(y, s, out, sign):
+    """out = sign Y^T S."""
     for i in range(y.shape[1]):
+        acc = 0.0
         for j in range(y.shape[0]):
-            out[i] += y[j, i] * s[j]
-    return out
+            acc += y[j, i] * s[j]
+        out[i] = sign * acc
 
 
 @njit(**JIT)
-def affine_flow_inplace(theta, pm, info, c, period, lw):
+def _nonzero(a):
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if a[i, j] != 0.0:
+                return True
+    return False
+
+
+@njit(**JIT)
+def affine_flow_inplace(theta, pm, info, c, period, lw, rate):
     """theta after ``period`` of theta' = -P info theta + c (held), exactly, then through the
-    smooth projection (``control._baseline.affine_flow``, the same steps)."""
+    smooth projection (``control._baseline.affine_flow``, the same steps); ``rate`` is
+    scratch (p).  Allocation-free for p = 1; for p > 1 LAPACK's factorisations allocate."""
     p = theta.shape[0]
-    if not np.any(info != 0.0):
+    if not _nonzero(info):
         L.projection_flow_inplace(theta, c, lw.lower, lw.upper, lw.delta, period)
         return
     if p == 1:  # the same flow in closed form, no LAPACK call: mu = P info, free = e^{-x} theta + gain c
-        _affine_flow_scalar(theta, pm[0, 0], info[0, 0], c[0], period, lw)
+        m = max(pm[0, 0] * info[0, 0], 0.0)
+        x = m * period
+        gain = -np.expm1(-x) / m if x > 1e-12 else period
+        rate[0] = (np.exp(-x) * theta[0] + gain * c[0] - theta[0]) / period
+        L.projection_flow_inplace(theta, rate, lw.lower, lw.upper, lw.delta, period)
         return
     lo = np.linalg.cholesky(0.5 * (pm + pm.T))
     mu, vec = np.linalg.eigh(lo.T @ info @ lo)
@@ -253,57 +273,76 @@ def affine_flow_inplace(theta, pm, info, c, period, lw):
         gain = -np.expm1(-x) / m if x > 1e-12 else period
         z[i] = np.exp(-x) * u[i] + gain * d[i]
     free = (lo @ vec) @ z
-    rate = (free - theta) / period
-    L.projection_flow_inplace(theta, rate, lw.lower, lw.upper, lw.delta, period)
-
-
-@njit(**JIT)
-def _affine_flow_scalar(theta, pm, info, c, period, lw):
-    """:func:`affine_flow_inplace` for p = 1 (the UR5's and the Panda's payload mass)."""
-    m = max(pm * info, 0.0)
-    x = m * period
-    gain = -np.expm1(-x) / m if x > 1e-12 else period
-    rate = np.empty(1)
-    rate[0] = (np.exp(-x) * theta[0] + gain * c - theta[0]) / period
+    for i in range(p):
+        rate[i] = (free[i] - theta[i]) / period
     L.projection_flow_inplace(theta, rate, lw.lower, lw.upper, lw.delta, period)
 
 
 # ----- composite adaptation -------------------------------------------------------------------
 @njit(**JIT)
 def _sample_composite(P, X, W, k, tau):
-    """``composite_adaptive.py`` contracts 1-5."""
+    """``composite_adaptive.py`` contracts 1-5.  Scratch (contract 6): P in W.wa, the
+    information matrix in W.wl, the flow's constant c in W.wr, Y^T S in W.rate, the
+    prediction term in W.th_est."""
     lw, b, th = P.law, P.base, X.theta_hat
     _smc_law(P, W, th, 0, tau)
     copy_into(th, W.th_used)
-    p_inv = X.base.p_inv
+    p_inv, pm, info, c = X.base.p_inv, W.wa, W.wl, W.wr
     p = th.shape[0]
-    pm = np.empty_like(p_inv)
     if p == 1:  # no LAPACK call for a 1 x 1 inverse
         pm[0, 0] = 1.0 / p_inv[0, 0]
     else:
         pm[:, :] = np.linalg.inv(p_inv)
-    info = np.zeros((p, p))
-    c = -(pm @ _yts(W.y, W.s))
+    _yts_into(W.y, W.s, W.rate, 1.0)
+    for i in range(p):  # c = -(P Y^T S)
+        acc = 0.0
+        for m in range(p):
+            acc += pm[i, m] * W.rate[m]
+        c[i] = -acc
+    info[:, :] = 0.0
     if k > 0:
         _filters(P, X, W)
         w = b.weight
-        info = w * (W.yf.T @ W.yf)
-        c = c - w * (pm @ (W.yf.T @ (W.yf0 - X.mn[0])))
+        n = W.yf.shape[0]
+        u = W.th_est
+        for i in range(p):  # info = w Yf^T Yf; u = Yf^T (yf0 - tau_f)
+            for m in range(p):
+                acc = 0.0
+                for j in range(n):
+                    acc += W.yf[j, i] * W.yf[j, m]
+                info[i, m] = w * acc
+            acc = 0.0
+            for j in range(n):
+                acc += W.yf[j, i] * (W.yf0[j] - X.mn[0, j])
+            u[i] = acc
+        for i in range(p):  # c -= w P u
+            acc = 0.0
+            for m in range(p):
+                acc += pm[i, m] * u[m]
+            c[i] = c[i] - w * acc
         _gain_update(p_inv, pm, info, b, P.period)
-    affine_flow_inplace(th, pm, info, c, P.period, lw)
+    affine_flow_inplace(th, pm, info, c, P.period, lw, W.th_est)
 
 
 @njit(**JIT)
 def _gain_update(p_inv, pm, info, b, period):
     """P^-1 after the period, d(P^-1)/dt = -l P^-1 + info, l = l0 (1 - |P|_2 / k0) held."""
-    norm = abs(pm[0, 0]) if pm.shape[0] == 1 else np.linalg.norm(pm, 2)
+    p = pm.shape[0]
+    norm = abs(pm[0, 0]) if p == 1 else np.linalg.norm(pm, 2)
     lam = max(0.0, b.forgetting * (1.0 - norm / b.gain_bound))
-    if lam * period < 1e-12:
-        new = p_inv + period * info
-    else:
-        decay = np.exp(-lam * period)
-        new = decay * p_inv + (1.0 - decay) / lam * info
-    p_inv[:, :] = 0.5 * (new + new.T)
+    exact = lam * period < 1e-12
+    decay = 1.0 if exact else np.exp(-lam * period)
+    g = 0.0 if exact else (1.0 - decay) / lam
+    for i in range(p):  # P^-1 = sym(decay P^-1 + g info), or P^-1 + T info
+        for m in range(i, p):
+            if exact:
+                a = p_inv[i, m] + period * info[i, m]
+                z = p_inv[m, i] + period * info[m, i]
+            else:
+                a = decay * p_inv[i, m] + g * info[i, m]
+                z = decay * p_inv[m, i] + g * info[m, i]
+            p_inv[i, m] = 0.5 * (a + z)
+            p_inv[m, i] = p_inv[i, m]
 
 
 # ----- switching and tuning -------------------------------------------------------------------
@@ -359,10 +398,11 @@ def _monitor(P, X, W):
 
 @njit(**JIT)
 def _tune(P, W, tauf, theta):
-    """theta' = Proj(Gamma Yf^T e / (1 + |Yf|^2)), e = tau_f - yf0 - Yf theta, held over the period."""
+    """theta' = Proj(Gamma Yf^T e / (1 + |Yf|^2)), e = tau_f - yf0 - Yf theta, held over the
+    period.  Scratch (contract 6): e in W.tau_i, the rate in W.rate."""
     lw = P.law
     n, p = W.yf.shape
-    e = np.empty(n)
+    e, rate = W.tau_i, W.rate
     norm2 = 0.0
     for j in range(n):
         acc = 0.0
@@ -370,7 +410,6 @@ def _tune(P, W, tauf, theta):
             acc += W.yf[j, i] * theta[i]
             norm2 += W.yf[j, i] * W.yf[j, i]
         e[j] = tauf[j] - W.yf0[j] - acc
-    rate = np.empty(p)
     for i in range(p):
         acc = 0.0
         for j in range(n):
@@ -382,7 +421,8 @@ def _tune(P, W, tauf, theta):
 # ----- concurrent learning --------------------------------------------------------------------
 @njit(**JIT)
 def _sample_concurrent(P, X, W, k, tau):
-    """``concurrent_learning.py`` contracts 1-4."""
+    """``concurrent_learning.py`` contracts 1-4.  Scratch (contract 6): the rate in W.rate,
+    the stack's information in W.wl, diag(Gamma) in W.wa, Gamma times the rate in W.wr."""
     lw, b, bs, th = P.law, P.base, X.base, X.theta_hat
     _smc_law(P, W, th, 0, tau)
     copy_into(th, W.th_used)
@@ -390,18 +430,22 @@ def _sample_concurrent(P, X, W, k, tau):
     if k > 0:
         _integrate(bs, W, X.tau_prev, k, m, P.period)
     if k >= m and k % b.every == 0:
-        _offer(b, bs, k, m)
+        _offer(b, bs, W, k, m)
     n, p = W.y.shape
-    info = np.zeros((p, p))
-    rate = -_yts(W.y, W.s)
+    info, rate, pm, c = W.wl, W.rate, W.wa, W.wr
+    info[:, :] = 0.0
+    _yts_into(W.y, W.s, rate, -1.0)
     for s in range(bs.count[0]):
         for i in range(p):
             for j in range(n):
                 rate[i] += b.cl_gain * bs.stack_y[s, j, i] * bs.stack_u[s, j]
                 for l in range(p):
                     info[i, l] += b.cl_gain * bs.stack_y[s, j, i] * bs.stack_y[s, j, l]
-    pm = np.diag(lw.gamma)
-    affine_flow_inplace(th, pm, info, pm @ rate, P.period, lw)
+    pm[:, :] = 0.0
+    for i in range(p):
+        pm[i, i] = lw.gamma[i]
+        c[i] = lw.gamma[i] * rate[i]
+    affine_flow_inplace(th, pm, info, c, P.period, lw, W.th_est)
 
 
 @njit(**JIT)
@@ -420,35 +464,83 @@ def _integrate(bs, W, tau_prev, k, m, period):
 
 
 @njit(**JIT)
-def _offer(b, bs, k, m):
+def _offer(b, bs, W, k, m):
     """The history stack after offering the window's pair (Yi, Ui) (contract 3 of
-    ``concurrent_learning.py``)."""
+    ``concurrent_learning.py``), built in ``bs.yi``, ``bs.ui``.  With a full stack the
+    pair replaces the one whose replacement most raises the least eigenvalue of the
+    stack's sum of Yi^T Yi (W.wa, the trial in W.wl; p = 1 in closed form)."""
     i, j = k % (m + 1), (k - m) % (m + 1)
-    yi = bs.ring_w1[i] - bs.ring_w1[j] + bs.ring_cw2[i] - bs.ring_cw2[j]
-    ui = bs.ring_c0[i] - bs.ring_c0[j] - (bs.ring_w10[i] - bs.ring_w10[j])
-    size = np.sum(yi * yi)
+    yi, ui = bs.yi, bs.ui
+    n, p = yi.shape
+    size = 0.0
+    for a in range(n):
+        ui[a] = bs.ring_c0[i, a] - bs.ring_c0[j, a] - (bs.ring_w10[i, a] - bs.ring_w10[j, a])
+        for c in range(p):
+            yi[a, c] = bs.ring_w1[i, a, c] - bs.ring_w1[j, a, c] + bs.ring_cw2[i, a, c] - bs.ring_cw2[j, a, c]
+            size += yi[a, c] * yi[a, c]
     if size <= b.min_norm ** 2:
         return
     count = bs.count[0]
     if count < b.stack_size:
-        if count > 0 and np.sum((yi - bs.stack_y[count - 1]) ** 2) < b.novelty * size:
+        if count > 0 and _distance2(yi, bs.stack_y[count - 1]) < b.novelty * size:
             return
-        bs.stack_y[count] = yi
-        bs.stack_u[count] = ui
+        _store(bs, yi, ui, count)
         bs.count[0] = count + 1
         return
-    p = yi.shape[1]
-    gram = np.zeros((p, p))
-    for s in range(count):
-        gram += bs.stack_y[s].T @ bs.stack_y[s]
-    new = yi.T @ yi
-    current = np.linalg.eigvalsh(gram)[0]
+    gram, trial = W.wa, W.wl
+    _gram_into(bs.stack_y, count, gram)
+    current = _least_eigenvalue(gram)
     best, top = 0, -np.inf
     for s in range(count):
-        trial = np.linalg.eigvalsh(gram - bs.stack_y[s].T @ bs.stack_y[s] + new)[0]
-        if trial > top:
-            best, top = s, trial
+        for r in range(p):
+            for c in range(p):
+                old, add = 0.0, 0.0
+                for a in range(n):
+                    old += bs.stack_y[s, a, r] * bs.stack_y[s, a, c]
+                    add += yi[a, r] * yi[a, c]
+                trial[r, c] = gram[r, c] - old + add  # the numpy law's order
+        value = _least_eigenvalue(trial)
+        if value > top:
+            best, top = s, value
     if top <= current * (1.0 + 1e-9):
         return
-    bs.stack_y[best] = yi
-    bs.stack_u[best] = ui
+    _store(bs, yi, ui, best)
+
+
+@njit(**JIT)
+def _distance2(a, b):
+    acc = 0.0
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            d = a[i, j] - b[i, j]
+            acc += d * d
+    return acc
+
+
+@njit(**JIT)
+def _store(bs, yi, ui, slot):
+    for a in range(yi.shape[0]):
+        bs.stack_u[slot, a] = ui[a]
+        for c in range(yi.shape[1]):
+            bs.stack_y[slot, a, c] = yi[a, c]
+
+
+@njit(**JIT)
+def _gram_into(stack, count, out):
+    """out = sum over the first ``count`` of stack[s]^T stack[s]."""
+    n, p = stack.shape[1], stack.shape[2]
+    for r in range(p):
+        for c in range(p):
+            acc = 0.0
+            for s in range(count):
+                for a in range(n):
+                    acc += stack[s, a, r] * stack[s, a, c]
+            out[r, c] = acc
+
+
+@njit(**JIT)
+def _least_eigenvalue(a):
+    """The least eigenvalue of the symmetric ``a`` (p = 1: its entry; else LAPACK, which allocates)."""
+    if a.shape[0] == 1:
+        return a[0, 0]
+    return np.linalg.eigvalsh(a)[0]

@@ -62,6 +62,11 @@ Contract:
    has vdot = v = NaN, and its scores are those of the model in the loop and of the
    target, J - c) and writes the torque to hold and the estimate it used
    (``Work.th_used``, before adaptation).
+5. The loop (``sim._loop.run``) inlines :func:`decide` (a call per sample would pass the
+   bundles' hundreds of array fields as arguments: measured 10-20 % of a UR5 run).  The
+   entry points from Python call it compiled once (:func:`decide_called`), where that cost
+   is small beside numba's dispatch: numba types an inlined :func:`decide` in about 55 s
+   of CPU, once per caller.
 """
 
 from __future__ import annotations
@@ -453,16 +458,26 @@ def start(rob, rws, P, X, W, q, dq):
 
 
 @njit(**LOOP)
+def decide_called(P, X, W, k, theta_true, tau):
+    """:func:`decide` compiled once as a function of its own, which the Python entry points
+    call instead of each inlining it (contract 5)."""
+    return decide(P, X, W, k, theta_true, tau)
+
+
+@njit(**LOOP)
 def control_sample_py(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau):
+    """:func:`control_sample` (phases (a) and (b) inlined, (c) called: contract 5)."""
     rob, rws, P, X, W = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W)
-    return control_sample(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau, False)
+    sliding(P, W, q, dq, qd, dqd, ddqd)
+    measure_robot(rob, rws, P, W, q, dq, needs_mass_at_s(P))
+    return decide_called(P, X, W, k, theta_true, tau)
 
 
 @njit(**LOOP)
 def decide_py(P, X, W, k, theta_true, tau):
     """Phase (c) alone, for a Python robot that filled ``W``'s robot arrays itself."""
     P, X, W = borrowed(P), borrowed(X), borrowed(W)
-    return decide(P, X, W, k, theta_true, tau)
+    return decide_called(P, X, W, k, theta_true, tau)
 
 
 @njit(**LOOP)

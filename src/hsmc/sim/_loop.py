@@ -188,6 +188,7 @@ def sizes_are(n, p, P, X, W, B, plant, sig, log, st, c, feed):
             and _vec(lw.lower, p) and _vec(lw.upper, p) and _vec(lw.delta, p)
             and _vec(P.base.k1, n) and _vec(P.base.k2, n) and _vec(X.base.v, n) and _mat(X.base.p_inv, p, p)
             and _cols(X.base.models, p) and _vec(X.base.w20, n) and _mat(X.base.w2, n, p)
+            and _mat(X.base.yi, n, p) and _vec(X.base.ui, n)
             and _cols(P.table.thetas, p) and _cols(P.table.k, n) and _cols(P.table.phi, n)
             and _vec(cr.weight, p) and _vec(cr.lower, p) and _vec(cr.upper, p)
             and _vec(plant.q0, n) and _vec(plant.dq0, n) and _vec(plant.theta0, p) and _cols(plant.ev_thetas, p)
