@@ -143,6 +143,36 @@ def test_a_step_allocates_nothing_after_reset():
     assert np.all(np.isfinite(rt.step(times[2052], list(q), list(dq))))
 
 
+@pytest.mark.parametrize("kind", ["composite_adaptive", "concurrent_learning", "switching_tuning", "super_twisting",
+                                  "pd_gravity"])
+def test_a_baselines_step_allocates_nothing_after_reset(kind):
+    """The same for each baseline's compiled sample (control._baselines contract 6: p = 1 on
+    the UR5), through a pick-up, with the concurrent learner's stack filling and full."""
+    from numba.core.runtime import _nrt_python, rtsys
+    from hsmc.study.compare import load_grid
+    grid = load_grid("configs/compare/ur5.toml")
+    sc = next(c.scenario for c in grid.cells if (c.controller, c.condition) == (kind, "ideal"))
+    rt = RealtimeController(sc, log_samples=100)
+    comp = sc.components()
+    q, dq = comp.q0.copy(), comp.dq0.copy()
+    out = np.empty(6)
+    rt.reset(q, dq)
+    rng = np.random.default_rng(0)
+    was = _nrt_python.memsys_stats_enabled()
+    _nrt_python.memsys_enable_stats()
+    try:
+        a0 = rtsys.get_allocation_stats()
+        for k in range(3000):  # the measured state moves, so the laws' branches run
+            rt.step(k * rt.period, q + 0.01 * rng.standard_normal(6), dq + 0.1 * rng.standard_normal(6), out=out)
+        a1 = rtsys.get_allocation_stats()
+    finally:
+        if not was:
+            _nrt_python.memsys_disable_stats()
+    assert a1.alloc - a0.alloc == 3 * 3000 and a1.free - a0.free == 3 * 3000, (a1.alloc - a0.alloc) / 3000
+    if kind == "concurrent_learning":
+        assert rt._X.base.count[0] == rt._X.base.stack_y.shape[0]  # the stack filled: the full-stack branch ran
+
+
 def test_log_saves_the_trajectory_columns_and_a_record(tmp_path):
     sc = Scenario.from_toml("configs/fig3_alg2.toml").with_overrides(
         {"simulation.duration": 2.0, "events": [], "metrics.windows": {}})
