@@ -547,7 +547,7 @@ def test_grid_on_a_dask_cluster_gives_the_same_result(grid_run, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ur5", "panda", "ur5_tuned"])
+@pytest.mark.parametrize("name", ["ur5", "panda", "ur5_tuned", "panda_tuned"])
 def test_the_shipped_robot_grids_validate_every_cell(name):
     """configs/compare/{ur5,panda}.toml: every controller x condition cell of the payload
     scenario is a valid config with buildable components (load_grid checks them all), and
