@@ -175,3 +175,19 @@ def test_the_cli_tunes_then_runs_and_states_the_procedure(tmp_path):
     r = subprocess.run(cli + ["compare", str(bad), "--out", str(tmp_path / "out2")], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out2").exists()
+
+
+@pytest.mark.parametrize("name,trials", [("paper_tuned", 102), ("ur5_tuned", 120), ("panda_tuned", 120)])
+def test_the_shipped_tuned_grids_plan_the_documented_trials(name, trials):
+    """configs/compare/*_tuned.toml: each validates, and its auto-tune is the rule of
+    docs/comparison.md (every own gain at its shipped value and 4x either side; the hybrid
+    starts from adaptive SMC's choice), with the number of trials the docs give."""
+    from hsmc.study.compare import load_grid
+    grid = load_grid(Path(hsmc.__file__).parent / "configs" / "compare" / f"{name}.toml")
+    plan = T.plan_tuning(grid)
+    assert sum(len(plan.points(ct)) for ct in plan.controllers) == trials
+    for ct in plan.controllers:
+        for _key, values in ct.tune:
+            assert len(values) == 3 and values[2] / values[1] == pytest.approx(4.0, rel=0.05) \
+                and values[1] / values[0] == pytest.approx(4.0, rel=0.05), (name, ct.name, _key, values)
+    assert next(ct for ct in plan.controllers if ct.name == "hybrid").tune_from == "adaptive_smc"
