@@ -44,6 +44,17 @@ PANDA = {
 }
 PANDA["friction panda_gaz2019, friction in the model"] = PANDA["friction panda_gaz2019"] + MODEL_FRICTION
 PANDA["issue target, friction in the model"] = PANDA["issue target: all + friction"] + MODEL_FRICTION
+# the criterion's memory 1/rho at the auto-tune's choice rho = 20 /s (configs/compare/ur5_tuned.toml, panda_tuned.toml:
+# chosen on their training scenarios), the rest as shipped; then also every gain at the tuned grids' choices
+RHO20 = ["controller.criterion.forgetting=20.0"]
+TUNED = {"ur5": ["controller.gamma=8.0", "controller.criterion.regularization=0.0025",
+                 "controller.criterion.forgetting=20.0", "controller.supervisor.hysteresis=0.05"],
+         "panda": ["controller.gamma=8.0", "controller.criterion.regularization=0.01",
+                   "controller.criterion.forgetting=20.0", "controller.supervisor.hysteresis=0.05"]}
+UR5["issue target, friction in the model, rho = 20 /s"] = UR5["issue target, friction in the model"] + RHO20
+UR5["the same, both at the tuned grid's gains"] = UR5["issue target, friction in the model"] + TUNED["ur5"]
+PANDA["issue target, friction in the model, rho = 20 /s"] = PANDA["issue target, friction in the model"] + RHO20
+PANDA["the same, both at the tuned grid's gains"] = PANDA["issue target, friction in the model"] + TUNED["panda"]
 
 
 def row(config, label, sets):
