@@ -218,27 +218,24 @@ def test_ur5_target_with_friction_in_the_model():
     assert a[0] / h[0] > 1.8 and a[1] / h[1] > 2.5, (h, a)
 
 
-@pytest.mark.parametrize("arm,target,shipped_slow", [
-    ("ur5", ["simulation.control_period=0.002", "simulation.dt=0.0005", "plant.timing.delay=1",
-             "plant.sensors.encoder_counts=262144", "plant.sensors.velocity=difference",
-             "plant.sensors.velocity_cutoff=50.0", "plant.friction.preset=ur_residual"], 0),
-    ("panda", ["plant.actuator.rate_limit=1000.0", "plant.timing.delay=1", "plant.sensors.encoder_counts=262144",
-               "plant.sensors.velocity=difference", "plant.sensors.velocity_cutoff=100.0",
-               "plant.friction.preset=panda_gaz2019"], 1)])
-def test_the_targets_re_identification_with_the_tuned_memory(arm, target, shipped_slow):
-    """Issue 16's target conditions with friction in the model (docs/nonidealities.md): with the
-    criterion's memory at the auto-tune's choice rho = 20 /s (shipped 5 /s) the hybrid is
-    within one candidate within 0.5 s of each change (measured: UR5 0.29 s / 0.08 s, Panda
-    0.12 s / 0.07 s); with the shipped memory it is not (UR5 0.65 s after the pick-up, Panda
-    0.74 s after the drop).  The ratio to adaptive SMC stays under the issue's 5x (UR5 3.8x /
-    3.3x, Panda 2.5x / 2.4x)."""
+@pytest.mark.parametrize("arm,shipped_slow", [("ur5", 0), ("panda", 1)])
+def test_the_realarm_configs_re_identify_within_half_a_second(arm, shipped_slow):
+    """configs/{ur5,panda}_payload_realarm.toml: issue 16's target conditions in the plant, friction
+    in the model and the criterion's memory at the auto-tune's choice rho = 20 /s
+    (docs/nonidealities.md).  The hybrid is within one candidate within 0.5 s of each change
+    (measured: UR5 0.29 s / 0.08 s, Panda 0.12 s / 0.07 s); with the shipped memory (5 /s) it is
+    not (UR5 0.65 s after the pick-up, Panda 0.74 s after the drop), so the memory is what
+    does it.  The ratio to adaptive SMC with the same parameterisation stays under the issue's
+    5x (UR5 3.8x / 3.3x, Panda 2.5x / 2.4x)."""
     from hsmc import Scenario
     from hsmc.study.compare import reidentification
-    base = target + ["controller.friction.epsilon=0.05"]
     seconds, ratio = {}, {}
-    for rho in (5.0, 20.0):
-        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload.toml",
-                                settings=base + [f"controller.criterion.forgetting={rho}"])
+    for rho in (20.0, 5.0):
+        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml",
+                                settings=[] if rho == 20.0 else [f"controller.criterion.forgetting={rho}"])
+        if rho == 20.0:
+            c = sc.config
+            assert c.controller.criterion.forgetting == 20.0 and sc.components().nonideal.friction is not None
         tr = sc.run()
         seconds[rho] = [r["seconds"] for r in reidentification(sc, tr)]
         if rho == 20.0:
