@@ -42,16 +42,22 @@ def two_link() -> None:
     comp = sc.components()
     comp.controller.init(comp.q0, comp.dq0, 1e-3)  # start_py
     _stamp("two_link: start_py")
-
-    class PythonArm(hsmc.TwoLinkPlanar):  # no compiled form: the general path's Python robot
-        def compiled(self):
-            return None
-
-    robot = PythonArm()
+    robot = _python_arm()
     robot.mass_matrix(comp.q0, comp.theta)
     robot.coriolis_matrix(comp.q0, comp.dq0, comp.theta)
     robot.forward_dynamics(comp.q0, comp.dq0, np.zeros(2), comp.theta)
     robot.advance(comp.q0.copy(), comp.dq0.copy(), np.zeros(2), comp.theta, 1e-3)
+
+
+def _python_arm():
+    """The paper's arm without its compiled form: the general path's Python robot."""
+    import hsmc
+
+    class PythonArm(hsmc.TwoLinkPlanar):
+        def compiled(self):
+            return None
+
+    return PythonArm()
 
 
 def _python_robot() -> None:
@@ -59,11 +65,7 @@ def _python_robot() -> None:
     which calls the compiled decide (``decide_called``) that the general path compiled."""
     import hsmc
 
-    class PythonArm(hsmc.TwoLinkPlanar):  # no compiled form: the general path's Python robot
-        def compiled(self):
-            return None
-
-    robot = PythonArm()
+    robot = _python_arm()
     ctrl = hsmc.HybridSMC(hsmc.AdaptiveSMC(robot, gamma=10.0),
                           hsmc.CandidateFamily.diagonal(-10, 10, 0.5, p=2, n=2, k=15.0, phi=0.7),
                           hsmc.Instantaneous(dwell=0.03), hsmc.MeasuredCriterion((-10, -10), (10, 10)))

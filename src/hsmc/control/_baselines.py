@@ -227,16 +227,6 @@ def _smc_law(P, W, theta, i, tau):
 
 
 @njit(**JIT)
-def _yts_into(y, s, out, sign):
-    """out = sign Y^T S."""
-    for i in range(y.shape[1]):
-        acc = 0.0
-        for j in range(y.shape[0]):
-            acc += y[j, i] * s[j]
-        out[i] = sign * acc
-
-
-@njit(**JIT)
 def _nonzero(a):
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
@@ -293,12 +283,12 @@ def _sample_composite(P, X, W, k, tau):
         pm[0, 0] = 1.0 / p_inv[0, 0]
     else:
         pm[:, :] = np.linalg.inv(p_inv)
-    _yts_into(W.y, W.s, W.rate, 1.0)
-    for i in range(p):  # c = -(P Y^T S)
+    L.psi_into(W.y, W.s, W.rate)
+    for i in range(p):  # c = P Psi = -(P Y^T S)
         acc = 0.0
         for m in range(p):
             acc += pm[i, m] * W.rate[m]
-        c[i] = -acc
+        c[i] = acc
     info[:, :] = 0.0
     if k > 0:
         _filters(P, X, W)
@@ -434,7 +424,7 @@ def _sample_concurrent(P, X, W, k, tau):
     n, p = W.y.shape
     info, rate, pm, c = W.wl, W.rate, W.wa, W.wr
     info[:, :] = 0.0
-    _yts_into(W.y, W.s, rate, -1.0)
+    L.psi_into(W.y, W.s, rate)
     for s in range(bs.count[0]):
         for i in range(p):
             for j in range(n):

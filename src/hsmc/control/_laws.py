@@ -104,13 +104,21 @@ def projection_flow_inplace(theta, rate, lo, hi, delta, horizon):
 
 
 @njit(**JIT)
-def adaptation_rate_into(y, s, gamma, out):
-    """Unprojected rate Gamma Psi with Psi = -Y^T S (the adaptive law of Section II)."""
+def psi_into(y, s, out):
+    """Psi = -Y^T S, the regressor term of the adaptive law of Section II."""
     for i in range(y.shape[1]):
         acc = 0.0
         for j in range(y.shape[0]):
             acc += y[j, i] * s[j]
-        out[i] = -gamma[i] * acc
+        out[i] = -acc
+
+
+@njit(**JIT)
+def adaptation_rate_into(y, s, gamma, out):
+    """Unprojected rate Gamma Psi with Psi = -Y^T S (the adaptive law of Section II)."""
+    psi_into(y, s, out)
+    for i in range(out.shape[0]):
+        out[i] = gamma[i] * out[i]
 
 
 @njit(**JIT)

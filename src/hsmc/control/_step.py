@@ -433,12 +433,17 @@ def model_friction(P, W, dq):
 
 
 @njit(**JIT)
-def control_sample(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau, log_v):
-    """A whole control sample for a compiled robot: phases (a), (b), (c).  With ``log_v``
-    the momentum regressor at S is computed even when the controller does not need it
-    (the loop logs V from it)."""
+def measure(rob, rws, P, W, q, dq, qd, dqd, ddqd, log_v):
+    """Phases (a) and (b) for a compiled robot.  With ``log_v`` the momentum regressor at S
+    is computed even when the controller does not need it (the loop logs V from it)."""
     sliding(P, W, q, dq, qd, dqd, ddqd)
     measure_robot(rob, rws, P, W, q, dq, log_v or needs_mass_at_s(P))
+
+
+@njit(**JIT)
+def control_sample(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau, log_v):
+    """A whole control sample for a compiled robot: phases (a), (b) (:func:`measure`), (c)."""
+    measure(rob, rws, P, W, q, dq, qd, dqd, ddqd, log_v)
     return decide(P, X, W, k, theta_true, tau)
 
 
@@ -468,8 +473,7 @@ def decide_called(P, X, W, k, theta_true, tau):
 def control_sample_py(rob, rws, P, X, W, k, q, dq, qd, dqd, ddqd, theta_true, tau):
     """:func:`control_sample` (phases (a) and (b) inlined, (c) called: contract 5)."""
     rob, rws, P, X, W = borrowed(rob), borrowed(rws), borrowed(P), borrowed(X), borrowed(W)
-    sliding(P, W, q, dq, qd, dqd, ddqd)
-    measure_robot(rob, rws, P, W, q, dq, needs_mass_at_s(P))
+    measure(rob, rws, P, W, q, dq, qd, dqd, ddqd, False)
     return decide_called(P, X, W, k, theta_true, tau)
 
 
