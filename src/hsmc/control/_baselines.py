@@ -221,9 +221,11 @@ def _filters(P, X, W):
 
 
 @njit(**JIT)
-def _smc_law(P, W, theta, i, tau):
+def smc_law(P, W, theta, i, out):
+    """Eq. (5) with theta and table row i's K_i, phi_i: the control sample's law, which the
+    built-ins (``control._step``) and the SMC-based baselines here share."""
     lw = P.law
-    L.smc_law_into(W.y, W.y0, theta, W.s, lw.kd, P.table.k[i], P.table.phi[i], lw.boundary, lw.tau_max, tau)
+    L.smc_law_into(W.y, W.y0, theta, W.s, lw.kd, P.table.k[i], P.table.phi[i], lw.boundary, lw.tau_max, out)
 
 
 @njit(**JIT)
@@ -275,7 +277,7 @@ def _sample_composite(P, X, W, k, tau):
     information matrix in W.wl, the flow's constant c in W.wr, Y^T S in W.rate, the
     prediction term in W.th_est."""
     lw, b, th = P.law, P.base, X.theta_hat
-    _smc_law(P, W, th, 0, tau)
+    smc_law(P, W, th, 0, tau)
     copy_into(th, W.th_used)
     p_inv, pm, info, c = X.base.p_inv, W.wa, W.wl, W.wr
     p = th.shape[0]
@@ -356,7 +358,7 @@ def _sample_switching(P, X, W, k, tau):
                 copy_into(models[best], models[0])
                 bs.integral[0] = bs.integral[best]
     sigma = ctr[0]
-    _smc_law(P, W, models[sigma], sigma, tau)
+    smc_law(P, W, models[sigma], sigma, tau)
     copy_into(models[sigma], W.th_used)
     if k > 0 and P.law.any_gamma:
         _tune(P, W, X.mn[0], models[0])
@@ -414,7 +416,7 @@ def _sample_concurrent(P, X, W, k, tau):
     """``concurrent_learning.py`` contracts 1-4.  Scratch (contract 6): the rate in W.rate,
     the stack's information in W.wl, diag(Gamma) in W.wa, Gamma times the rate in W.wr."""
     lw, b, bs, th = P.law, P.base, X.base, X.theta_hat
-    _smc_law(P, W, th, 0, tau)
+    smc_law(P, W, th, 0, tau)
     copy_into(th, W.th_used)
     m = b.window
     if k > 0:

@@ -247,13 +247,6 @@ def init_state(P, X, W):
 
 
 @njit(**JIT)
-def _law(P, W, theta, i, out):
-    """Eq. (5) with theta and candidate row i's K_i, phi_i."""
-    lw = P.law
-    L.smc_law_into(W.y, W.y0, theta, W.s, lw.kd, P.table.k[i], P.table.phi[i], lw.boundary, lw.tau_max, out)
-
-
-@njit(**JIT)
 def _reset(P, X, W, target, tau):
     """Estimator resetting: theta_hat = theta_target, candidate ``target`` in the loop, its
     law (eq. 5) recomputed into ``tau``; returns the new index."""
@@ -264,7 +257,7 @@ def _reset(P, X, W, target, tau):
         L.copy_into(W.th_cand, X.theta_hat)
     else:  # the payload's entries; the estimate keeps its friction (2b)
         L.payload_into(P.table.thetas, target, P.law.fric_at, X.theta_hat)
-    _law(P, W, X.theta_hat, target, tau)
+    BL.smc_law(P, W, X.theta_hat, target, tau)
     return target
 
 
@@ -274,7 +267,7 @@ def _judged(P, X, W, idx):
     theta_i is its payload with the estimate's friction (the friction in the loop; 2b)."""
     L.copy_into(X.theta_hat, W.th_cand)
     L.payload_into(P.table.thetas, idx, P.law.fric_at, W.th_cand)
-    _law(P, W, W.th_cand, idx, W.tau_i)
+    BL.smc_law(P, W, W.th_cand, idx, W.tau_i)
 
 
 @njit(**JIT)
@@ -311,7 +304,7 @@ def decide(P, X, W, k, theta_true, tau):
         return BL.sample(P, X, W, k, tau)
     if lw.kind == CTRL_COMPUTED_TORQUE:  # simulation only: theta_hat = the plant's theta
         L.copy_into(theta_true, th)
-        _law(P, W, th, 0, tau)
+        BL.smc_law(P, W, th, 0, tau)
         L.copy_into(th, W.th_used)
         L.copy_into(tau, X.tau_prev)
         return NO_SWITCH
@@ -333,7 +326,7 @@ def decide(P, X, W, k, theta_true, tau):
                     _discount(P, X)
                     X.cval[2] = 0.0
                     X.cval[3] = 0.0
-        _law(P, W, th, idx, tau)
+        BL.smc_law(P, W, th, idx, tau)
         if L.check_due(k, ctr[1], sup.dwell_steps, W.s, sup.dead_zone):
             # which law the inequality judges: the torque applied ("estimate"), or candidate
             # i's own law tau^i(theta_i) of eq. (5) ("candidate"); the initial controller
@@ -387,7 +380,7 @@ def decide(P, X, W, k, theta_true, tau):
                 idx = _reset(P, X, W, target, tau)
                 _discount(P, X)
     else:
-        _law(P, W, th, 0, tau)
+        BL.smc_law(P, W, th, 0, tau)
     L.copy_into(th, W.th_used)
     if lw.any_gamma and (lw.kind != CTRL_HYBRID or lw.adapt or idx == 0):
         L.adaptation_rate_into(W.y, W.s, lw.gamma, W.rate)

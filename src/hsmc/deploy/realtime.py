@@ -46,13 +46,9 @@ import numpy as np
 
 from .._io import atomic_open
 from ..control import _step as S
-from ..control.composite_adaptive import CompositeAdaptive
-from ..control.concurrent_learning import ConcurrentLearning
-from ..control.controllers import AdaptiveSMC, HybridSMC, SwitchRecord
-from ..control.pd_gravity import PDGravity
-from ..control.super_twisting import SuperTwisting
-from ..control.switching_tuning import SwitchingTuning
+from ..control.controllers import HybridSMC, SwitchRecord
 from ..registry import TRIP
+from ..sim.compiled import BUILT_IN_CONTROLLERS
 from ..sim.results import FORMATS, Trajectory
 from ..study.batch import strict_json
 from . import _rt
@@ -63,8 +59,9 @@ __all__ = ["RealtimeController", "RingLog", "unsupported_reason", "DEFAULT_LOG_S
 DEFAULT_LOG_SAMPLES = 120_000
 #: switches kept in the log
 SWITCH_SLOTS = 4096
-#: the controllers a robot can run (contract 1): exact types, as sim.compiled runs them
-DEPLOYABLE = (AdaptiveSMC, HybridSMC, PDGravity, SuperTwisting, SwitchingTuning, CompositeAdaptive, ConcurrentLearning)
+#: the controllers a robot can run (contract 1): the exact types sim.compiled runs, but computed torque,
+#: which always reads the plant's theta (the hybrid's need depends on its criterion: unsupported_reason)
+DEPLOYABLE = tuple(c for c in BUILT_IN_CONTROLLERS if c.requires_plant_truth is not True)
 
 
 def unsupported_reason(controller) -> str | None:
