@@ -37,7 +37,20 @@ def _khalil_rhs(x, r, a, b, d):
 
 @njit(cache=False)
 def rk4_projection(x, r, a, b, d, horizon, steps):
-    """Fine-step RK4 of Khalil's projection ODE for one component with r held."""
+    """Fine-step RK4 of Khalil's projection ODE for one component with r held, with the
+    event located: the right-hand side has a kink where theta leaves [a, b], and an RK4 step
+    across a kink is only first order (found by hypothesis: 1.1e-6 off the exact flow with
+    4000 steps, where theta reaches the bound 0.7 ms before the end of the period).  So the
+    motion up to the bound ahead (from inside, or from the band back across Omega), where the
+    right-hand side is the constant r (integrated exactly by any step), goes there in one
+    step, and the fine steps start at the bound."""
+    if (r > 0.0 and x <= b) or (r < 0.0 and x >= a):  # right-hand side r until the bound ahead
+        bound = b if r > 0.0 else a
+        t_hit = (bound - x) / r
+        if t_hit >= horizon:
+            return x + r * horizon
+        x = bound
+        horizon -= t_hit
     h = horizon / steps
     for _ in range(steps):
         k1 = _khalil_rhs(x, r, a, b, d)
@@ -145,6 +158,18 @@ def test_projection_matches_rk4_on_a_crossing():
     np.testing.assert_allclose(theta[0], rk4_projection(9.0, 3.0, -10.0, 10.0, 0.5, 1.0, 20000), rtol=0, atol=1e-8)
     # an unprojected update would have gone to 12: the projection matters here
     assert theta[0] < 10.5 < 12.0
+
+
+def test_projection_is_exact_when_the_bound_is_reached_just_before_the_period_ends():
+    """The case hypothesis found against an RK4 reference without event location: from
+    9.934 with r = -12.87 over 0.773 s, theta reaches a = 0 0.7 ms before the end and
+    ends in the band at -delta + delta e^{r (T - t_hit) / delta}."""
+    a, b, d, x0, r, T = 0.0, 14.78043039, 0.12263365, 9.93395692, -12.87109375, 0.7734375
+    theta = np.array([x0])
+    K.projection_flow_inplace(theta, np.array([r]), np.array([a]), np.array([b]), np.array([d]), T)
+    t_hit = (a - x0) / r
+    np.testing.assert_allclose(theta[0], a - d + d * np.exp(r * (T - t_hit) / d), rtol=1e-12)
+    assert abs(theta[0] - rk4_projection(x0, r, a, b, d, T, 4000)) <= 1e-12
 
 
 # ----------------------------------------------------------------------------------------
