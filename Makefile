@@ -15,7 +15,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[all]"
 	touch $(STAMP)
 
-# two test processes, one per core; the engine's loop specialisations are compiled first, two at a time
+# two test processes, one per core; the engine's entry points are compiled first, in three processes (tests/warm_cache.py)
 JOBS ?= 2
 
 demo: $(STAMP)

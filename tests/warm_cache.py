@@ -1,15 +1,22 @@
-"""Compile the engine's entry points before the test suite, two at a time.
+"""Compile the engine's entry points before the test suite, in three processes.
 
 ``make test`` runs this first: on a cold numba cache (a fresh clone, or any edit to a
-compiled source) each loop specialisation costs 60-90 s of CPU to compile.  Run here in
-two processes, one per core, they compile side by side instead of one after another inside
-the first tests that need them (and in both test workers at once); the test workers then
-load them from the disk cache (``_jit.py``).  The groups split the compiled entry points
-between them, none compiled twice, at about the same CPU time each (the baselines' sample,
-which both need, is compiled by one while the other compiles what does not need it, and
-waits for it: ``_baselines_first``).  Nothing is asserted: the tests check the numbers.
+compiled source) each loop specialisation costs 60-90 s of CPU to compile.  Run here side
+by side instead of one after another inside the first tests that need them (and in both
+test workers at once), the test workers then load them from the disk cache (``_jit.py``).
+The groups split the compiled entry points between them, none compiled twice:
 
-    python tests/warm_cache.py            # both groups, in two processes
+- ``two_link``: the baselines' sample (which every other entry point calls, so it is
+  compiled first and the others wait for it: ``_signal``/``_wait_for``), the two-link loop;
+- ``chain``: the chain kernels' Python entry points (needing none of it), the chain loop;
+- ``python_entry``: what calls ``decide`` compiled once (``control/_step.py`` contract 5): a
+  Python robot, the general path, the deployed step, one after another, since each calls
+  the one before it.  This one process more than there are cores runs while the two loops
+  compile (about 200 s each), instead of after them on one core with the other idle.
+
+Nothing is asserted: the tests check the numbers.
+
+    python tests/warm_cache.py            # all groups, one process each
     python tests/warm_cache.py two_link   # one group in this process
 """
 
@@ -23,8 +30,8 @@ import time
 from pathlib import Path
 
 CONFIGS = Path(__file__).resolve().parents[1] / "src" / "hsmc" / "configs"
-#: the file the two-link group writes once the baselines' sample is in the cache (_baselines_first)
-SYNC = "HSMC_WARM_CACHE_BASELINES"
+#: the folder where a group writes a file once a step is in the cache (_signal, _wait_for)
+SYNC = "HSMC_WARM_CACHE_SYNC"
 
 
 def two_link() -> None:
@@ -87,8 +94,7 @@ def _baselines_first() -> None:
     X, W = S.new_state(2, 2, P), S.new_work(2, 2)
     BL.start(P, X, W)
     BL.sample(P, X, W, 0, np.zeros(2))
-    if SYNC in os.environ:
-        Path(os.environ[SYNC]).write_text("ready")
+    _signal("baselines")
 
 
 def _stamp(what: str) -> None:
@@ -98,43 +104,65 @@ def _stamp(what: str) -> None:
 T0 = time.perf_counter()
 
 
-def _wait_for_baselines(timeout: float = 240.0) -> None:
-    flag = os.environ.get(SYNC)
+def _signal(step: str) -> None:
+    """Tell the other groups that ``step`` is in the cache."""
+    if SYNC in os.environ:
+        (Path(os.environ[SYNC]) / step).write_text("ready")
+
+
+def _wait_for(step: str, timeout: float = 300.0) -> None:
+    """Wait (asleep, leaving the core to the others) until another group has cached ``step``;
+    after ``timeout`` go on and compile what is missing here."""
+    folder = os.environ.get(SYNC)
     t0 = time.perf_counter()
-    while flag and not Path(flag).exists() and time.perf_counter() - t0 < timeout:
+    while folder and not (Path(folder) / step).exists() and time.perf_counter() - t0 < timeout:
         time.sleep(0.5)
 
 
 def chain() -> None:
-    """A serial chain (the UR5): the chain kernels' Python entry points, the generic loop, the
-    control sample for a compiled robot from Python (the general path, which compiles
-    ``decide_called``), a Python robot's path (which calls it too), the deployed step."""
+    """A serial chain (the UR5): the chain kernels' Python entry points, the generic loop."""
     import hsmc
-    from hsmc.deploy import RealtimeController
     from hsmc.models.serial_chain import SerialChain
     from hsmc.testing import check_robot
     # first, while the two-link group compiles the baselines' sample (_baselines_first): the
     # chain kernels' Python entry points, which need none of it (about 44 s)
     check_robot(SerialChain.example("ur5"), n_states=1)
+    _signal("check_robot")
     _stamp("chain: check_robot")
-    _wait_for_baselines()
+    _wait_for("baselines")
     _stamp("chain: waited for the baselines' sample")
-    sc = hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
-        {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
+    sc = _ur5()
     sc.metrics(sc.run())
     _stamp("chain: the chain loop")
-    sc.run(path="general")
-    _stamp("chain: the general path")
+
+
+def _ur5():
+    import hsmc
+    return hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
+        {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
+
+
+def python_entry() -> None:
+    """The entry points from Python that call the compiled ``decide`` (``decide_called``): a
+    Python robot's path (``decide_py``), the general path on the UR5 (the control sample
+    for a compiled robot, ``control_sample_py``), the deployed step, which calls it."""
+    from hsmc.deploy import RealtimeController
+    _wait_for("baselines")
+    _stamp("python_entry: waited for the baselines' sample")
     _python_robot()
-    _stamp("chain: a Python robot")
-    rt = RealtimeController(sc)  # the deployed step: one compiled signature for every robot, cheapest to
-    comp = sc.components()       # compile in the process that has compiled the chain's control sample
+    _stamp("python_entry: a Python robot")
+    _wait_for("check_robot")  # the general path's plant calls the chain kernels' Python entry points
+    sc = _ur5()
+    sc.run(path="general")
+    _stamp("python_entry: the general path")
+    rt = RealtimeController(sc)
+    comp = sc.components()
     rt.reset(comp.q0, comp.dq0)
     for k in range(3):
         rt.step(k * rt.period, comp.q0, comp.dq0)
 
 
-GROUPS = {"two_link": two_link, "chain": chain}
+GROUPS = {"two_link": two_link, "chain": chain, "python_entry": python_entry}
 
 
 def main(argv) -> int:
@@ -146,7 +174,7 @@ def main(argv) -> int:
         return 0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, **{SYNC: str(Path(tmp) / "baselines")})
+        env = dict(os.environ, **{SYNC: tmp})
         procs = [subprocess.Popen([sys.executable, __file__, name], env=env) for name in GROUPS]
         codes = [p.wait() for p in procs]
     print(f"warm_cache: {', '.join(GROUPS)} in {time.perf_counter() - t0:.0f} s (exit codes {codes})", flush=True)
