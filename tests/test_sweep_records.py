@@ -197,6 +197,43 @@ def test_python_api_stop_event(tmp_path):
     assert not full.interrupted and full.resumed == res.done and full.done == 40
 
 
+def test_ctrl_c_during_a_batch_raises_after_the_pool_not_in_the_main_threads_code(tmp_path):
+    """Ctrl-C while the pool runs (Python's own SIGINT handler) does not raise
+    KeyboardInterrupt at whatever line the main thread is on, where it can leave a lock held
+    (``study.batch._ctrl_c_stops``): here the signal arrives inside the progress callback,
+    which runs to its end; the runs under way end and are recorded, then run_batch raises
+    KeyboardInterrupt; a rerun resumes them."""
+    import threading
+
+    from hsmc import Scenario, run_batch
+
+    base = Scenario.from_toml(short_config(tmp_path))
+    scs = [base.with_overrides({"plant.theta": [1.0 + i / 10, 2.0]}) for i in range(40)]
+    calls, ended = [], []
+
+    def progress(done, total):
+        calls.append(done)
+        if done == 4:
+            signal.raise_signal(signal.SIGINT)  # handled before the next line with Python's handler
+        for _ in range(1000):  # bytecode enough for a pending handler to run here
+            pass
+        ended.append(done)
+
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert threading.current_thread() is threading.main_thread()
+        with pytest.raises(KeyboardInterrupt):
+            run_batch(scs, workers=2, checkpoint=tmp_path / "c.jsonl", progress=progress)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert ended == calls and 4 <= len(calls) < 40
+    lines = (tmp_path / "c.jsonl").read_text().splitlines()
+    assert len(lines) == len(calls)
+    full = run_batch(scs, workers=2, checkpoint=tmp_path / "c.jsonl")
+    assert full.resumed == len(calls) and full.done == 40
+
+
 def test_bad_numbers_are_one_line_errors_and_leave_nothing(tmp_path):
     cfg = short_config(tmp_path)
     for extra, field in ((["--workers", "-1"], "--workers"), (["--seed", "-1"], "--seed"),

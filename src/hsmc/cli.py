@@ -839,7 +839,10 @@ def _print_grid(C, result: dict, written: list, resumed: int) -> None:
 
 def _compare_run(C, entries, notes, settings, seeds, out: Path, spec, workers: int):
     """Run and write a comparison; Ctrl-C or SIGTERM: nothing written (the folder removed when
-    this call made it), except a comparison file's records (OUT/compare.jsonl), kept to resume."""
+    this call made it), except a comparison file's records (OUT/compare.jsonl), kept to resume.
+    While the runs' threads run, a signal only stops them (no KeyboardInterrupt raised there,
+    where it could leave a lock held: ``study.batch._ctrl_c_stops``); the runs under way end,
+    then the interruption is handled here as one raised anywhere else."""
     created = not out.exists()
     restore = _interrupt_on_sigterm()
     resumed: list = []
@@ -848,8 +851,12 @@ def _compare_run(C, entries, notes, settings, seeds, out: Path, spec, workers: i
         if spec is not None and seeds:
             out.mkdir(parents=True, exist_ok=True)
             checkpoint = out / C.CHECKPOINT
-        with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
-            metrics, trajs = C.run_entries(entries, workers or None, prog, checkpoint, resumed)
+        stop, restore_stop = _stop_on_signals()  # while the runs' threads run (study.batch._ctrl_c_stops)
+        try:
+            with _CompareProgress(sum(len(e.scenarios) for e in entries)) as prog:
+                metrics, trajs = C.run_entries(entries, workers or None, prog, checkpoint, resumed, stop)
+        finally:
+            restore_stop()
         result = C.build_result(entries, metrics, settings or (), notes, seeds, trajs,
                                 spec.name if spec is not None else None)
         written = C.write_outputs(result, entries, trajs, out)

@@ -9,7 +9,10 @@ Results come back in input order, metrics for every run and trajectories on requ
 a run that diverges is reported (``status`` "diverged") rather than raised, and so is a
 run that fails (``status`` "error", with the message), so one bad point of a sweep does
 not lose the others.  Runs are handed to the pool a few at a time, so a ``stop`` event
-(or Ctrl-C) ends the batch within about one run's time.
+(or Ctrl-C) ends the batch within about one run's time.  While the pool runs, Ctrl-C does
+not raise KeyboardInterrupt wherever the main thread happens to be: it sets the stop, the
+runs under way end, and KeyboardInterrupt is raised after the pool has closed
+(:func:`_ctrl_c_stops`).
 
 A checkpoint file (JSON lines, one strict-JSON record per run, each appended with one
 ``write``) makes a batch resumable: a torn, undecodable or incomplete line (a crash
@@ -28,10 +31,12 @@ import itertools
 import json
 import math
 import os
+import signal
 import threading
 import warnings
 from dataclasses import dataclass, field
 from collections.abc import Iterator
+from contextlib import contextmanager
 from types import MappingProxyType
 
 from ..sim import compiled as fastpath
@@ -550,7 +555,8 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
     * ``progress(done, total)`` is called after each run;
     * ``stop``: a :class:`threading.Event`; once set, no new run starts, the runs under
       way finish and are recorded, and the result has ``interrupted`` set (Ctrl-C does the
-      same, then raises KeyboardInterrupt);
+      same, then raises KeyboardInterrupt, when Python's own SIGINT handler is installed:
+      :func:`_ctrl_c_stops`);
     * ``scenarios`` may be a lazy iterable (give ``total`` for progress); an item may be
       an exception instead of a scenario (a draw the config rejected): that run's error;
     * ``drawn``: per run, the values a sweep drew (recorded as ``x``); ``keep``: run
@@ -586,7 +592,44 @@ def run_batch(scenarios, *, workers: int | None = None, keep_trajectories: bool 
     executor = _Dask(client) if client is not None else _Local(workers or os.cpu_count() or 1)
     batch = _Batch(executor, records, total, keep_trajectories, frozenset(keep or ()), hold, progress, on_trajectory,
                    _Appender(checkpoint) if checkpoint is not None else None, tag)
-    return batch.run(scenarios, iter(drawn) if drawn is not None else None, stop or threading.Event())
+    stop = stop or threading.Event()
+    with _ctrl_c_stops() as ctrl_c:
+        result = batch.run(scenarios, iter(drawn) if drawn is not None else None, _Either(stop, ctrl_c))
+    if ctrl_c.is_set():
+        raise KeyboardInterrupt
+    return result
+
+
+class _Either:
+    """Set when either event is: the caller's stop or Ctrl-C."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def is_set(self) -> bool:
+        return self.a.is_set() or self.b.is_set()
+
+
+@contextmanager
+def _ctrl_c_stops():
+    """While the pool runs, SIGINT sets an event (yielded) instead of raising
+    KeyboardInterrupt in the main thread at whatever line it is on.  An exception raised
+    there asynchronously can leave a lock held: a Python ``__enter__`` whose C ``acquire``
+    has returned when the signal's handler runs (numba's compiler lock is one, which the
+    workers take to load a compiled loop), and a worker waiting for it then hangs the
+    batch for ever (seen once: a quick ``hsmc compare`` under load did not end in the 120 s
+    after Ctrl-C).  Only in the main thread with Python's own handler installed; a caller
+    that set its own (the CLI's stop on signals) keeps it."""
+    event = threading.Event()
+    old = None
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        old = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
+    try:
+        yield event
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
 
 
 class _Batch:

@@ -230,10 +230,11 @@ def identity_hash(entries) -> str:
 
 # ----------------------------------------------------------------------------- running
 
-def run_entries(entries, workers: int | None = None, progress=None, checkpoint=None, resumed=None):
+def run_entries(entries, workers: int | None = None, progress=None, checkpoint=None, resumed=None, stop=None):
     """Run every scenario: returns (metrics, trajectories) per entry, the metrics a list over
-    seeds and the trajectory that of the first scenario (seed 0).  Ctrl-C raises
-    KeyboardInterrupt once the runs under way end (``run_batch``).
+    seeds and the trajectory that of the first scenario (seed 0).  Ctrl-C, or ``stop`` (a
+    :class:`threading.Event`) once set, raises KeyboardInterrupt once the runs under way
+    end (``run_batch``).
 
     With ``checkpoint`` (a JSON-lines file, the comparison file's form) the runs of seeds
     1 .. N-1 are recorded there as they end, tagged with :func:`identity_hash`, and a later
@@ -248,11 +249,18 @@ def run_entries(entries, workers: int | None = None, progress=None, checkpoint=N
         if progress is not None:
             progress(done[0] + k, total)
 
-    first = run_batch([e.scenario for e in entries], workers=workers, keep_trajectories=True, progress=tick)
+    def stopped():
+        if stop is not None and stop.is_set():
+            raise KeyboardInterrupt
+
+    first = run_batch([e.scenario for e in entries], workers=workers, keep_trajectories=True, progress=tick,
+                      stop=stop)
+    stopped()
     done[0] = len(entries)
     rest_scs = [sc for e in entries for sc in e.scenarios[1:]]
     kw = {} if checkpoint is None else {"checkpoint": checkpoint, "tag": identity_hash(entries)}
-    later = run_batch(rest_scs, workers=workers, progress=tick, **kw) if rest_scs else None
+    later = run_batch(rest_scs, workers=workers, progress=tick, stop=stop, **kw) if rest_scs else None
+    stopped()
     rest = later.metrics if later is not None else []
     if resumed is not None:
         resumed.append(later.resumed if later is not None else 0)
