@@ -49,6 +49,8 @@ def scenarios(which: str):
     oracle = Scenario.from_dict(apply_settings(oracle_of(config), sets), config.parent)
     rows = [("adaptive SMC, same parameterisation", hybrid.baseline(), False),
             ("hybrid, measured criterion (shipped)", hybrid, True),
+            ("hybrid, measured criterion, rho = 20 /s (the realarm config)",
+             Scenario.from_toml(ROOT / "configs" / f"{which}_payload_realarm.toml"), True),
             ("hybrid, oracle criterion", oracle, True)]
     if which == "ur5":  # the plant's friction is viscous + Coulomb: the model can hold it exactly
         fv, fc = Friction.preset("ur_residual", 6).tables(6)[:2]
