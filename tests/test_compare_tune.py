@@ -177,6 +177,75 @@ def test_the_cli_tunes_then_runs_and_states_the_procedure(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out2").exists()
 
 
+def test_rounds_recentre_each_list_on_an_edge_choice_until_it_is_the_middle(tmp_path):
+    """tuning.rounds (contract 3b): while the choice is at an end of its list, the list is
+    re-centred on it at the same ratios and only the new points run; the last round's best is
+    chosen.  Replayed by hand from the trials' objectives, each recomputed from its own run."""
+    body = '[controllers.asmc]\ntune = { "controller.gamma" = [6.4, 25.6, 102.4] }\n'
+    tuning = TRAIN.format(cfg=CONFIGS / "fig3_asmc.toml").replace("{{", "{").replace("}}", "}") + "rounds = 5\n"
+    grid = load_grid(_file(tmp_path, body=body, tuning=tuning))
+    plan = T.plan_tuning(grid)
+    assert plan.rounds == 5 and plan.total == 15
+    seen = []
+    tuned = T.tune_grid(grid, plan, workers=2, progress=lambda k, n: seen.append((k, n)))
+    rec = tuned.auto_tune["controllers"]["asmc"]
+    # by hand: the pattern search over gamma with the objective of each trial's own run
+    score, lists, path = {}, [6.4, 25.6, 102.4], []
+    for rnd in range(1, 6):
+        for g in lists:
+            score.setdefault(g, _trial(gamma=g))
+        best = min(range(3), key=lambda i: (score[lists[i]], i))
+        path.append((rnd, list(lists), lists[best]))
+        if best == 1:
+            break
+        lists = [float(f"{lists[best] * (v / lists[1]):.12g}") for v in lists]
+    assert 1 < len(path) < 5, path  # moved, then stopped at a middle choice before the last round
+    assert rec["rounds"] == len(path) and rec["runs"] == len(score)
+    assert [t["round"] for t in rec["trials"]] == [r for r, lst, _ in path for _ in lst]
+    assert [float(t["set"][0].split("=")[1]) for t in rec["trials"]] == [g for _, lst, _ in path for g in lst]
+    assert [t["objective"] for t in rec["trials"]] == pytest.approx([score[g] for _, lst, _ in path for g in lst],
+                                                                    rel=0, abs=1e-12)
+    g = path[-1][2]
+    assert rec["chosen"] == [f"controller.gamma={g!r}"] and tuned.cells[0].scenario.config.controller.gamma == g
+    assert seen[-1] == (plan.total, plan.total)  # the bar ends full when fewer trials ran than could have
+    lines = "\n".join(__import__("hsmc.study.compare", fromlist=["x"]).auto_tune_lines(tuned.auto_tune))
+    assert f"asmc: {len(path)} rounds ({len(score)} trials run" in lines and "| round |" in lines
+
+
+def test_a_later_rounds_refused_point_is_recorded_and_scores_inf(tmp_path):
+    """Contract 3b: a re-centred value the schema refuses (here a negative k) is not run; its
+    trial says why and scores +inf, while a valid point of the same round runs."""
+    body = '[controllers.asmc]\ntune = { "controller.k" = [60.0, 125.0, 250.0] }\n'
+    tuning = TRAIN.format(cfg=CONFIGS / "fig3_asmc.toml").replace("{{", "{").replace("}}", "}") + "rounds = 2\n"
+    grid = load_grid(_file(tmp_path, body=body, tuning=tuning))
+    plan = T.plan_tuning(grid)
+    ct = plan.controllers[0]
+    out = T._run_points(plan, ct, (), [("controller.k=-5.0",), ("controller.k=100.0",)], 2, workers=1, stop=None,
+                        progress=None, offset=0)
+    bad, score = out[("controller.k=-5.0",)]
+    assert score == math.inf and bad["status"] == "error" and bad["error"].startswith("refused: ")
+    assert "controller.k" in bad["error"] and bad["objective"] is None
+    good, score = out[("controller.k=100.0",)]
+    assert good["status"] == "ok" and score == pytest.approx(_trial(k=100.0), rel=0, abs=1e-12)
+
+
+@pytest.mark.parametrize("rounds,body,message", [
+    ("0", None, "tuning.rounds: must be a whole number from 1 to 8 (got 0)"),
+    ("9", None, "tuning.rounds: must be a whole number from 1 to 8 (got 9)"),
+    ('"2"', None, "tuning.rounds: must be a whole number from 1 to 8 (got '2')"),
+    ("2", '[controllers.a]\ntune = { "controller.gamma" = [2.0, 10.0] }\n',
+     "controllers.a.tune.controller.gamma: with tuning.rounds > 1 the values must be an odd number (at least 3)"),
+    ("2", '[controllers.a]\ntune = { "controller.gamma" = [0.0, 10.0, 40.0] }\n',
+     "controllers.a.tune.controller.gamma: with tuning.rounds > 1"),
+])
+def test_bad_rounds_are_one_line_naming_the_field(tmp_path, rounds, body, message):
+    tuning = TRAIN.format(cfg=CONFIGS / "fig3_asmc.toml").replace("{{", "{").replace("}}", "}") + f"rounds = {rounds}\n"
+    with pytest.raises(CompareError) as exc:
+        T.plan_tuning(load_grid(_file(tmp_path, body=body or CONTROLLERS.replace("[60.0, 125.0]", "[60.0, 125.0, 250.0]"),
+                                      tuning=tuning)))
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
 @pytest.mark.parametrize("name,trials", [("paper_tuned", 102), ("ur5_tuned", 120), ("panda_tuned", 120)])
 def test_the_shipped_tuned_grids_plan_the_documented_trials(name, trials):
     """configs/compare/*_tuned.toml: each validates, and its auto-tune is the rule of
@@ -191,3 +260,23 @@ def test_the_shipped_tuned_grids_plan_the_documented_trials(name, trials):
             assert len(values) == 3 and values[2] / values[1] == pytest.approx(4.0, rel=0.05) \
                 and values[1] / values[0] == pytest.approx(4.0, rel=0.05), (name, ct.name, _key, values)
     assert next(ct for ct in plan.controllers if ct.name == "hybrid").tune_from == "adaptive_smc"
+
+
+@pytest.mark.parametrize("arm", ["ur5", "panda"])
+def test_the_shipped_round_grids_continue_the_one_round_files_rule(arm):
+    """configs/compare/{ur5,panda}_friction_tuned_rounds.toml (docs/comparison.md, "Tuned in
+    rounds"): the one-round file's controllers and lists, up to 4 rounds, and the hybrid's
+    filter bandwidth and dwell tuned after its criterion (from its choice), x4 apart."""
+    from hsmc.study.compare import load_grid
+    folder = Path(hsmc.__file__).parent / "configs" / "compare"
+    one = T.plan_tuning(load_grid(folder / f"{arm}_friction_tuned.toml"))
+    plan = T.plan_tuning(load_grid(folder / f"{arm}_friction_tuned_rounds.toml"))
+    assert one.rounds == 1 and plan.rounds == 4
+    first = {ct.name: ct.tune for ct in one.controllers}
+    mine = {ct.name: ct for ct in plan.controllers}
+    assert all(mine[name].tune == tune for name, tune in first.items())
+    extra = mine["hybrid_friction_model_filter"]
+    assert extra.tune_from == "hybrid_friction_model" and [k for k, _ in extra.tune] == [
+        "controller.criterion.filter_bandwidth", "controller.supervisor.dwell"]
+    assert all(v[1] / v[0] == pytest.approx(4.0) and v[2] / v[1] == pytest.approx(4.0) for _, v in extra.tune)
+    assert [len(plan.points(ct)) for ct in plan.controllers] == [27, 27, 9] and plan.total == 4 * 63

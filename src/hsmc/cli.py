@@ -813,7 +813,10 @@ def _auto_tune(T, grid, plan, workers: int, stop):
                      "it again")
     for name, c in tuned.auto_tune["controllers"].items():
         score = "-inf" if c["objective"] is None else f"{c['objective']:.4g}"
-        out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} (the best of {len(c['trials'])} trials on the "
+        n = (f"the best of {len(c['trials'])} trials" if c.get("rounds") is None
+             else f"the best of round {c['rounds']}'s points, {c['runs']} trials in {c['rounds']} round"
+                  + ("s" if c["rounds"] > 1 else ""))
+        out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} ({n} on the "
                           f"training scenario, {Path(tuned.auto_tune['scenario']).name} with tuning.set; objective "
                           f"{score})", markup=False, emoji=False, highlight=False, soft_wrap=True)
     return tuned

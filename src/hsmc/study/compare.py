@@ -1184,19 +1184,27 @@ def auto_tune_parts(auto: dict, mark=("**", "**")) -> tuple[str, list]:
              f"{Path(auto['scenario']).name}" + (" with " + ", ".join(auto["set"]) if auto["set"] else "")
              + f" (another scenario than the evaluated ones). Objective: {auto['objective']}; windows: {windows}. "
              "The smallest objective wins (the first in grid order on a tie)."
+             + (f" Up to {auto['rounds']} rounds: while a controller's choice is at an end of one of its lists, "
+                "every list is re-centred on the choice (the same ratios) and the new points run."
+                if auto.get("rounds") else "")
              + (f" {auto['description']}" if auto.get("description") else ""))
     parts = []
     for name, c in auto["controllers"].items():
         start = (f", starting from {c['tune_from']}'s choice " + ", ".join(c["start"]) if c["tune_from"] else "")
-        line = (f"{name}: {len(c['trials'])} trials over {', '.join(c['keys'])}{start}; chosen "
+        rounds = c.get("rounds")
+        count = (f"{len(c['trials'])} trials" if rounds is None else
+                 f"{rounds} round{'s' if rounds > 1 else ''} ({c['runs']} trials run; each round re-centred on the "
+                 "last choice while it was at an end of a list)")
+        line = (f"{name}: {count} over {', '.join(c['keys'])}{start}; chosen "
                 + ", ".join(c["chosen"]) + f" (objective {_num(c['objective'])})")
         wins = list(c["trials"][0]["rms_error"])
-        rows = [[(mark[0] if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
-                 + (mark[1] if i == c["chosen_index"] else "")]
+        rows = [([] if rounds is None else [str(t["round"])])
+                + [(mark[0] if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
+                   + (mark[1] if i == c["chosen_index"] else "")]
                 + [_num(t["rms_error"].get(w)) for w in wins] + [t["status"], _num(t["objective"])]
                 for i, t in enumerate(c["trials"])]
-        parts.append((line, [", ".join(c["keys"])] + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"],
-                      rows))
+        parts.append((line, ([] if rounds is None else ["round"]) + [", ".join(c["keys"])]
+                      + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"], rows))
     return intro, parts
 
 

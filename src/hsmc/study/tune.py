@@ -28,6 +28,16 @@ scenario, by the same procedure for every controller (issue 16, item 4).  The co
    the grid's top-level ``set``, ``tuning.set``, the controller's ``set``, the ``tune_from``
    values, the point's values, the objective's windows.  Its noise seed is the training
    scenario's: the trials have no other random part, so the same file gives the same trials.
+3b. **Rounds.**  With ``rounds = R`` in ``[tuning]`` (default 1: one grid search), a
+   controller whose choice lies at an end of one of its lists is tuned again, up to R rounds
+   in all: each list is re-centred on its choice, every value multiplied by the choice over
+   the list's middle value (the same ratios: ``[v/4, v, 4v]`` becomes ``[c/4, c, 4c]``), and
+   the new points run (a point of an earlier round is not run again: its trial is reused).
+   The choice of a round is the best of that round's points; the tuning of that controller
+   ends when every choice is its list's middle value or after R rounds.  With R > 1 every
+   list must hold an odd number (at least 3) of positive numbers; a point of a later round
+   whose config is refused (a value out of its range) is recorded with the reason and scores
+   +inf, without running.  Every round's trials are recorded, each with its round.
 4. **The objective** of a trial is the mean over the windows of ln(RMS error) (the whole
    run's RMS error when there are no windows): each window counts by its relative error, so
    a transient window and a steady one weigh the same.  A trial that does not end ok scores
@@ -56,27 +66,31 @@ from pathlib import Path
 from .compare import CompareError, Grid, _apply_or_fail, _build, _copy_data, _settings_of, load_grid, toml_value
 from .config import ConfigError, parse_setting, read_toml
 
-__all__ = ["MAX_TRIALS", "TUNING_KEYS", "TuningPlan", "plan_tuning", "tune_grid", "objective"]
+__all__ = ["MAX_TRIALS", "MAX_ROUNDS", "TUNING_KEYS", "TuningPlan", "plan_tuning", "tune_grid", "objective"]
 
 #: the most points one controller's ``tune`` grid may have
 MAX_TRIALS = 64
+#: the most rounds of ``[tuning] rounds`` (contract 3b)
+MAX_ROUNDS = 8
 #: the keys of ``[tuning]``
-TUNING_KEYS = ("description", "scenario", "set", "windows")
+TUNING_KEYS = ("description", "scenario", "set", "windows", "rounds")
 
 
 class TuningPlan:
     """A validated auto-tune: the training scenario's data, the windows and per tuned
     controller its keys, its grid points (``KEY=VALUE`` tuples) and ``tune_from``."""
 
-    def __init__(self, grid: Grid, path: Path, base: dict, windows, description: str):
+    def __init__(self, grid: Grid, path: Path, base: dict, windows, description: str, rounds: int = 1):
         self.grid, self.path, self.base, self.windows, self.description = grid, path, base, windows, description
+        self.rounds = rounds
         self.controllers = [ct for ct in grid.controllers if ct.tune]
 
-    def points(self, ct) -> list:
-        """The ``KEY=VALUE`` settings of each point of ``ct``'s grid, in grid order."""
+    def points(self, ct, lists=None) -> list:
+        """The ``KEY=VALUE`` settings of each point of ``ct``'s grid (or of the grid of
+        ``lists``, one list a key: a later round's), in grid order."""
         keys = [k for k, _ in ct.tune]
-        return [tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo))
-                for combo in itertools.product(*(vals for _, vals in ct.tune))]
+        lists = [vals for _, vals in ct.tune] if lists is None else lists
+        return [tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo)) for combo in itertools.product(*lists)]
 
     def trial_settings(self, ct, start: tuple, point: tuple) -> tuple:
         return ct.settings + start + point + self._window_setting()
@@ -86,7 +100,8 @@ class TuningPlan:
 
     @property
     def total(self) -> int:
-        return sum(len(self.points(ct)) for ct in self.controllers)
+        """The number of trials (with rounds: at most, every round running all its points)."""
+        return self.rounds * sum(len(self.points(ct)) for ct in self.controllers)
 
 
 def _spec(grid: Grid) -> dict:
@@ -106,7 +121,23 @@ def _spec(grid: Grid) -> dict:
     if windows is not None and (not isinstance(windows, dict) or not windows):
         raise CompareError(f"{src}: tuning.windows: must be a table of metrics windows, "
                            "{ name = [start, end], ... }")
+    rounds = spec.get("rounds", 1)
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or not 1 <= rounds <= MAX_ROUNDS:
+        raise CompareError(f"{src}: tuning.rounds: must be a whole number from 1 to {MAX_ROUNDS} (got {rounds!r})")
     return spec
+
+
+def _check_recentrable(grid: Grid) -> None:
+    """Contract 3b: with rounds, every list is an odd count (>= 3) of positive numbers."""
+    for ct in grid.controllers:
+        for key, vals in ct.tune:
+            ok = (len(vals) >= 3 and len(vals) % 2 == 1
+                  and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                          for v in vals))
+            if not ok:
+                raise CompareError(f"{grid.path}: controllers.{ct.name}.tune.{key}: with tuning.rounds > 1 the "
+                                   "values must be an odd number (at least 3) of positive numbers, re-centred on "
+                                   f"the choice by ratio each round (got {vals!r})")
 
 
 def _check_controllers(grid: Grid) -> dict:
@@ -156,6 +187,9 @@ def plan_tuning(grid: Grid) -> TuningPlan | None:
     if not tuned:
         raise CompareError(f"{src}: tuning: no controller has a tune grid")
     _check_controllers(grid)
+    rounds = spec.get("rounds", 1)
+    if rounds > 1:
+        _check_recentrable(grid)
     path = (grid.path.parent / spec["scenario"]).resolve()
     try:
         raw = _training_data(path, src)
@@ -163,7 +197,7 @@ def plan_tuning(grid: Grid) -> TuningPlan | None:
     except ConfigError as exc:
         raise CompareError(f"{src}: {exc.field}: {' '.join(exc.problem.split())}") from None
     base = _apply_or_fail(raw, grid.settings + extra, {}, "tuning.set", path, src)
-    plan = TuningPlan(grid, path, base, spec.get("windows"), spec.get("description", ""))
+    plan = TuningPlan(grid, path, base, spec.get("windows"), spec.get("description", ""), rounds)
     train = _build(_copy_data(base), path, "tuning.set", src)
     _check_windows(plan, train, src)
     _refuse_evaluation_scenario(plan, train)
@@ -255,32 +289,73 @@ def _trial_record(point: tuple, metrics: dict) -> dict:
 
 
 def _tune_one(plan: TuningPlan, ct, start: tuple, *, workers, stop, progress, offset: int):
-    """Run ``ct``'s trials; (chosen settings, record) or None when stopped."""
+    """Run ``ct``'s trials, round after round (contract 3b); (chosen settings, record, the
+    number of trials run) or None when stopped."""
+    lists = [[float(v) for v in vals] if plan.rounds > 1 else list(vals) for _, vals in ct.tune]
+    done: dict = {}  # point -> (trial record, objective): a point of an earlier round is not run again
+    trials, ran = [], 0
+    for rnd in range(1, plan.rounds + 1):
+        points = plan.points(ct, lists)
+        todo = [p for p in dict.fromkeys(points) if p not in done]
+        out = _run_points(plan, ct, start, todo, rnd, workers=workers, stop=stop, progress=progress,
+                          offset=offset + ran)
+        if out is None:
+            return None
+        done.update(out)
+        ran += len(todo)
+        first = len(trials)
+        trials += [dict(done[p][0], round=rnd) if plan.rounds > 1 else done[p][0] for p in points]
+        scores = [done[p][1] for p in points]
+        best = min(range(len(points)), key=lambda i: (scores[i], i))
+        if scores[best] == math.inf:
+            _no_finite_trial(plan, ct, trials[first:])
+        if plan.rounds == 1:
+            break
+        choice = [float(x.split("=", 1)[1]) for x in points[best]]
+        middles = [vals[len(vals) // 2] for vals in lists]
+        if all(c == m for c, m in zip(choice, middles)):
+            break
+        # the choice exactly, the others at its ratios (12 digits: a value met before is the same point)
+        lists = [[float(f"{c * (v / m):.12g}") for v in vals] for vals, c, m in zip(lists, choice, middles)]
+    chosen = start + points[best]
+    rec = {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
+           "trials": trials, "chosen": list(points[best]), "chosen_index": first + best,
+           "objective": trials[first + best]["objective"]}
+    return chosen, (rec if plan.rounds == 1 else dict(rec, rounds=rnd, runs=ran)), ran
+
+
+def _run_points(plan: TuningPlan, ct, start: tuple, points: list, rnd: int, *, workers, stop, progress, offset):
+    """{point: (trial record, objective)} of running ``points`` on the training scenario; a
+    later round's point whose config is refused is recorded with the reason (contract 3b)."""
     from .batch import run_batch
     src = str(plan.grid.path)
-    points = plan.points(ct)
-    scenarios = []
+    out, scenarios, run = {}, [], []
     for point in points:
         where = f"controllers.{ct.name}.tune ({', '.join(point)})"
-        data = _apply_or_fail(plan.base, plan.trial_settings(ct, start, point), {}, where, plan.path, src)
-        scenarios.append(_build(data, plan.path, where, src))
+        try:
+            data = _apply_or_fail(plan.base, plan.trial_settings(ct, start, point), {}, where, plan.path, src)
+            scenarios.append(_build(data, plan.path, where, src))
+            run.append(point)
+        except CompareError as exc:
+            if rnd == 1:  # refused by plan_tuning already
+                raise
+            m = {"status": "error", "error": f"refused: {str(exc).split(': ', 1)[-1]}"}
+            out[point] = (_trial_record(point, m), math.inf)
     tick = None if progress is None else (lambda k, _n: progress(offset + k, plan.total))
     res = run_batch(scenarios, workers=workers, stop=stop, progress=tick)
     if res.interrupted:
         return None
-    trials = [_trial_record(p, m) for p, m in zip(points, res.metrics)]
-    scores = [objective(m) for m in res.metrics]
-    best = min(range(len(trials)), key=lambda i: (scores[i], i))
-    if scores[best] == math.inf:
-        bad = next((t for t in trials if t["status"] != "ok"), trials[0])
-        why = (f"{bad['status']}{': ' + bad['error'] if bad['error'] else ''}" if bad["status"] != "ok"
-               else f"ok, but an RMS error per window of {bad['rms_error']}")
-        raise CompareError(f"{src}: controllers.{ct.name}.tune: no trial gave a finite objective on the training "
-                           f"scenario (the first: {why})")
-    chosen = start + points[best]
-    return chosen, {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
-                    "trials": trials, "chosen": list(points[best]), "chosen_index": best,
-                    "objective": trials[best]["objective"]}
+    for point, m in zip(run, res.metrics):
+        out[point] = (_trial_record(point, m), objective(m))
+    return out
+
+
+def _no_finite_trial(plan: TuningPlan, ct, trials: list):
+    bad = next((t for t in trials if t["status"] != "ok"), trials[0])
+    why = (f"{bad['status']}{': ' + bad['error'] if bad['error'] else ''}" if bad["status"] != "ok"
+           else f"ok, but an RMS error per window of {bad['rms_error']}")
+    raise CompareError(f"{plan.grid.path}: controllers.{ct.name}.tune: no trial gave a finite objective on the "
+                       f"training scenario (the first: {why})")
 
 
 def tune_grid(grid: Grid, plan: TuningPlan | None = None, *, workers=None, stop=None, progress=None) -> Grid | None:
@@ -298,14 +373,18 @@ def tune_grid(grid: Grid, plan: TuningPlan | None = None, *, workers=None, stop=
               "description": plan.description, "windows": plan.windows,
               "objective": "the mean over the windows of ln(RMS error), +inf for a run that did not end ok",
               "controllers": {}}
+    if plan.rounds > 1:
+        record["rounds"] = plan.rounds
     offset = 0
     for ct in plan.controllers:
         start = _start_of(plan, ct, chosen)
         out = _tune_one(plan, ct, start, workers=workers, stop=stop, progress=progress, offset=offset)
         if out is None:
             return None
-        chosen[ct.name], record["controllers"][ct.name] = out
-        offset += len(plan.points(ct))
+        chosen[ct.name], record["controllers"][ct.name], ran = out
+        offset += ran
+    if progress is not None and offset < plan.total:  # rounds: fewer trials than the most there could be
+        progress(plan.total, plan.total)
     tuned = load_grid(grid.path, grid.extra_settings, grid.seeds_given, tuned=chosen)
     tuned.auto_tune = record
     return tuned
