@@ -245,3 +245,31 @@ def test_the_realarm_configs_re_identify_within_half_a_second(arm, shipped_slow)
     assert all(s is not None and s < 0.5 for s in seconds[20.0]), seconds
     assert seconds[5.0][shipped_slow] > 0.5, seconds  # the shipped 0.2 s memory is what misses it
     assert 2.0 < min(ratio) and max(ratio) < 5.0, ratio
+
+
+def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identification():
+    """docs/nonidealities.md, "Sensor noise on top of the target": the realarm configs with
+    white noise on the measured q (sigma) and q-dot (10 sigma).  On the UR5, sigma = 1e-5 rad
+    (under half an encoder count) keeps both re-identifications within 0.5 s; on the Panda,
+    sigma = 1e-4 rad (the compare grids' noise) biases the criterion's estimate toward zero
+    (1.89 / 0.36 kg for 3 / 1 kg), no change is re-identified, and the hybrid's error is
+    several times adaptive SMC's (ratio 0.14x / 0.18x), whose estimate stays within 10 %."""
+    from hsmc import Scenario
+    from hsmc.study.compare import reidentification
+
+    def run(arm, sigma):
+        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml", settings=[
+            f"simulation.noise.q={sigma}", f"simulation.noise.dq={10 * sigma}", "simulation.noise.seed=0"])
+        tr, a = sc.run(), sc.baseline()
+        ta = a.run()
+        w, wa = sc.metrics(tr)["windows"], a.metrics(ta)["windows"]
+        est = [[x.theta_hat[int(round(t / x.period)) - 1, 0] for t in (12.0, 20.0)] for x in (tr, ta)]
+        ratio = [wa[k]["rms_error"] / w[k]["rms_error"] for k in ("after_pickup", "after_drop")]
+        return [r["seconds"] for r in reidentification(sc, tr)], ratio, est
+
+    seconds, ratio, _ = run("ur5", 1e-5)
+    assert all(s is not None and s < 0.5 for s in seconds) and min(ratio) > 3.0, (seconds, ratio)
+    seconds, ratio, (hybrid, asmc) = run("panda", 1e-4)
+    assert seconds == [None, None] and max(ratio) < 0.3, (seconds, ratio)
+    assert hybrid[0] < 2.3 and hybrid[1] < 0.6, hybrid  # biased toward zero
+    np.testing.assert_allclose(asmc, [3.0, 1.0], rtol=0.1)
