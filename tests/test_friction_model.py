@@ -253,13 +253,14 @@ def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identificati
     (under half an encoder count) keeps both re-identifications within 0.5 s; on the Panda,
     sigma = 1e-4 rad (the compare grids' noise) biases the criterion's estimate toward zero
     (1.89 / 0.36 kg for 3 / 1 kg), no change is re-identified, and the hybrid's error is
-    several times adaptive SMC's (ratio 0.14x / 0.18x), whose estimate stays within 10 %."""
+    several times adaptive SMC's (ratio 0.14x / 0.18x), whose estimate stays within 10 %.  A
+    slower filter of the criterion's regressors removes the bias, at the price of speed."""
     from hsmc import Scenario
     from hsmc.study.compare import reidentification
 
-    def run(arm, sigma):
+    def run(arm, sigma, extra=()):
         sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml", settings=[
-            f"simulation.noise.q={sigma}", f"simulation.noise.dq={10 * sigma}", "simulation.noise.seed=0"])
+            f"simulation.noise.q={sigma}", f"simulation.noise.dq={10 * sigma}", "simulation.noise.seed=0", *extra])
         tr, a = sc.run(), sc.baseline()
         ta = a.run()
         w, wa = sc.metrics(tr)["windows"], a.metrics(ta)["windows"]
@@ -273,3 +274,9 @@ def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identificati
     assert seconds == [None, None] and max(ratio) < 0.3, (seconds, ratio)
     assert hybrid[0] < 2.3 and hybrid[1] < 0.6, hybrid  # biased toward zero
     np.testing.assert_allclose(asmc, [3.0, 1.0], rtol=0.1)
+    # the criterion's regressors filtered at 5 Hz instead of 20 Hz (and a 0.8 s memory): the
+    # UR5 at 1e-4 rad estimates 3.02 / 1.00 kg and re-identifies in 0.87 s / 0.45 s, 2.3x / 2.8x
+    seconds, ratio, (hybrid, _) = run("ur5", 1e-4, ["controller.criterion.filter_bandwidth=5.0",
+                                                    "controller.criterion.forgetting=1.25"])
+    np.testing.assert_allclose(hybrid, [3.0, 1.0], rtol=0.03)
+    assert all(s is not None and s < 1.0 for s in seconds) and min(ratio) > 2.0, (seconds, ratio)
