@@ -280,3 +280,10 @@ def test_the_shipped_round_grids_continue_the_one_round_files_rule(arm):
         "controller.criterion.filter_bandwidth", "controller.supervisor.dwell"]
     assert all(v[1] / v[0] == pytest.approx(4.0) and v[2] / v[1] == pytest.approx(4.0) for _, v in extra.tune)
     assert [len(plan.points(ct)) for ct in plan.controllers] == [27, 27, 9] and plan.total == 4 * 63
+    # the noise-trained variant: the same grid, the sensor noise added to the training scenario only
+    noisy = T.plan_tuning(load_grid(folder / f"{arm}_noise_tuned_rounds.toml"))
+    assert [(ct.name, ct.tune, ct.tune_from) for ct in noisy.controllers] == [
+        (ct.name, ct.tune, ct.tune_from) for ct in plan.controllers] and noisy.rounds == 4
+    noise = {"simulation": {"noise": {"q": 1e-4, "dq": 1e-3}}}
+    assert noisy.base["simulation"]["noise"] == {**plan.base["simulation"].get("noise", {}), **noise["simulation"]["noise"]}
+    assert [c.scenario.to_dict() for c in noisy.grid.cells] == [c.scenario.to_dict() for c in plan.grid.cells]
