@@ -287,3 +287,44 @@ def test_the_shipped_round_grids_continue_the_one_round_files_rule(arm):
     noise = {"simulation": {"noise": {"q": 1e-4, "dq": 1e-3}}}
     assert noisy.base["simulation"]["noise"] == {**plan.base["simulation"].get("noise", {}), **noise["simulation"]["noise"]}
     assert [c.scenario.to_dict() for c in noisy.grid.cells] == [c.scenario.to_dict() for c in plan.grid.cells]
+
+
+def _documented_choices(md: Path) -> dict:
+    """Per controller the settings compare.md's "Controllers and conditions" table gives (its
+    own set and the auto-tune's choice)."""
+    import re
+    out = {}
+    for line in md.read_text().splitlines():
+        if line.startswith("| controller | "):
+            cols = [c.strip() for c in line.strip("|").split(" | ")]
+            out[cols[1]] = tuple(re.findall(r"`([^`]+)`", cols[-1]))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur5_friction_tuned_rounds", "panda_friction_tuned_rounds",
+                                  "ur5_noise_tuned_rounds", "panda_noise_tuned_rounds"])
+def test_the_documented_round_grids_are_what_the_files_give(name):
+    """docs/results/compare_<name>/ (docs/comparison.md, "Tuned in rounds"): the shipped file with
+    the choices compare.md records gives every documented run (the same run ids: the same
+    resolved configs), and seed 0 of each cell reruns to the documented metrics, bit for bit.
+    (The trials themselves take about a minute; the test of the rounds above checks them.)"""
+    import pyarrow.parquet as pq
+    from hsmc.study.batch import run_id
+    root = Path(__file__).resolve().parents[1]
+    folder = root / "docs" / "results" / f"compare_{name}"
+    chosen = _documented_choices(folder / "compare.md")
+    grid = load_grid(CONFIGS / "compare" / f"{name}.toml", tuned=chosen)
+    table = pq.read_table(folder / "results.parquet").to_pylist()
+    rows = {r["run_id"]: r for r in table}  # two cells may be one config (a choice of the shipped values)
+    points = list(grid.points())
+    assert sorted(run_id(sc) for sc, _ in points) == sorted(r["run_id"] for r in table) and len(table) == grid.total
+    keys = ("m.rms_error", "m.windows.pickup_1s.rms_error", "m.windows.after_pickup.rms_error",
+            "m.windows.drop_1s.rms_error", "m.windows.after_drop.rms_error", "m.resets")
+    for sc, x in points:
+        if x["seed"] == 0:
+            m = sc.metrics(sc.run(raise_on_divergence=False))
+            flat = {"m.rms_error": m["rms_error"], "m.resets": m["resets"],
+                    **{f"m.windows.{w}.rms_error": v["rms_error"] for w, v in m["windows"].items()}}
+            row = rows[run_id(sc)]
+            assert [flat[k] for k in keys] == [row[k] for k in keys], (x, [flat[k] for k in keys])
