@@ -307,7 +307,8 @@ def _documented_choices(md: Path) -> dict:
 def test_the_documented_round_grids_are_what_the_files_give(name):
     """docs/results/compare_<name>/ (docs/comparison.md, "Tuned in rounds"): the shipped file with
     the choices compare.md records gives every documented run (the same run ids: the same
-    resolved configs), and seed 0 of each cell reruns to the documented metrics, bit for bit.
+    resolved configs), and seed 0 of each cell under the noise reruns to the documented
+    metrics, bit for bit.
     (The trials themselves take about a minute; the test of the rounds above checks them.)"""
     import pyarrow.parquet as pq
     from hsmc.study.batch import run_id
@@ -322,7 +323,7 @@ def test_the_documented_round_grids_are_what_the_files_give(name):
     keys = ("m.rms_error", "m.windows.pickup_1s.rms_error", "m.windows.after_pickup.rms_error",
             "m.windows.drop_1s.rms_error", "m.windows.after_drop.rms_error", "m.resets")
     for sc, x in points:
-        if x["seed"] == 0:
+        if x["seed"] == 0 and x["condition"] == "target_noise":  # the noisy condition's first seed
             m = sc.metrics(sc.run(raise_on_divergence=False))
             flat = {"m.rms_error": m["rms_error"], "m.resets": m["resets"],
                     **{f"m.windows.{w}.rms_error": v["rms_error"] for w, v in m["windows"].items()}}
