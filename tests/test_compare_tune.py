@@ -66,6 +66,8 @@ def test_each_controller_gets_the_argmin_of_its_own_grid_on_the_training_scenari
     assert rec["asmc"]["chosen_index"] == best
     g = (2.0, 10.0, 40.0)[best]
     assert rec["asmc"]["chosen"] == [f"controller.gamma={g!r}"]
+    # a choice at an end of a list of three is said (a list of two never is)
+    assert rec["asmc"]["at_end"] == ([] if best == 1 else ["controller.gamma"]) and rec["asmc_k"]["at_end"] == []
     # tune_from: asmc_k starts from asmc's gamma and tunes only k
     assert rec["asmc_k"]["start"] == [f"controller.gamma={g!r}"]
     by_hand_k = [_trial(gamma=g, k=k) for k in (60.0, 125.0)]
@@ -207,9 +209,24 @@ def test_rounds_recentre_each_list_on_an_edge_choice_until_it_is_the_middle(tmp_
                                                                     rel=0, abs=1e-12)
     g = path[-1][2]
     assert rec["chosen"] == [f"controller.gamma={g!r}"] and tuned.cells[0].scenario.config.controller.gamma == g
+    assert rec["at_end"] == []  # it stopped at a middle choice
     assert seen[-1] == (plan.total, plan.total)  # the bar ends full when fewer trials ran than could have
     lines = "\n".join(__import__("hsmc.study.compare", fromlist=["x"]).auto_tune_lines(tuned.auto_tune))
     assert f"asmc: {len(path)} rounds ({len(score)} trials run" in lines and "| round |" in lines
+
+
+def test_rounds_that_end_on_an_end_choice_say_so(tmp_path):
+    """Contract 3b and 5: with too few rounds to reach the middle, the last round's choice is at
+    an end of its list, and the record says which key (the lists of the last round, not the
+    next's)."""
+    body = '[controllers.asmc]\ntune = { "controller.gamma" = [6.4, 25.6, 102.4] }\n'
+    tuning = TRAIN.format(cfg=CONFIGS / "fig3_asmc.toml").replace("{{", "{").replace("}}", "}") + "rounds = 2\n"
+    tuned = T.tune_grid(load_grid(_file(tmp_path, body=body, tuning=tuning)), workers=2)
+    rec = tuned.auto_tune["controllers"]["asmc"]
+    assert rec["rounds"] == 2 and rec["chosen"] == ["controller.gamma=1.6"] and rec["at_end"] == ["controller.gamma"]
+    assert [float(t["set"][0].split("=")[1]) for t in rec["trials"][3:]] == [1.6, 6.4, 25.6]
+    from hsmc.study.compare import auto_tune_lines
+    assert "at an end of its list: controller.gamma" in "\n".join(auto_tune_lines(tuned.auto_tune))
 
 
 def test_a_later_rounds_refused_point_is_recorded_and_scores_inf(tmp_path):

@@ -805,6 +805,7 @@ def _compare_grid(C, spec: Path, out: Path, settings, seeds, workers: int, sched
 def _auto_tune(T, grid, plan, workers: int, stop):
     """A grid's auto-tune on its training scenario (``study.tune``): one line per tuned
     controller with its choice; Ctrl-C: nothing written, exit 130."""
+    from .study.compare import at_end_note
     with _CompareProgress(plan.total, "tune") as prog:
         tuned = T.tune_grid(grid, plan, workers=workers or None, stop=stop, progress=prog)
     if tuned is None or stop.is_set():
@@ -818,7 +819,7 @@ def _auto_tune(T, grid, plan, workers: int, stop):
                   + ("s" if c["rounds"] > 1 else ""))
         out_console.print(f"auto-tune {name}: {', '.join(c['chosen'])} ({n} on the "
                           f"training scenario, {Path(tuned.auto_tune['scenario']).name} with tuning.set; objective "
-                          f"{score})", markup=False, emoji=False, highlight=False, soft_wrap=True)
+                          f"{score}){at_end_note(c)}", markup=False, emoji=False, highlight=False, soft_wrap=True)
     return tuned
 
 

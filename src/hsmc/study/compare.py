@@ -1196,7 +1196,7 @@ def auto_tune_parts(auto: dict, mark=("**", "**")) -> tuple[str, list]:
                  f"{rounds} round{'s' if rounds > 1 else ''} ({c['runs']} trials run; each round re-centred on the "
                  "last choice while it was at an end of a list)")
         line = (f"{name}: {count} over {', '.join(c['keys'])}{start}; chosen "
-                + ", ".join(c["chosen"]) + f" (objective {_num(c['objective'])})")
+                + ", ".join(c["chosen"]) + f" (objective {_num(c['objective'])})" + at_end_note(c))
         wins = list(c["trials"][0]["rms_error"])
         rows = [([] if rounds is None else [str(t["round"])])
                 + [(mark[0] if i == c["chosen_index"] else "") + ", ".join(x.split("=", 1)[1] for x in t["set"])
@@ -1206,6 +1206,13 @@ def auto_tune_parts(auto: dict, mark=("**", "**")) -> tuple[str, list]:
         parts.append((line, ([] if rounds is None else ["round"]) + [", ".join(c["keys"])]
                       + [f"RMS {w} (rad)" for w in wins] + ["status", "objective"], rows))
     return intro, parts
+
+
+def at_end_note(c: dict) -> str:
+    """What a tuned controller's record says of choices at an end of their lists ('' if none)."""
+    keys = c.get("at_end") or []
+    return ("" if not keys else "; at an end of its list: " + ", ".join(keys)
+            + " (the search may not have settled: a wider list or more rounds may find more)")
 
 
 def auto_tune_lines(auto: dict) -> list:

@@ -48,8 +48,9 @@ scenario, by the same procedure for every controller (issue 16, item 4).  The co
    the grid rebuilt with each tuned controller's ``set`` extended by its ``tune_from`` values
    and its choice (``load_grid(..., tuned=)``: every cell validated again), with
    ``grid.auto_tune`` the record of the procedure: the training scenario, the windows and per
-   controller every trial's values, per-window RMS errors, status and objective, and the
-   choice.  ``stop`` set: None (nothing chosen).
+   controller every trial's values, per-window RMS errors, status and objective, the choice,
+   and ``at_end``: the keys whose choice is the first or last value of its (last round's) list
+   of three or more, where a wider list might find more.  ``stop`` set: None (nothing chosen).
 6. The tuned grid's identity holds its cells' resolved configs, so a rerun (a resumed grid)
    repeats the trials (seconds), makes the same choice and finds its records;
    ``run_grid`` refuses a grid with ``[tuning]`` that has not been tuned.  The trials run on
@@ -313,15 +314,26 @@ def _tune_one(plan: TuningPlan, ct, start: tuple, *, workers, stop, progress, of
             break
         choice = [float(x.split("=", 1)[1]) for x in points[best]]
         middles = [vals[len(vals) // 2] for vals in lists]
-        if all(c == m for c, m in zip(choice, middles)):
+        if all(c == m for c, m in zip(choice, middles)) or rnd == plan.rounds:
             break
         # the choice exactly, the others at its ratios (12 digits: a value met before is the same point)
         lists = [[float(f"{c * (v / m):.12g}") for v in vals] for vals, c, m in zip(lists, choice, middles)]
     chosen = start + points[best]
     rec = {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
            "trials": trials, "chosen": list(points[best]), "chosen_index": first + best,
-           "objective": trials[first + best]["objective"]}
+           "objective": trials[first + best]["objective"], "at_end": _at_end(ct, lists, points[best])}
     return chosen, (rec if plan.rounds == 1 else dict(rec, rounds=rnd, runs=ran)), ran
+
+
+def _at_end(ct, lists, point: tuple) -> list:
+    """The keys whose chosen value is the first or last of its (last round's) list of three or
+    more values: the search may not have settled there (contract 5's record, ``at_end``)."""
+    out = []
+    for (key, _), vals, setting in zip(ct.tune, lists, point):
+        text = setting.split("=", 1)[1]
+        if len(vals) >= 3 and text in (toml_value(vals[0]), toml_value(vals[-1])):
+            out.append(key)
+    return out
 
 
 def _run_points(plan: TuningPlan, ct, start: tuple, points: list, rnd: int, *, workers, stop, progress, offset):
