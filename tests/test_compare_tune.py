@@ -15,7 +15,7 @@ import pytest
 import hsmc
 from hsmc import Scenario
 from hsmc.study import tune as T
-from hsmc.study.compare import CompareError, load_grid, run_grid
+from hsmc.study.compare import CompareError, auto_tune_lines, load_grid, run_grid
 
 CONFIGS = Path(hsmc.__file__).parent / "configs"
 SHORT = ('set = { "simulation.duration" = 3.0, "events.0.time" = 1.0, "events.1.time" = 2.0, '
@@ -211,7 +211,7 @@ def test_rounds_recentre_each_list_on_an_edge_choice_until_it_is_the_middle(tmp_
     assert rec["chosen"] == [f"controller.gamma={g!r}"] and tuned.cells[0].scenario.config.controller.gamma == g
     assert rec["at_end"] == []  # it stopped at a middle choice
     assert seen[-1] == (plan.total, plan.total)  # the bar ends full when fewer trials ran than could have
-    lines = "\n".join(__import__("hsmc.study.compare", fromlist=["x"]).auto_tune_lines(tuned.auto_tune))
+    lines = "\n".join(auto_tune_lines(tuned.auto_tune))
     assert f"asmc: {len(path)} rounds ({len(score)} trials run" in lines and "| round |" in lines
 
 
@@ -225,7 +225,6 @@ def test_rounds_that_end_on_an_end_choice_say_so(tmp_path):
     rec = tuned.auto_tune["controllers"]["asmc"]
     assert rec["rounds"] == 2 and rec["chosen"] == ["controller.gamma=1.6"] and rec["at_end"] == ["controller.gamma"]
     assert [float(t["set"][0].split("=")[1]) for t in rec["trials"][3:]] == [1.6, 6.4, 25.6]
-    from hsmc.study.compare import auto_tune_lines
     assert "at an end of its list: controller.gamma" in "\n".join(auto_tune_lines(tuned.auto_tune))
 
 

@@ -39,11 +39,9 @@ def two_link() -> None:
     for a compiled robot, the two-link kernels' Python entry points."""
     import numpy as np
 
-    import hsmc
     _baselines_first()
     _stamp("two_link: baselines' sample")
-    sc = hsmc.Scenario.from_toml(CONFIGS / "fig3_alg2.toml").with_overrides(
-        {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
+    sc = _short("fig3_alg2.toml")
     sc.metrics(sc.run())
     _stamp("two_link: the two-link loop and metrics")
     comp = sc.components()
@@ -121,7 +119,6 @@ def _wait_for(step: str, timeout: float = 300.0) -> None:
 
 def chain() -> None:
     """A serial chain (the UR5): the chain kernels' Python entry points, the generic loop."""
-    import hsmc
     from hsmc.models.serial_chain import SerialChain
     from hsmc.testing import check_robot
     # first, while the two-link group compiles the baselines' sample (_baselines_first): the
@@ -131,14 +128,15 @@ def chain() -> None:
     _stamp("chain: check_robot")
     _wait_for("baselines")
     _stamp("chain: waited for the baselines' sample")
-    sc = _ur5()
+    sc = _short("ur5_payload.toml")
     sc.metrics(sc.run())
     _stamp("chain: the chain loop")
 
 
-def _ur5():
+def _short(config: str):
+    """A bundled config run for 0.05 s without its events or windows: enough to compile its path."""
     import hsmc
-    return hsmc.Scenario.from_toml(CONFIGS / "ur5_payload.toml").with_overrides(
+    return hsmc.Scenario.from_toml(CONFIGS / config).with_overrides(
         {"simulation.duration": 0.05, "events": [], "metrics.windows": {}})
 
 
@@ -152,7 +150,7 @@ def python_entry() -> None:
     _python_robot()
     _stamp("python_entry: a Python robot")
     _wait_for("check_robot")  # the general path's plant calls the chain kernels' Python entry points
-    sc = _ur5()
+    sc = _short("ur5_payload.toml")
     sc.run(path="general")
     _stamp("python_entry: the general path")
     rt = RealtimeController(sc)

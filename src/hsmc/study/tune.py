@@ -310,30 +310,28 @@ def _tune_one(plan: TuningPlan, ct, start: tuple, *, workers, stop, progress, of
         best = min(range(len(points)), key=lambda i: (scores[i], i))
         if scores[best] == math.inf:
             _no_finite_trial(plan, ct, trials[first:])
-        if plan.rounds == 1:
-            break
-        choice = [float(x.split("=", 1)[1]) for x in points[best]]
-        middles = [vals[len(vals) // 2] for vals in lists]
-        if all(c == m for c, m in zip(choice, middles)) or rnd == plan.rounds:
+        pos = _positions(best, lists)
+        if plan.rounds == 1 or all(i == len(v) // 2 for i, v in zip(pos, lists)) or rnd == plan.rounds:
             break
         # the choice exactly, the others at its ratios (12 digits: a value met before is the same point)
-        lists = [[float(f"{c * (v / m):.12g}") for v in vals] for vals, c, m in zip(lists, choice, middles)]
+        lists = [[float(f"{vals[i] * (v / vals[len(vals) // 2]):.12g}") for v in vals] for vals, i in zip(lists, pos)]
     chosen = start + points[best]
+    # contract 5's at_end: a choice at the first or last of its (last round's) list of three or more
+    at_end = [key for (key, _), vals, i in zip(ct.tune, lists, pos) if len(vals) >= 3 and i in (0, len(vals) - 1)]
     rec = {"keys": [k for k, _ in ct.tune], "tune_from": ct.tune_from or None, "start": list(start),
            "trials": trials, "chosen": list(points[best]), "chosen_index": first + best,
-           "objective": trials[first + best]["objective"], "at_end": _at_end(ct, lists, points[best])}
+           "objective": trials[first + best]["objective"], "at_end": at_end}
     return chosen, (rec if plan.rounds == 1 else dict(rec, rounds=rnd, runs=ran)), ran
 
 
-def _at_end(ct, lists, point: tuple) -> list:
-    """The keys whose chosen value is the first or last of its (last round's) list of three or
-    more values: the search may not have settled there (contract 5's record, ``at_end``)."""
+def _positions(index: int, lists) -> list:
+    """Each key's position in its list of point ``index`` of their product (the last key
+    fastest, as :meth:`TuningPlan.points` orders them)."""
     out = []
-    for (key, _), vals, setting in zip(ct.tune, lists, point):
-        text = setting.split("=", 1)[1]
-        if len(vals) >= 3 and text in (toml_value(vals[0]), toml_value(vals[-1])):
-            out.append(key)
-    return out
+    for vals in reversed(lists):
+        index, i = divmod(index, len(vals))
+        out.append(i)
+    return out[::-1]
 
 
 def _run_points(plan: TuningPlan, ct, start: tuple, points: list, rnd: int, *, workers, stop, progress, offset):
