@@ -54,6 +54,11 @@ CASES = list(CONTROLLERS.items()) + [
 CASES.append(("hybrid_alg1_max_passes", {"kind": "hybrid", "supervisor": {"algorithm": "alg1", "max_passes": 1,
               "dwell": 0.01}, "candidates": {"kind": "list", "thetas": [[1.0, 1.0], [2.0, 2.0], [3.0, 5.0]]}}))
 CASES.append(("hybrid_measured_noisy", {"kind": "hybrid", "supervisor": {"algorithm": "alg2"}}))
+# the measured criterion with instruments at the reference (control._step contract 2d), with noise and the re-evaluation
+CASES.append(("hybrid_instruments_noisy", {"kind": "hybrid", "supervisor": {"algorithm": "alg2", "reevaluate": True},
+              "criterion": {"kind": "measured", "instruments": "reference", "forgetting": 5.0}}))
+CASES.append(("hybrid_instruments_order2_noisy", {"kind": "hybrid", "supervisor": {"algorithm": "alg2"},
+              "criterion": {"kind": "measured", "instruments": "reference", "filter_order": 2}}))
 CASES.append(("hybrid_grid_sigma", {"kind": "hybrid", "candidates": {"kind": "grid", "lower": [0.5, 0.5],
               "upper": [10.5, 10.5], "step": [1.0, 0.5], "k": [20.0, 10.0]},
               "supervisor": {"algorithm": "alg2", "sigma": 0.2, "dead_zone": 0.0, "dwell": 0.05}}))

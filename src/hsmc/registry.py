@@ -17,7 +17,7 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Literal
 
-__all__ = ["Choices", "CONTROLLER", "BOUNDARY", "SUPERVISOR", "JUDGE", "CRITERION", "REFERENCE", "CANDIDATES",
+__all__ = ["Choices", "CONTROLLER", "BOUNDARY", "SUPERVISOR", "JUDGE", "CRITERION", "INSTRUMENTS", "REFERENCE", "CANDIDATES",
            "ROBOT_FORM", "PLANT_ENGINE", "ROBOT", "PAYLOAD_PARAMETERS", "PATH", "GAINS", "TRIP", "SAFE_ACTION"]
 
 
@@ -70,6 +70,8 @@ SUPERVISOR = Choices("supervisor algorithm", "alg1", "alg2")
 JUDGE = Choices("judge", "estimate", "candidate")
 #: resetting criteria: the simulation-only oracle, or the measured monitor
 CRITERION = Choices("criterion kind", "oracle", "measured")
+#: the measured criterion's fit of its moments: least squares, or instruments at the reference (control._step 2d)
+INSTRUMENTS = Choices("criterion instruments", "none", "reference")
 #: reference trajectories
 REFERENCE = Choices("reference kind", "square_prefilter", "sinusoid", "sampled", "point_to_point")
 #: candidate families

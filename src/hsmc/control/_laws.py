@@ -234,7 +234,14 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
     A candidate's cost is then J(theta) = theta^T R theta - 2 theta^T b + c, for any
     number of candidates in O(p^2) each.
     """
-    n, p = w1.shape
+    monitor_filter(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0)
+    _moments_update(yf, yf0, mn, 0, beta, period, rmat, bvec, cval)
+
+
+@njit(**JIT)
+def monitor_filter(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0):
+    """``monitor_update``'s filters alone: Yf, yf0 and tau_f = mn[0] one sample on."""
+    n = w1.shape[0]
     for j in range(n):
         mn[0, j] = alpha * mn[0, j] + (g0 + g1) * tau_prev[j]
         mn[1, j] = alpha * mn[1, j] + g0 * mn[3, j] + g1 * w10[j]
@@ -242,13 +249,22 @@ def monitor_update(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, m
         yf0[j] = a * (w10[j] - mn[1, j]) + mn[2, j]
         mn[3, j] = w10[j]
         mn[4, j] = w20[j]
+    regressor_filter(w1, w2, a, alpha, g0, g1, mnp, yf)
+
+
+@njit(**JIT)
+def regressor_filter(w1, w2, a, alpha, g0, g1, mnp, yf):
+    """The regressor part of ``monitor_filter``: Yf = a (W1 - W1_f) + W2_f, with the filter
+    states in mnp[0..3] (``monitor_init``'s layout); the instruments' filters too
+    (``instrument_init``)."""
+    n, p = w1.shape
+    for j in range(n):
         for i in range(p):
             mnp[0, j, i] = alpha * mnp[0, j, i] + g0 * mnp[2, j, i] + g1 * w1[j, i]
             mnp[1, j, i] = alpha * mnp[1, j, i] + g0 * mnp[3, j, i] + g1 * w2[j, i]
             yf[j, i] = a * (w1[j, i] - mnp[0, j, i]) + mnp[1, j, i]
             mnp[2, j, i] = w1[j, i]
             mnp[3, j, i] = w2[j, i]
-    _moments_update(yf, yf0, mn, 0, beta, period, rmat, bvec, cval)
 
 
 @njit(**JIT)
@@ -288,7 +304,14 @@ def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, 
     Data, Springer 2008).  The second stage is the same first-order-hold recursion on the
     first stage's samples.  Layout: ``monitor_init``.
     """
-    n, p = w1.shape
+    monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0)
+    _moments_update(yf, yf0, mn, 5, beta, period, rmat, bvec, cval)
+
+
+@njit(**JIT)
+def monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0):
+    """``monitor_update2``'s filters alone: Yf, yf0 and tau_ff = mn[5] one sample on."""
+    n = w1.shape[0]
     for j in range(n):
         f0 = alpha * mn[0, j] + (g0 + g1) * tau_prev[j]
         f1 = alpha * mn[1, j] + g0 * mn[3, j] + g1 * w10[j]
@@ -302,6 +325,14 @@ def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, 
         mn[3, j] = w10[j]
         mn[4, j] = w20[j]
         yf0[j] = a * (f1 - mn[6, j]) + mn[7, j]
+    regressor_filter2(w1, w2, a, alpha, g0, g1, mnp, yf)
+
+
+@njit(**JIT)
+def regressor_filter2(w1, w2, a, alpha, g0, g1, mnp, yf):
+    """The regressor part of ``monitor_filter2`` (states in mnp[0..5])."""
+    n, p = w1.shape
+    for j in range(n):
         for i in range(p):
             h1 = alpha * mnp[0, j, i] + g0 * mnp[2, j, i] + g1 * w1[j, i]
             h2 = alpha * mnp[1, j, i] + g0 * mnp[3, j, i] + g1 * w2[j, i]
@@ -312,7 +343,6 @@ def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, 
             mnp[2, j, i] = w1[j, i]
             mnp[3, j, i] = w2[j, i]
             yf[j, i] = a * (h1 - mnp[4, j, i]) + mnp[5, j, i]
-    _moments_update(yf, yf0, mn, 5, beta, period, rmat, bvec, cval)
 
 
 @njit(**JIT)
@@ -599,3 +629,90 @@ def discount_moments(rmat, bvec, cval, factor):
             rmat[i, j] *= factor
     cval[0] *= factor
     cval[1] *= factor
+
+
+# ---- the measured criterion with instruments (an instrumental-variable fit; docs/method.md) ----
+
+
+@njit(**JIT)
+def instrument_init(z1, z2, mnz):
+    """Initial state of the instruments' filters, ``monitor_init``'s layout for the regressor
+    part: the momentum regressor's filters start at Z1(0), so the instrument's derivative
+    filter starts at zero; Z2's at zero."""
+    mnz[:, :, :] = 0.0
+    for k in (0, 2, 4):
+        mnz[k, :, :] = z1
+    mnz[3, :, :] = z2
+
+
+@njit(**JIT)
+def iv_moments_update(zf, yf, yf0, mn, row, beta, period, ivr, ivb, cval):
+    """The instrumental moments with one more sample (forgetting beta = e^{-rho T}):
+    R_zz = ivr[0] = int e^{-rho(t-s)} Zf^T Zf, R_zy = ivr[1] = int ... Zf^T Yf,
+    b_z = ivb = int ... Zf^T (tau_f - yf0), and the data's total weight w = cval[1]; the
+    filtered torque is mn[row] (``monitor_update``)."""
+    n, p = yf.shape
+    for i in range(p):
+        acc = 0.0
+        for j in range(n):
+            acc += zf[j, i] * (mn[row, j] - yf0[j])
+        ivb[i] = beta * ivb[i] + period * acc
+        for l in range(p):
+            azz = 0.0
+            azy = 0.0
+            for j in range(n):
+                azz += zf[j, i] * zf[j, l]
+                azy += zf[j, i] * yf[j, l]
+            ivr[0, i, l] = beta * ivr[0, i, l] + period * azz
+            ivr[1, i, l] = beta * ivr[1, i, l] + period * azy
+    cval[1] = beta * cval[1] + period
+
+
+@njit(**LOOP)
+def iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval):
+    """The monitor's moments R, b, c of the two-stage least-squares cost
+    J(theta) = |b_z - R_zy theta|^2 over (R_zz + mu I)^-1, the squared norm of the part of the
+    filtered torque residual that the instruments explain (Zf's span):
+    with R_zz + mu I = L L^T, U = L^-1 R_zy and u = L^-1 b_z, R = U^T U, b = U^T u and c = u^T u,
+    so J(theta) = theta^T R theta - 2 theta^T b + c = |u - U theta|^2 >= 0, and its minimiser
+    (R + mu' I)^-1 b tends, as mu' -> 0, to the instrumental-variable estimate R_zy^-1 b_z.
+    Noise in the measured regressor Yf that is uncorrelated with the instruments does not
+    bias it (Soderstrom & Stoica, System Identification, Prentice Hall, 1989, ch. 8).
+    work_a (U) and work_l (L) are p x p scratch.  Called, not inlined."""
+    p = ivb.shape[0]
+    for i in range(p):
+        for j in range(i + 1):
+            acc = ivr[0, i, j] + (mu if i == j else 0.0)
+            for l in range(j):
+                acc -= work_l[i, l] * work_l[j, l]
+            if i == j:
+                work_l[i, i] = np.sqrt(acc)
+            else:
+                work_l[i, j] = acc / work_l[j, j]
+    for c in range(p + 1):  # forward substitutions: column c of U (c < p), then u (c = p)
+        for i in range(p):
+            acc = ivr[1, i, c] if c < p else ivb[i]
+            for l in range(i):
+                acc -= work_l[i, l] * (work_a[l, c] if c < p else bvec[l])
+            if c < p:
+                work_a[i, c] = acc / work_l[i, i]
+            else:
+                bvec[i] = acc / work_l[i, i]  # u, for now
+    cc = 0.0
+    for i in range(p):
+        cc += bvec[i] * bvec[i]
+    for i in range(p):
+        for l in range(i + 1):
+            acc = 0.0
+            for j in range(p):
+                acc += work_a[j, i] * work_a[j, l]
+            rmat[i, l] = acc
+            rmat[l, i] = acc
+    for i in range(p):
+        acc = 0.0
+        for j in range(p):
+            acc += work_a[j, i] * bvec[j]
+        work_l[i, 0] = acc  # b, for now (L is no longer needed)
+    for i in range(p):
+        bvec[i] = work_l[i, 0]
+    cval[0] = cc

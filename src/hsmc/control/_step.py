@@ -49,6 +49,13 @@ Contract:
 2c. A baseline (``registry`` kinds from ``pd_gravity`` on; docs/method.md section 10) is
    phase (c) by its own compiled sample instead (``control._baselines``, its contract),
    with its gains in ``Params.base`` and its state in ``State.base``.
+2d. With ``Criterion.instruments`` (the measured criterion only; not in the paper): the
+   monitor's moments come from an instrumental-variable fit instead of least squares.  The
+   instruments Zf are the same filters of the momentum and bias regressors (and the
+   model's friction columns) evaluated at the reference (qd, q̇d), which no measurement
+   noise reaches; the moments R, b, c become those of the two-stage least-squares cost
+   (``_laws.iv_moments_into``), so every decision above reads them unchanged.  The
+   instruments' filters start at the first sample's instruments (k = 0).
 3. Parameters are named bundles, one per component (:class:`Law` and :class:`Table`
    from the controller, :class:`Supervision` from the supervisor, :class:`Criterion` from
    the criterion, gathered in :class:`Params`), built by the component objects, which own
@@ -140,6 +147,7 @@ class Criterion(NamedTuple):
     weight: np.ndarray  # p, the oracle's distance weights
     lower: np.ndarray  # p, Omega for the measured estimate
     upper: np.ndarray  # p
+    instruments: bool  # the measured criterion's fit with instruments from the reference (contract 2d)
 
 
 class Params(NamedTuple):
@@ -161,6 +169,9 @@ class State(NamedTuple):
     bvec: np.ndarray  # p
     cval: np.ndarray  # 4: c; w, the forgotten data's total weight (R / w is their mean); the change
                       # detector's short-memory residual sum and weight
+    mnz: np.ndarray  # 6 x n x p, the instruments' filters (_laws.instrument_init; contract 2d)
+    ivr: np.ndarray  # 2 x p x p: R_zz, R_zy (_laws.iv_moments_update)
+    ivb: np.ndarray  # p: b_z
     base: BL.BaseState  # a baseline's own state (control._baselines); empty for the built-ins
 
 
@@ -189,13 +200,19 @@ class Work(NamedTuple):
     yf0: np.ndarray  # n
     th_cand: np.ndarray  # p, a candidate as the criterion sees it (contract 2b)
     zero: np.ndarray  # n zeros (PD plus gravity's regressor at rest)
+    z1: np.ndarray  # n x p, the instruments: the momentum regressor at the reference (qd, q̇d)
+    z10: np.ndarray  # n, its known part (not used)
+    z2: np.ndarray  # n x p, the bias regressor at the reference
+    z20: np.ndarray  # n (not used)
+    zf: np.ndarray  # n x p, their filtered regressor
 
 
 def new_state(n: int, p: int, params: Params | None = None) -> State:
     """A fresh state; a baseline's own arrays sized by ``params.base`` (none without ``params``)."""
     base = None if params is None else params.base
     return State(np.zeros(p), np.zeros(3, np.int64), np.zeros(n), np.zeros((6, n, p)), np.zeros((8, n)),
-                 np.zeros((p, p)), np.zeros(p), np.zeros(4), BL.new_base_state(n, p, base))
+                 np.zeros((p, p)), np.zeros(p), np.zeros(4), np.zeros((6, n, p)), np.zeros((2, p, p)), np.zeros(p),
+                 BL.new_base_state(n, p, base))
 
 
 def copy_state(st: State) -> State:
@@ -206,7 +223,8 @@ def new_work(n: int, p: int) -> Work:
     v = lambda: np.zeros(n)  # noqa: E731
     m = lambda: np.zeros((n, p))  # noqa: E731
     return Work(v(), v(), v(), v(), v(), m(), v(), m(), v(), m(), v(), m(), v(), v(), np.zeros(p), np.zeros(p),
-                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v(), np.zeros(p), v())
+                np.zeros(p), np.zeros((p, p)), np.zeros((p, p)), np.zeros(p), m(), v(), np.zeros(p), v(), m(), v(),
+                m(), v(), m())
 
 
 NO_SWITCH = (0, 0, 0, np.nan, np.nan, np.nan, np.nan)
@@ -289,9 +307,37 @@ def _hysteresis(P, X, W, idx):
 
 @njit(**JIT)
 def _discount(P, X):
-    """After a change of candidate by the re-evaluation: the monitor's data so far weigh less."""
+    """After a change of candidate by the re-evaluation: the monitor's data so far weigh less
+    (with instruments, their moments too: the cost's R, b, c scale with them)."""
     if P.sup.discount < 1.0:
         L.discount_moments(X.rmat, X.bvec, X.cval, P.sup.discount)
+        if P.crit.instruments:
+            X.ivr[:, :, :] *= P.sup.discount
+            X.ivb[:] *= P.sup.discount
+
+
+@njit(**JIT)
+def _monitor(P, X, W):
+    """The measured monitor one sample on, with the torque of the previous period: its
+    filters of the order ``crit.order``, then its moments, by least squares on the filtered
+    regressor, or (contract 2d) with the instruments' filtered regressor and the two-stage
+    cost (``_laws.iv_moments_into``)."""
+    crit = P.crit
+    a, al, g0, g1 = crit.bandwidth, crit.alpha, crit.g0, crit.g1
+    row = 5 if crit.order == 2 else 0
+    if crit.order == 2:
+        L.monitor_filter2(W.w1, W.w10, W.w2, W.w20, X.tau_prev, a, al, g0, g1, X.mnp, X.mn, W.yf, W.yf0)
+    else:
+        L.monitor_filter(W.w1, W.w10, W.w2, W.w20, X.tau_prev, a, al, g0, g1, X.mnp, X.mn, W.yf, W.yf0)
+    if not crit.instruments:
+        L._moments_update(W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.rmat, X.bvec, X.cval)
+        return
+    if crit.order == 2:
+        L.regressor_filter2(W.z1, W.z2, a, al, g0, g1, X.mnz, W.zf)
+    else:
+        L.regressor_filter(W.z1, W.z2, a, al, g0, g1, X.mnz, W.zf)
+    L.iv_moments_update(W.zf, W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.ivr, X.ivb, X.cval)
+    L.iv_moments_into(X.ivr, X.ivb, crit.mu, W.wa, W.wl, X.rmat, X.bvec, X.cval)
 
 
 @njit(**JIT)
@@ -313,13 +359,10 @@ def decide(P, X, W, k, theta_true, tau):
     decided = False  # the resetting inequality was violated at this sample
     changed = False  # a change of candidate by the re-evaluation's test
     if lw.kind == CTRL_HYBRID:
+        if crit.kind == CRIT_MEASURED and crit.instruments and k == 0:
+            L.instrument_init(W.z1, W.z2, X.mnz)
         if crit.kind == CRIT_MEASURED and k > 0:
-            if crit.order == 2:
-                L.monitor_update2(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0,
-                                  crit.g1, crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
-            else:
-                L.monitor_update(W.w1, W.w10, W.w2, W.w20, X.tau_prev, crit.bandwidth, crit.alpha, crit.g0,
-                                 crit.g1, crit.beta, P.period, X.mnp, X.mn, X.rmat, X.bvec, X.cval, W.yf, W.yf0)
+            _monitor(P, X, W)
             if sup.reevaluate and sup.detect and k - ctr[1] >= sup.dwell_steps:
                 if L.change_detected(W.yf, W.yf0, X.mn, 5 if crit.order == 2 else 0, th, X.rmat, X.bvec, X.cval,
                                      sup.detect_beta, sup.detect_ratio, sup.floor2):
@@ -430,7 +473,29 @@ def measure(rob, rws, P, W, q, dq, qd, dqd, ddqd, log_v):
     """Phases (a) and (b) for a compiled robot.  With ``log_v`` the momentum regressor at S
     is computed even when the controller does not need it (the loop logs V from it)."""
     sliding(P, W, q, dq, qd, dqd, ddqd)
+    if needs_instruments(P):
+        instruments(rob, rws, P, W, qd, dqd)
     measure_robot(rob, rws, P, W, q, dq, log_v or needs_mass_at_s(P))
+
+
+@njit(**JIT)
+def needs_instruments(P):
+    """The measured criterion with instruments (contract 2d)."""
+    return P.law.kind == CTRL_HYBRID and P.crit.kind == CRIT_MEASURED and P.crit.instruments
+
+
+@njit(**LOOP)
+def instruments(rob, rws, P, W, qd, dqd):
+    """Contract 2d's instruments for a compiled robot: the momentum and bias regressors (and
+    the model's friction columns) at the reference (qd, q̇d) instead of the measured state.
+    Before :func:`measure_robot`, which sets the robot's kinematics at the measured q again.
+    Called, not inlined."""
+    D.kinematics(rob, rws, qd)
+    D.momentum(rob, rws, dqd, W.z1, W.z10)
+    D.filter_bias(rob, rws, dqd, W.z2, W.z20)
+    lw = P.law
+    if lw.fric_at < W.y.shape[1]:
+        D.friction_columns_into(dqd, lw.fric_at, lw.fric_viscous, lw.fric_coulomb, lw.fric_eps, W.z2)
 
 
 @njit(**JIT)

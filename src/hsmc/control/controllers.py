@@ -191,6 +191,8 @@ class _Compiled(ABC):
                 w1, w10 = m.momentum_regressor(q, dq)
                 w2, w20 = m.bias_regressor(q, dq)
                 W.w1[:], W.w10[:], W.w2[:], W.w20[:] = w1, w10, w2, w20
+            if bool(S.needs_instruments.py_func(P)):  # contract 2d: the same regressors at the reference
+                W.z1[:], W.z2[:] = m.momentum_regressor(qd, dqd)[0], m.bias_regressor(qd, dqd)[0]
             if bool(S.needs_mass_at_s.py_func(P)):
                 ws, ws0 = m.momentum_regressor(q, W.s)
                 W.wsm[:], W.wsm0[:] = ws, ws0
@@ -413,6 +415,10 @@ class HybridSMC(_Compiled):
         if self.candidates.k.shape[1] != n:
             raise ValueError(f"the candidate family has gains for {self.candidates.k.shape[1]} joints, the model {n}")
         self.criterion.check_size(p)
+        if (getattr(self.criterion, "instruments", "none") != "none"
+                and getattr(self.supervisor, "detect_forgetting", 0.0) > 0):
+            raise ParameterError("criterion.instruments", "change detection (supervisor.detect_forgetting > 0) "
+                                 "compares least-squares residuals; not with instruments (detect_forgetting = 0)")
         # a reset puts theta_hat at theta_i, so every candidate must lie in Omega_delta
         th = self.candidates.thetas
         out = np.any(th < b.lower - b.delta - 1e-12, axis=1) | np.any(th > b.upper + b.delta + 1e-12, axis=1)

@@ -26,7 +26,7 @@ import numpy as np
 
 from .._errors import ParameterError
 
-from ..registry import CRITERION
+from ..registry import CRITERION, INSTRUMENTS
 from . import _laws
 from . import _step as S
 
@@ -64,7 +64,7 @@ class OracleCriterion:
         p = base.model.p
         self.check_size(p)
         return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1, 1.0, self._w(p).copy(),
-                           np.full(p, -np.inf), np.full(p, np.inf))
+                           np.full(p, -np.inf), np.full(p, np.inf), False)
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,11 @@ class MeasuredCriterion:
     instead of 2.0 s at rho = 1/s, which is kept as the default for the paper's runs).
     ``filter_order`` = 2 filters every signal by (a/(s+a))^2 instead, so that noise in the
     measured q̇ does not enter the regressor unfiltered (docs/method.md §7); 1 (default)
-    is the paper's monitor, to the bit.
+    is the paper's monitor, to the bit.  ``instruments = "reference"`` fits the monitor's
+    moments with instruments instead of least squares (``control._step`` contract 2d;
+    docs/method.md §7): the same filters of the regressors at the reference (qd, q̇d), which
+    measurement noise does not reach, so noise in the measured q and q̇ no longer biases the
+    estimate toward zero; "none" (default) is least squares, to the bit.
     """
 
     lower: tuple
@@ -93,6 +97,7 @@ class MeasuredCriterion:
     forgetting: float = 1.0
     regularization: float = 1e-2
     filter_order: int = 1
+    instruments: str = "none"
     requires_plant_truth = False
     kind = "measured"
 
@@ -109,6 +114,9 @@ class MeasuredCriterion:
                 raise ParameterError(name, f"must be finite and {cond} (got {v!r})")
         if isinstance(self.filter_order, bool) or self.filter_order not in (1, 2):
             raise ParameterError("filter_order", f"must be 1 or 2 (got {self.filter_order!r})")
+        if not isinstance(self.instruments, str) or self.instruments not in INSTRUMENTS:
+            raise ParameterError("instruments", f"must be one of {', '.join(map(repr, INSTRUMENTS.names))} "
+                                                f"(got {self.instruments!r})")
 
     def check_size(self, p: int) -> None:
         for name in ("lower", "upper"):
@@ -127,10 +135,10 @@ class MeasuredCriterion:
         alpha, g0, g1, beta = self.coefficients(period)
         return S.Criterion(CRITERION.code("measured"), float(self.filter_bandwidth), alpha, g0, g1, beta,
                            int(self.filter_order), float(self.regularization), np.ones(p), np.asarray(self.lower, float).copy(),
-                           np.asarray(self.upper, float).copy())
+                           np.asarray(self.upper, float).copy(), self.instruments == "reference")
 
 
 def neutral_criterion(p: int) -> S.Criterion:
     """The settings of a controller without a criterion (never read)."""
     return S.Criterion(CRITERION.code("oracle"), 1.0, 0.0, 0.0, 0.0, 0.0, 1, 1.0, np.ones(p), np.full(p, -np.inf),
-                       np.full(p, np.inf))
+                       np.full(p, np.inf), False)

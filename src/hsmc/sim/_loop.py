@@ -180,6 +180,8 @@ def sizes_are(n, p, P, X, W, B, plant, sig, log, st, c, feed):
             and _vec(W.w20, n) and _mat(W.wsm, n, p) and _vec(W.wsm0, n) and _vec(W.tau_i, n) and _vec(W.rate, p)
             and _vec(W.th_est, p) and _vec(W.th_used, p) and _mat(W.wa, p, p) and _mat(W.wl, p, p)
             and _vec(W.wr, p) and _mat(W.yf, n, p) and _vec(W.yf0, n)
+            and _mat(W.z1, n, p) and _vec(W.z10, n) and _mat(W.z2, n, p) and _vec(W.z20, n) and _mat(W.zf, n, p)
+            and X.mnz.shape[1] == n and X.mnz.shape[2] == p and _mat(X.ivr[0], p, p) and _vec(X.ivb, p)
             and _vec(X.theta_hat, p) and _vec(X.tau_prev, n) and X.mnp.shape[1] == n and X.mnp.shape[2] == p
             and _cols(X.mn, n) and _mat(X.rmat, p, p) and _vec(X.bvec, p)
             and _vec(B.q, n) and _vec(B.dq, n) and _vec(B.theta_now, p) and _vec(B.qm, n) and _vec(B.dqm, n)

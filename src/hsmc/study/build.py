@@ -474,7 +474,8 @@ def build_criterion(c, p, p_base=None):
         return OracleCriterion(weight=tuple(weight.tolist()))
     lo = tuple(np.broadcast_to(np.asarray(c.lower, float), (p,)).tolist())
     hi = tuple(np.broadcast_to(np.asarray(c.upper, float), (p,)).tolist())
-    return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization, cr.filter_order)
+    return MeasuredCriterion(lo, hi, cr.filter_bandwidth, cr.forgetting, cr.regularization, cr.filter_order,
+                             cr.instruments)
 
 
 def build_nonideal(cfg, robot):

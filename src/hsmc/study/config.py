@@ -21,8 +21,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._errors import ConfigError, ParameterError
-from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, JUDGE, PATH, PAYLOAD_PARAMETERS,
-                        PLANT_ENGINE, REFERENCE, ROBOT, SAFE_ACTION, SUPERVISOR)
+from ..registry import (BOUNDARY, CANDIDATES, CONTROLLER, CRITERION, GAINS, INSTRUMENTS, JUDGE, PATH,
+                        PAYLOAD_PARAMETERS, PLANT_ENGINE, REFERENCE, ROBOT, SAFE_ACTION, SUPERVISOR)
 
 __all__ = ["ScenarioConfig", "ConfigError", "load_config", "parse_config", "apply_settings", "read_toml"]
 
@@ -213,6 +213,7 @@ class CriterionConfig(_Strict):
     forgetting: NonNegFloat = 1.0
     regularization: PositiveFloat = 1e-2
     filter_order: Literal[1, 2] = 1  # 2: (a/(s+a))^2 filters, noise in q̇ no longer enters the regressor directly
+    instruments: INSTRUMENTS.literal() = "none"  # "reference": an instrumental-variable fit (docs/method.md §7)
 
 
 class _Gains(_Strict):
@@ -406,11 +407,19 @@ class ScenarioConfig(_Strict):
     metrics: MetricsConfig = MetricsConfig()
     deploy: DeployConfig | None = None  # None: hsmc.deploy's defaults
 
-    def to_data(self) -> dict:
-        """The config as JSON-able data; without a [deploy] table it dumps as it did before
-        the table existed (run ids, sweep identities).  No Python serializer runs inside
-        pydantic's (which would turn a Ctrl-C there into a PydanticSerializationError)."""
-        return self.model_dump(mode="json", exclude={"deploy"} if self.deploy is None else None)
+    def to_data(self, complete: bool = False) -> dict:
+        """The config as JSON-able data, its identity (run ids, sweep identities): without a
+        [deploy] table, and with the criterion's ``instruments = "none"``, it dumps as it did
+        before they existed.  ``complete``: every field, the criterion's ``instruments`` too
+        (what overrides are applied to).  No Python serializer runs inside pydantic's (which
+        would turn a Ctrl-C there into a PydanticSerializationError)."""
+        exclude: dict = {}
+        if self.deploy is None:
+            exclude["deploy"] = True
+        criterion = getattr(self.controller, "criterion", None)
+        if not complete and criterion is not None and criterion.instruments == "none":
+            exclude["controller"] = {"criterion": {"instruments"}}
+        return self.model_dump(mode="json", exclude=exclude or None)
 
 
 def build_plant_robot(plant: PlantConfig, source=None, base_dir=None):

@@ -128,9 +128,10 @@ class Scenario:
         """Names of the components replaced by :meth:`with_components` (empty: config only)."""
         return tuple(sorted(self._replaced))
 
-    def to_dict(self) -> dict:
-        """The validated config as plain data (JSON/TOML-ready), defaults filled in."""
-        return self.config.to_data()
+    def to_dict(self, complete: bool = False) -> dict:
+        """The validated config as plain data (JSON/TOML-ready), defaults filled in; the form
+        run ids hash (``ScenarioConfig.to_data``), or with ``complete`` every field."""
+        return self.config.to_data(complete)
 
     def with_components(self, **components) -> "Scenario":
         """A new scenario whose built components are replaced by the given objects, e.g.
@@ -149,7 +150,7 @@ class Scenario:
         Values may be numpy arrays, tuples and numpy scalars (``np.int64``, ``np.float64``):
         they are taken as the lists and Python numbers they hold.  A key that is not in the
         config, or an index out of range, is a ConfigError naming the key."""
-        data = self.to_dict()
+        data = self.to_dict(complete=True)
         for key, value in overrides.items():
             if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
                 raise ConfigError(str(key), "an override key is a dotted config path, e.g. plant.theta.0")

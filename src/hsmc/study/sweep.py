@@ -328,7 +328,7 @@ class Sweep:
         self.runs, self.seed = int(self.runs), int(self.seed)
         if self.total > MAX_RUNS:
             raise ConfigError("--runs", f"{self.total} runs is more than the {MAX_RUNS} one sweep may have")
-        self._data = self.base.to_dict()
+        self._data = self.base.to_dict(complete=True)  # every key an axis may vary
         self._keys = []  # concrete keys of each axis
         for ax in self.axes:
             keys = _expand(self._data, ax.key)
@@ -354,7 +354,7 @@ class Sweep:
 
     def identity(self) -> dict:
         """What makes two sweeps the same (the base config, the axes, runs and seed)."""
-        return {"format": "hsmc-sweep/1", "base": self._data, "axes": [ax.to_dict() for ax in self.axes],
+        return {"format": "hsmc-sweep/1", "base": self.base.to_dict(), "axes": [ax.to_dict() for ax in self.axes],
                 "runs": self.runs, "seed": self.seed}
 
     def identity_hash(self) -> str:

@@ -292,7 +292,7 @@ def _drawn_values(folder: Path, summary: dict, order: list, records: dict) -> tu
             return {}, f"the drawn values could not be recomputed: {config} not found"
         base = Scenario.from_toml(found)
         variations = [parse_variation(v) for v in vary]
-        data = base.to_dict()
+        data = base.to_dict(complete=True)
         like = {v.key: _get(data, v.key) for v in variations}
         runs = max(int(summary.get("runs") or 0), (max(order) + 1) if order else 0)
         rng = np.random.default_rng(int(seed))
