@@ -163,3 +163,72 @@ def test_least_squares_dumps_as_before_instruments_existed():
     assert iv.to_dict()["controller"]["criterion"]["instruments"] == "reference"
     assert run_id(iv) != run_id(sc)
     assert Scenario.from_dict(iv.to_dict()).to_dict() == iv.to_dict()
+
+
+def test_instruments_remove_the_noise_bias_in_closed_loop_on_both_arms():
+    """docs/nonidealities.md, "Instruments": the realarm configs with the compare grids' noise
+    (1e-4 rad on q, 1e-3 rad/s on q-dot, seed 0).  Least squares: the Panda's estimate falls to
+    1.89 / 0.36 kg for 3 / 1 kg and nothing is re-identified; with instruments it is 3.02 /
+    1.00 kg, both changes re-identified within 0.15 s, and the hybrid beats adaptive SMC
+    (1.6x / 1.7x).  On the UR5 the pick-up is re-identified in 0.11 s (least squares: 6.6 s);
+    its drop is not within 0.5 s (1.6 s) without a hysteresis floor; with 1 N m it is (0.24 s),
+    and the pick-up then takes 0.50 s."""
+    from hsmc import Scenario
+    from hsmc.study.compare import reidentification
+
+    def run(arm, inst, extra=()):
+        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml", settings=[
+            "simulation.noise.q=1e-4", "simulation.noise.dq=1e-3", "simulation.noise.seed=0",
+            f"controller.criterion.instruments={inst}", *extra])
+        tr = sc.run()
+        est = [tr.theta_hat[int(round(t / tr.period)) - 1, 0] for t in (12.0, 20.0)]
+        w = sc.metrics(tr)["windows"]
+        return [r["seconds"] for r in reidentification(sc, tr)], est, [w[k]["rms_error"] for k in
+                                                                        ("after_pickup", "after_drop")], sc
+
+    seconds, est, _, _ = run("panda", "none")
+    assert seconds == [None, None] and est[0] < 2.3 and est[1] < 0.6, (seconds, est)
+    seconds, est, rms, sc = run("panda", "reference")
+    np.testing.assert_allclose(est, [3.0, 1.0], rtol=0.03)
+    assert all(s is not None and s < 0.2 for s in seconds), seconds
+    asmc = sc.baseline()
+    wa = asmc.metrics(asmc.run())["windows"]
+    ratio = [wa[k]["rms_error"] / r for k, r in zip(("after_pickup", "after_drop"), rms)]
+    assert min(ratio) > 1.3, ratio
+    seconds, est, _, _ = run("ur5", "none")
+    assert seconds[0] > 5.0, seconds
+    seconds, est, _, _ = run("ur5", "reference")
+    np.testing.assert_allclose(est, [3.0, 1.0], rtol=0.03)
+    assert seconds[0] < 0.2 and seconds[1] > 1.0, seconds  # the drop: what a floor mends
+    seconds, _, _, _ = run("ur5", "reference", ["controller.supervisor.hysteresis_floor=1.0"])
+    assert seconds[1] < 0.3 and 0.3 < seconds[0] < 0.6, seconds  # mends the drop, slows the pick-up (0.50 s)
+
+
+@pytest.mark.parametrize("arm", ["ur5", "panda"])
+def test_the_documented_instrument_grids_are_what_the_files_give(arm):
+    """docs/results/compare_<arm>_instruments/ (docs/nonidealities.md, "Instruments"): the shipped
+    file gives every documented run (the same run ids), and seed 0 of every controller under
+    the four-count noise reruns to the documented metrics, bit for bit."""
+    from pathlib import Path
+
+    import pyarrow.parquet as pq
+
+    from hsmc.study.batch import run_id
+    from hsmc.study.compare import load_grid
+    root = Path(__file__).resolve().parents[1]
+    grid = load_grid(root / "src" / "hsmc" / "configs" / "compare" / f"{arm}_instruments.toml")
+    rows = {r["run_id"]: r for r in pq.read_table(root / "docs" / "results" / f"compare_{arm}_instruments"
+                                                 / "results.parquet").to_pylist()}
+    points = list(grid.points())
+    assert sorted({run_id(sc) for sc, _ in points}) == sorted(rows) and len(points) == grid.total
+    keys = ("m.windows.pickup_1s.rms_error", "m.windows.after_pickup.rms_error", "m.windows.drop_1s.rms_error",
+            "m.windows.after_drop.rms_error", "m.resets")
+    ran = 0
+    for sc, x in points:
+        if x["seed"] == 0 and x["condition"] == "noise_4counts":
+            m = sc.metrics(sc.run(raise_on_divergence=False))
+            flat = {"m.resets": m["resets"], **{f"m.windows.{w}.rms_error": v["rms_error"]
+                                                for w, v in m["windows"].items()}}
+            assert [flat[k] for k in keys] == [rows[run_id(sc)][k] for k in keys], x
+            ran += 1
+    assert ran == len(grid.controllers)

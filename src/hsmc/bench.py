@@ -369,6 +369,22 @@ def _nonideal_cost(rows, log, quick, rep):
                          f"{t1 * 1e3:.1f} ms against {t0 * 1e3:.1f} ms"))
 
 
+def _instruments_cost(rows, log, quick, rep):
+    """The measured criterion with instruments (a second pass of the regressors at the reference
+    and a p x p factorisation per sample) against least squares, on the UR5 payload run."""
+    import dataclasses
+    import hsmc
+    from .sim import compiled as fastpath
+    log("UR5 payload run, the criterion with instruments against least squares ...")
+    ur5 = ur5_components(20.0)
+    c = ur5.controller
+    iv = dataclasses.replace(ur5, controller=hsmc.HybridSMC(c.base, c.candidates, c.supervisor, dataclasses.replace(
+        c.criterion, instruments="reference"), adapt=c.adapt))
+    t0, t1 = _interleaved([lambda: fastpath.simulate_fast(ur5), lambda: fastpath.simulate_fast(iv)], rep)
+    rows.append(_row("UR5 run, criterion with instruments / least squares", t1 / t0, "x",
+                     note=f"{t1 * 1e3:.1f} ms against {t0 * 1e3:.1f} ms (no target)"))
+
+
 def _ur5_peer(rows, log, quick, rep):
     from .sim import compiled as fastpath
     peer = _load("peer_pinocchio")
@@ -691,7 +707,8 @@ def _needs_pinocchio(section):
 
 #: the suite, in order; each section appends its rows
 SECTIONS = (_fig3_speed, _fig3_overhead, _fig3_legacy, _asmc_peers, _candidates, _fig3_batch, _fig3_sweep,
-            _needs_pinocchio(_ur5), _needs_pinocchio(_nonideal_cost), _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
+            _needs_pinocchio(_ur5), _needs_pinocchio(_nonideal_cost), _needs_pinocchio(_instruments_cost),
+            _needs_pinocchio(_ur5_peer), _needs_pinocchio(_panda),
             _needs_pinocchio(_ur5_batch), _needs_pinocchio(_compare), _process, _startup, _needs_pinocchio(_deploy_step),
             _needs_pinocchio(_rehearsal))
 
@@ -706,7 +723,8 @@ def run_suite(quick: bool = False, log=print) -> dict:
     load_before = _loadavg()
     for section in SECTIONS:
         try:
-            section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda", "_nonideal_cost")
+            section(rows, log, quick, rep if section.__name__ not in ("_ur5", "_panda", "_nonideal_cost",
+                                                                            "_instruments_cost")
                     else (3 if quick else 9))
         except Exception as exc:  # noqa: BLE001 - reported, not hidden
             detail = exc.stderr.decode(errors="replace").strip().splitlines()[-1:] if getattr(exc, "stderr", None) \
