@@ -319,7 +319,8 @@ def _documented_choices(md: Path) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5_friction_tuned_rounds", "panda_friction_tuned_rounds",
-                                  "ur5_noise_tuned_rounds", "panda_noise_tuned_rounds"])
+                                  "ur5_noise_tuned_rounds", "panda_noise_tuned_rounds",
+                                  "ur5_instruments_tuned_rounds", "panda_instruments_tuned_rounds"])
 def test_the_documented_round_grids_are_what_the_files_give(name):
     """docs/results/compare_<name>/ (docs/comparison.md, "Tuned in rounds"): the shipped file with
     the choices compare.md records gives every documented run (the same run ids: the same
