@@ -356,15 +356,7 @@ def spd_solve_into(a, rhs, work, out):
 def spd_solve_block(a, rhs, p, work, out, at):
     """:func:`spd_solve_into` on the leading p x p block of a and the first p entries of rhs,
     the solution into out[at:at + p]."""
-    for i in range(p):
-        for j in range(i + 1):
-            acc = a[i, j]
-            for l in range(j):
-                acc -= work[i, l] * work[j, l]
-            if i == j:
-                work[i, i] = np.sqrt(acc)
-            else:
-                work[i, j] = acc / work[j, j]
+    cholesky_block(a, p, 0.0, work)
     for i in range(p):  # forward: L y = rhs
         acc = rhs[i]
         for l in range(i):
@@ -375,6 +367,21 @@ def spd_solve_block(a, rhs, p, work, out, at):
         for l in range(i + 1, p):
             acc -= work[l, i] * out[at + l]
         out[at + i] = acc / work[i, i]
+
+
+@njit(**JIT)
+def cholesky_block(a, p, shift, work):
+    """work's lower triangle = L with L L^T = a + shift I, on a's leading p x p block (a is
+    left untouched)."""
+    for i in range(p):
+        for j in range(i + 1):
+            acc = a[i, j] + (shift if i == j else 0.0)
+            for l in range(j):
+                acc -= work[i, l] * work[j, l]
+            if i == j:
+                work[i, i] = np.sqrt(acc)
+            else:
+                work[i, j] = acc / work[j, j]
 
 
 @njit(**JIT)
@@ -680,15 +687,7 @@ def iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval):
     bias it (Soderstrom & Stoica, System Identification, Prentice Hall, 1989, ch. 8).
     work_a (U) and work_l (L) are p x p scratch.  Called, not inlined."""
     p = ivb.shape[0]
-    for i in range(p):
-        for j in range(i + 1):
-            acc = ivr[0, i, j] + (mu if i == j else 0.0)
-            for l in range(j):
-                acc -= work_l[i, l] * work_l[j, l]
-            if i == j:
-                work_l[i, i] = np.sqrt(acc)
-            else:
-                work_l[i, j] = acc / work_l[j, j]
+    cholesky_block(ivr[0], p, mu, work_l)
     for c in range(p + 1):  # forward substitutions: column c of U (c < p), then u (c = p)
         for i in range(p):
             acc = ivr[1, i, c] if c < p else ivb[i]
