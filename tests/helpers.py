@@ -120,15 +120,18 @@ def _console_exprs(cli) -> dict:
 
 @contextlib.contextmanager
 def _saved_signals():
+    """The signal handlers and sys.unraisablehook (main() quiets a dropped Ctrl-C's report)."""
     saved = {}
     for s in signal.valid_signals():
         try:
             saved[s] = signal.getsignal(s)
         except (OSError, ValueError):
             pass
+    hook = sys.unraisablehook
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         for s, h in saved.items():
             if h is not None and signal.getsignal(s) is not h:
                 signal.signal(s, h)

@@ -357,6 +357,49 @@ def test_ctrl_c_in_any_command_is_one_line_and_exit_130(tmp_path):
     assert proc.returncode == 130 and stderr.splitlines() == ["interrupted"], stderr
 
 
+def test_ctrl_c_dropped_in_a_callback_is_still_one_line_and_exit_130(tmp_path):
+    """A Ctrl-C whose KeyboardInterrupt a ctypes callback drops ("Exception ignored", as in
+    llvmlite's during a numba compile), after which the library fails with another error
+    (numba: "no compiled object yet"): still the one line and exit 130, no traceback."""
+    (tmp_path / "dropped.py").write_text(
+        "import ctypes, signal\n"
+        "import hsmc.cli as c\n"
+        "CB = ctypes.CFUNCTYPE(None)\n"
+        "def command(**kw):\n"
+        "    CB(lambda: signal.raise_signal(signal.SIGINT))()  # the interrupt is dropped here\n"
+        "    raise RuntimeError('no compiled object yet')\n"
+        "c.app = command\n"
+        "c.main()\n")
+    proc = subprocess.run([sys.executable, "-m", "dropped"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130 and proc.stderr.splitlines() == ["interrupted"], (proc.returncode, proc.stderr)
+    (tmp_path / "other.py").write_text("import hsmc.cli as c\n"
+                                       "def command(**kw):\n"
+                                       "    raise RuntimeError('a real bug')\n"
+                                       "c.app = command\n"
+                                       "c.main()\n")
+    proc = subprocess.run([sys.executable, "-m", "other"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1 and "a real bug" in proc.stderr  # without a Ctrl-C: the error, as before
+
+
+def test_an_interrupt_left_by_an_exec_is_forgotten_before_exit_130():
+    """CPython marks a KeyboardInterrupt that leaves an ``exec`` of a string as unhandled
+    (numba compiles through them), caught or not, and may then end the process by SIGINT
+    (return code -2) instead of main()'s exit 130; main() clears the mark first."""
+    import ctypes
+    from hsmc import cli as cli_mod
+    try:
+        mark = ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt")
+    except ValueError:
+        pytest.skip("this Python does not export the mark")
+    try:
+        exec("raise KeyboardInterrupt")
+    except KeyboardInterrupt:
+        pass
+    assert mark.value == 1
+    cli_mod._forget_unhandled_interrupt()
+    assert mark.value == 0
+
+
 # ----------------------------------------------------------------------------- the in-process runner
 
 def test_in_process_runner_prints_what_the_console_script_prints(tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -1013,15 +1014,44 @@ def bench(json_out: bool = typer.Option(False, "--json", help="print the results
     bench_main(json_out=json_out, quick=quick)
 
 
+_SIGINT_SEEN: list = []  # a Ctrl-C reached _on_sigint during this main()
+
+
+def _on_sigint(signum, frame):
+    """Python's own SIGINT handler (KeyboardInterrupt), which also records the Ctrl-C: a
+    KeyboardInterrupt raised inside a ctypes callback is printed and dropped ("Exception
+    ignored", llvmlite's during a numba compile), and the compile then fails with another
+    error, which main() must still report as the interrupt."""
+    _SIGINT_SEEN.append(signum)
+    signal.default_int_handler(signum, frame)
+
+
+_on_sigint.raises_keyboard_interrupt = True  # study.batch._ctrl_c_stops stands in for it as for Python's
+
+
 def _interruptible() -> None:
     """Ctrl-C (SIGINT) interrupts every command, even when this process was started with it
     ignored (a shell's background job, a test harness started so): one line, exit 130."""
-    import signal
+    _SIGINT_SEEN.clear()
     try:
-        if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, signal.default_int_handler):
+            signal.signal(signal.SIGINT, _on_sigint)
     except ValueError:  # pragma: no cover - not the main thread
         pass
+    if not getattr(sys.unraisablehook, "drops_keyboard_interrupt", False):
+        sys.unraisablehook = _quiet_interrupts(sys.unraisablehook)
+
+
+def _quiet_interrupts(hook):
+    """``sys.unraisablehook`` without the "Exception ignored ... KeyboardInterrupt" report of a
+    Ctrl-C dropped in a callback (main() reports the interrupt in its one line)."""
+    def quiet(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            _SIGINT_SEEN.append(signal.SIGINT)
+            return
+        hook(unraisable)
+    quiet.drops_keyboard_interrupt = True
+    return quiet
 
 
 def main():
@@ -1046,9 +1076,36 @@ def main():
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         code = 130
+    except Exception as exc:
+        if not (_SIGINT_SEEN or _after_interrupt(exc)):
+            raise
+        code = 130  # a library's error after a Ctrl-C it dropped or unwound (numba's compiler, mid-compile)
     if code == 130 and not _INTERRUPT_SAID:  # typer turns a Ctrl-C in a command into a silent exit 130
         err_console.print("interrupted", markup=False, emoji=False, highlight=False)
+    if code == 130:
+        _forget_unhandled_interrupt()
     sys.exit(code if isinstance(code, int) else 0)
+
+
+def _after_interrupt(exc: BaseException) -> bool:
+    """``exc`` was raised while a KeyboardInterrupt was being handled (its context or cause,
+    at any depth): a Ctrl-C during a numba compile can surface as numba's RuntimeError "no
+    compiled object yet" instead."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _forget_unhandled_interrupt():
+    """Exit 130 after Ctrl-C, not death by SIGINT.  CPython marks a KeyboardInterrupt that
+    leaves an ``exec`` of a string (numba compiles through them) as unhandled, even when a
+    caller catches it, and at exit then kills itself with SIGINT: seen as return code -2 in
+    about one Ctrl-C in ten during a compile.  Evaluating a string resets the mark."""
+    exec("pass")  # noqa: S102 - a constant string
 
 
 if __name__ == "__main__":

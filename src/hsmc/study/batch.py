@@ -619,11 +619,13 @@ def _ctrl_c_stops():
     workers take to load a compiled loop), and a worker waiting for it then hangs the
     batch for ever (seen once: a quick ``hsmc compare`` under load did not end in the 120 s
     after Ctrl-C).  Only in the main thread with Python's own handler installed; a caller
-    that set its own (the CLI's stop on signals) keeps it."""
+    that set its own (the CLI's stop on signals) keeps it; the CLI's ``_on_sigint`` is Python's,
+    recording the Ctrl-C too (``raises_keyboard_interrupt``)."""
     event = threading.Event()
     old = None
-    if threading.current_thread() is threading.main_thread() and \
-            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    handler = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is threading.main_thread() and (
+            handler is signal.default_int_handler or getattr(handler, "raises_keyboard_interrupt", False)):
         old = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
     try:
         yield event
