@@ -641,7 +641,7 @@ def discount_moments(rmat, bvec, cval, factor):
 # ---- the measured criterion with instruments (an instrumental-variable fit; docs/method.md) ----
 
 
-@njit(**JIT)
+@njit(**LOOP)
 def instrument_init(z1, z2, mnz):
     """Initial state of the instruments' filters, ``monitor_init``'s layout for the regressor
     part: the momentum regressor's filters start at Z1(0), so the instrument's derivative
@@ -650,6 +650,33 @@ def instrument_init(z1, z2, mnz):
     for k in (0, 2, 4):
         mnz[k, :, :] = z1
     mnz[3, :, :] = z2
+
+
+@njit(**LOOP)
+def iv_monitor(z1, z2, a, alpha, g0, g1, order, mnz, zf, yf, yf0, mn, row, beta, period, ivr, ivb, mu, work_a,
+               work_l, rmat, bvec, cval):
+    """The monitor's moments with instruments one sample on (``control._step`` contract 2d),
+    after its own filters gave Yf, yf0 and the filtered torque mn[row]: the instruments'
+    filters of the same order (Zf), the instrumental moments, then the two-stage
+    least-squares R, b, c.  Called, not inlined: compiled once, not once per caller of the
+    control sample (it is the only caller of what it calls)."""
+    if order == 2:
+        regressor_filter2(z1, z2, a, alpha, g0, g1, mnz, zf)
+    else:
+        regressor_filter(z1, z2, a, alpha, g0, g1, mnz, zf)
+    iv_moments_update(zf, yf, yf0, mn, row, beta, period, ivr, ivb, cval)
+    iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval)
+
+
+@njit(**LOOP)
+def discount_iv(ivr, ivb, factor):
+    """The instrumental moments R_zz, R_zy, b_z <- factor x themselves (``discount_moments``)."""
+    p = ivb.shape[0]
+    for i in range(p):
+        ivb[i] *= factor
+        for j in range(p):
+            ivr[0, i, j] *= factor
+            ivr[1, i, j] *= factor
 
 
 @njit(**JIT)
@@ -675,7 +702,7 @@ def iv_moments_update(zf, yf, yf0, mn, row, beta, period, ivr, ivb, cval):
     cval[1] = beta * cval[1] + period
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval):
     """The monitor's moments R, b, c of the two-stage least-squares cost
     J(theta) = |b_z - R_zy theta|^2 over (R_zz + mu I)^-1, the squared norm of the part of the
@@ -685,7 +712,7 @@ def iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval):
     (R + mu' I)^-1 b tends, as mu' -> 0, to the instrumental-variable estimate R_zy^-1 b_z.
     Noise in the measured regressor Yf that is uncorrelated with the instruments does not
     bias it (Soderstrom & Stoica, System Identification, Prentice Hall, 1989, ch. 8).
-    work_a (U) and work_l (L) are p x p scratch.  Called, not inlined."""
+    work_a (U) and work_l (L) are p x p scratch."""
     p = ivb.shape[0]
     cholesky_block(ivr[0], p, mu, work_l)
     for c in range(p + 1):  # forward substitutions: column c of U (c < p), then u (c = p)

@@ -312,8 +312,7 @@ def _discount(P, X):
     if P.sup.discount < 1.0:
         L.discount_moments(X.rmat, X.bvec, X.cval, P.sup.discount)
         if P.crit.instruments:
-            X.ivr[:, :, :] *= P.sup.discount
-            X.ivb[:] *= P.sup.discount
+            L.discount_iv(X.ivr, X.ivb, P.sup.discount)
 
 
 @njit(**JIT)
@@ -329,15 +328,11 @@ def _monitor(P, X, W):
         L.monitor_filter2(W.w1, W.w10, W.w2, W.w20, X.tau_prev, a, al, g0, g1, X.mnp, X.mn, W.yf, W.yf0)
     else:
         L.monitor_filter(W.w1, W.w10, W.w2, W.w20, X.tau_prev, a, al, g0, g1, X.mnp, X.mn, W.yf, W.yf0)
-    if not crit.instruments:
-        L._moments_update(W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.rmat, X.bvec, X.cval)
-        return
-    if crit.order == 2:
-        L.regressor_filter2(W.z1, W.z2, a, al, g0, g1, X.mnz, W.zf)
+    if crit.instruments:
+        L.iv_monitor(W.z1, W.z2, a, al, g0, g1, crit.order, X.mnz, W.zf, W.yf, W.yf0, X.mn, row, crit.beta, P.period,
+                     X.ivr, X.ivb, crit.mu, W.wa, W.wl, X.rmat, X.bvec, X.cval)
     else:
-        L.regressor_filter(W.z1, W.z2, a, al, g0, g1, X.mnz, W.zf)
-    L.iv_moments_update(W.zf, W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.ivr, X.ivb, X.cval)
-    L.iv_moments_into(X.ivr, X.ivb, crit.mu, W.wa, W.wl, X.rmat, X.bvec, X.cval)
+        L._moments_update(W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.rmat, X.bvec, X.cval)
 
 
 @njit(**JIT)
