@@ -556,7 +556,6 @@ def _dask_client(address: str):
 def _stop_on_signals():
     """SIGINT and SIGTERM set the returned event (the sweep then stops within about one
     run's time); a second or third signal is ignored, so there is never a traceback."""
-    import signal
     import threading
 
     stop = threading.Event()
@@ -580,7 +579,6 @@ def _stop_on_signals():
 def _interrupt_on_sigterm():
     """SIGTERM raises KeyboardInterrupt as Ctrl-C does (so the atomic writers remove their
     temporary files); returns the function that puts the old handler back."""
-    import signal
 
     def handler(signum, frame):
         raise KeyboardInterrupt
@@ -593,7 +591,6 @@ def _interrupt_on_sigterm():
 
 
 def _ignore_signals():
-    import signal
     try:
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, signal.SIG_IGN)
@@ -1077,27 +1074,14 @@ def main():
     except KeyboardInterrupt:
         code = 130
     except Exception as exc:
-        if not (_SIGINT_SEEN or _after_interrupt(exc)):
+        if not _SIGINT_SEEN:
             raise
-        code = 130  # a library's error after a Ctrl-C it dropped or unwound (numba's compiler, mid-compile)
+        code = 130  # a library's error after a Ctrl-C it dropped (numba's compiler, mid-compile)
     if code == 130 and not _INTERRUPT_SAID:  # typer turns a Ctrl-C in a command into a silent exit 130
         err_console.print("interrupted", markup=False, emoji=False, highlight=False)
     if code == 130:
         _forget_unhandled_interrupt()
     sys.exit(code if isinstance(code, int) else 0)
-
-
-def _after_interrupt(exc: BaseException) -> bool:
-    """``exc`` was raised while a KeyboardInterrupt was being handled (its context or cause,
-    at any depth): a Ctrl-C during a numba compile can surface as numba's RuntimeError "no
-    compiled object yet" instead."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
 
 
 def _forget_unhandled_interrupt():

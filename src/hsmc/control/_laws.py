@@ -653,22 +653,6 @@ def instrument_init(z1, z2, mnz):
 
 
 @njit(**LOOP)
-def iv_monitor(z1, z2, a, alpha, g0, g1, order, mnz, zf, yf, yf0, mn, row, beta, period, ivr, ivb, mu, work_a,
-               work_l, rmat, bvec, cval):
-    """The monitor's moments with instruments one sample on (``control._step`` contract 2d),
-    after its own filters gave Yf, yf0 and the filtered torque mn[row]: the instruments'
-    filters of the same order (Zf), the instrumental moments, then the two-stage
-    least-squares R, b, c.  Called, not inlined: compiled once, not once per caller of the
-    control sample (it is the only caller of what it calls)."""
-    if order == 2:
-        regressor_filter2(z1, z2, a, alpha, g0, g1, mnz, zf)
-    else:
-        regressor_filter(z1, z2, a, alpha, g0, g1, mnz, zf)
-    iv_moments_update(zf, yf, yf0, mn, row, beta, period, ivr, ivb, cval)
-    iv_moments_into(ivr, ivb, mu, work_a, work_l, rmat, bvec, cval)
-
-
-@njit(**LOOP)
 def discount_iv(ivr, ivb, factor):
     """The instrumental moments R_zz, R_zy, b_z <- factor x themselves (``discount_moments``)."""
     p = ivb.shape[0]

@@ -329,8 +329,7 @@ def _monitor(P, X, W):
     else:
         L.monitor_filter(W.w1, W.w10, W.w2, W.w20, X.tau_prev, a, al, g0, g1, X.mnp, X.mn, W.yf, W.yf0)
     if crit.instruments:
-        L.iv_monitor(W.z1, W.z2, a, al, g0, g1, crit.order, X.mnz, W.zf, W.yf, W.yf0, X.mn, row, crit.beta, P.period,
-                     X.ivr, X.ivb, crit.mu, W.wa, W.wl, X.rmat, X.bvec, X.cval)
+        _iv_moments(P, X, W)
     else:
         L._moments_update(W.yf, W.yf0, X.mn, row, crit.beta, P.period, X.rmat, X.bvec, X.cval)
 
@@ -461,6 +460,22 @@ def model_friction(P, W, dq):
     D.friction_columns_into(dq, lw.fric_at, lw.fric_viscous, lw.fric_coulomb, lw.fric_eps, W.y)
     if needs_filters(P):
         D.friction_columns_into(dq, lw.fric_at, lw.fric_viscous, lw.fric_coulomb, lw.fric_eps, W.w2)
+
+
+@njit(**LOOP)
+def _iv_moments(P, X, W):
+    """Contract 2d's moments one sample on, after the monitor's own filters gave Yf, yf0 and
+    the filtered torque: the instruments' filters of the same order (Zf), the instrumental
+    moments, then the two-stage least-squares R, b, c.  Called, not inlined: compiled once,
+    not once per caller of :func:`decide`."""
+    crit = P.crit
+    if crit.order == 2:
+        L.regressor_filter2(W.z1, W.z2, crit.bandwidth, crit.alpha, crit.g0, crit.g1, X.mnz, W.zf)
+    else:
+        L.regressor_filter(W.z1, W.z2, crit.bandwidth, crit.alpha, crit.g0, crit.g1, X.mnz, W.zf)
+    L.iv_moments_update(W.zf, W.yf, W.yf0, X.mn, 5 if crit.order == 2 else 0, crit.beta, P.period, X.ivr, X.ivb,
+                        X.cval)
+    L.iv_moments_into(X.ivr, X.ivb, crit.mu, W.wa, W.wl, X.rmat, X.bvec, X.cval)
 
 
 @njit(**JIT)
