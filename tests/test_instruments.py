@@ -82,8 +82,9 @@ def test_noise_in_the_regressor_biases_least_squares_not_the_instruments(noise):
 
 
 def test_a_switch_discounts_the_instrumental_moments_too():
-    """The re-evaluation's discount (``control._step._discount``) scales the raw moments, so
-    the derived cost after the next sample weighs the old data as least squares would."""
+    """Why the re-evaluation's discount (``control._step._discount``) may scale the raw
+    instrumental moments: the derived R, b and c scale by the same factor, as least squares'
+    moments do."""
     rng = np.random.default_rng(1)
     n, p = 3, 2
     ivr, ivb, cval, *_ = _moments([rng.normal(size=(n, p)) for _ in range(50)],
