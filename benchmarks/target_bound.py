@@ -3,7 +3,8 @@ Panda targets with friction in the model, adaptive SMC against the hybrid contro
 measured criterion, the same hybrid with the oracle criterion (it knows the payload at each
 change: the best identification there is) and, on the UR5, the same law with the plant's
 parameters (the oracle's payload, the plant's friction tables, no adaptation).  RMS error in
-the scenario's windows (from 1 s after each change) and in the first second after each change.
+the scenario's windows (from 1 s after each change), in the first second after each change and
+over the whole interval after each change (from the change to the next, or to the end).
 Run: ``python benchmarks/target_bound.py [ur5|panda]``."""
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ TARGET = {
               "plant.friction.preset=panda_gaz2019"],
 }
 MODEL_FRICTION = ["controller.friction.epsilon=0.05"]  # docs/method.md section 11, its defaults
-WINDOWS = {"after_pickup": [6.0, 12.0], "after_drop": [13.0, 20.0], "pickup_1s": [5.0, 6.0], "drop_1s": [12.0, 13.0]}
+WINDOWS = {"after_pickup": [6.0, 12.0], "after_drop": [13.0, 20.0], "pickup_1s": [5.0, 6.0], "drop_1s": [12.0, 13.0],
+           "pickup_all": [5.0, 12.0], "drop_all": [12.0, 20.0]}
 
 
 def oracle_of(config: Path) -> dict:
@@ -66,19 +68,21 @@ def scenarios(which: str):
 def main(which: str) -> None:
     print(f"\n{which}, issue-16 target with friction in the model: RMS error (rad) after the pick-up / after the drop\n")
     print("| controller | windows from 1 s after each change | ratio (adaptive SMC / row) | first second after each change "
-          "| ratio | re-identifies |")
-    print("|---|---|---|---|---|---|")
+          "| ratio | whole interval after each change | ratio | re-identifies |")
+    print("|---|---|---|---|---|---|---|---|")
     base = None
     for label, sc, reid in scenarios(which):
         sc = sc.with_overrides({"metrics.windows": WINDOWS})
         tr = sc.run(raise_on_divergence=False)
         w = sc.metrics(tr)["windows"]
-        r = [w[k]["rms_error"] for k in ("after_pickup", "after_drop", "pickup_1s", "drop_1s")]
+        r = [w[k]["rms_error"] for k in ("after_pickup", "after_drop", "pickup_1s", "drop_1s", "pickup_all",
+                                                    "drop_all")]
         base = base or r
         re = " / ".join("never" if x["seconds"] is None else f"{x['seconds']:.2f} s"
                         for x in reidentification(sc, tr)) if reid else "-"
         print(f"| {label} | {r[0]:.3g} / {r[1]:.3g} | {base[0] / r[0]:.2g}x / {base[1] / r[1]:.2g}x | "
-              f"{r[2]:.3g} / {r[3]:.3g} | {base[2] / r[2]:.2g}x / {base[3] / r[3]:.2g}x | {re} |"
+              f"{r[2]:.3g} / {r[3]:.3g} | {base[2] / r[2]:.2g}x / {base[3] / r[3]:.2g}x | "
+              f"{r[4]:.3g} / {r[5]:.3g} | {base[4] / r[4]:.2g}x / {base[5] / r[5]:.2g}x | {re} |"
               + ("" if tr.status == "ok" else f" ({tr.status})"), flush=True)
 
 

@@ -247,6 +247,42 @@ def test_the_realarm_configs_re_identify_within_half_a_second(arm, shipped_slow)
     assert 2.0 < min(ratio) and max(ratio) < 5.0, ratio
 
 
+def _target_bound():
+    """benchmarks/target_bound.py, the script of docs/comparison.md's "What bounds the ratio"."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "target_bound.py"
+    spec = importlib.util.spec_from_file_location("target_bound", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("arm", ["ur5", "panda"])
+def test_what_bounds_the_ratio_the_oracle_criterion(arm):
+    """docs/comparison.md, "What bounds the ratio": on issue 16's targets the hybrid controller
+    with the oracle criterion (reset to the plant's payload at each change: the best
+    identification there is) against adaptive SMC with the same parameterisation.  From 1 s
+    after each change it is under the issue's 5x on both arms (UR5 1.7x / 2.0x, Panda 2.6x /
+    3.1x); in the first second it is far over it (UR5 11x / 9x, Panda 16x / 14x: that is the
+    mechanism, and without the oracle's resets it fails); over the whole interval after each
+    change the UR5's drop stays under 5x (5.1x / 4.3x; Panda 12x / 9.1x)."""
+    tb = _target_bound()
+    rows = {label.split(",")[0] if label.startswith("adaptive") else label: sc for label, sc, _ in tb.scenarios(arm)}
+    keys = ("after_pickup", "after_drop", "pickup_1s", "drop_1s", "pickup_all", "drop_all")
+    rms = {}
+    for label in ("adaptive SMC", "hybrid, oracle criterion"):
+        sc = rows[label].with_overrides({"metrics.windows": tb.WINDOWS})
+        w = sc.metrics(sc.run())["windows"]
+        rms[label] = np.array([w[k]["rms_error"] for k in keys])
+    ratio = rms["adaptive SMC"] / rms["hybrid, oracle criterion"]
+    assert max(ratio[:2]) < 5.0 and min(ratio[2:4]) > 5.0, ratio
+    if arm == "ur5":
+        assert ratio[5] < 5.0, ratio
+    else:
+        assert min(ratio[4:]) > 5.0, ratio
+
+
 def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identification():
     """docs/nonidealities.md, "Sensor noise on top of the target": the realarm configs with
     white noise on the measured q (sigma) and q-dot (10 sigma).  On the UR5, sigma = 1e-5 rad
