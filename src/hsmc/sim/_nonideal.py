@@ -2,9 +2,12 @@
 
 The settings are ``sim.nonideal.NonIdealities`` (units, presets, checks); this module is what
 both simulation paths run of them, one implementation: the compiled loop (``sim._loop``) and
-the general path (``sim.simulator``) call the same stage functions.  They are called, not
-inlined, so each is compiled once per process whichever of the loop's specialisations runs
-(inlined, they added a second RK4 and four forward dynamics to each specialisation's compile).
+the general path (``sim.simulator``) call the same stage functions.  The RK4 with friction
+(:func:`rk4_friction`) is called, not inlined, so it is compiled once per process whichever of
+the loop's specialisations runs (inlined, it added a second RK4 and four forward dynamics to
+each specialisation's compile).  The small stages (:func:`sense`, :func:`feedback`,
+:func:`command`, :func:`lag_step`, :func:`end_period`) are inlined: called, passing their
+bundles cost about 0.3 µs per control sample, more than their work.
 
 Contract:
 
@@ -118,7 +121,7 @@ def friction(st, v, out):
         out[j] = f
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def sense(st, c, qm, dqm, kg):
     """Contract 2a, in place on the measurement (qm, dqm)."""
     for j in range(qm.shape[0]):
@@ -133,7 +136,7 @@ def sense(st, c, qm, dqm, kg):
             dqm[j] = c.vf[j]
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def feedback(st, c, feed, tau_prev, kg, k):
     """Contract 2b: tau_prev (the criterion's applied torque of the last period) rewritten."""
     if kg == 0 or not st.feedback:
@@ -146,7 +149,7 @@ def feedback(st, c, feed, tau_prev, kg, k):
         tau_prev[j] = x
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def command(st, c, feed, tau, kg, k):
     """Contract 2c: the actuator's input ``c.u`` from the controller's torque of sample kg."""
     n = tau.shape[0]
@@ -174,7 +177,7 @@ def command(st, c, feed, tau, kg, k):
             c.lag[j] = x
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def lag_step(st, c):
     """Contract 2d's lag: ``c.out`` = the torque of this integration step."""
     for j in range(c.u.shape[0]):
@@ -228,7 +231,7 @@ def rk4_friction(rob, rws, q, dq, tau, theta, h, st, c):
         dq[j] = dq[j] + w * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
 
 
-@njit(**LOOP)
+@njit(**JIT)
 def end_period(st, c, feed, q, dq, qm, dqm, m, k):
     """Contract 2e: the period's mean applied and friction torques (kept for 2b, logged)."""
     for j in range(q.shape[0]):
