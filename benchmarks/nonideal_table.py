@@ -55,7 +55,7 @@ UR5["issue target, friction in the model, rho = 20 /s"] = UR5["issue target, fri
 UR5["the same, both at the tuned grid's gains"] = UR5["issue target, friction in the model"] + TUNED["ur5"]
 PANDA["issue target, friction in the model, rho = 20 /s"] = PANDA["issue target, friction in the model"] + RHO20
 PANDA["the same, both at the tuned grid's gains"] = PANDA["issue target, friction in the model"] + TUNED["panda"]
-# sensor noise on top of the rho = 20 rows (the *_payload_realarm.toml configs): white noise of sigma on the measured q
+# sensor noise on top of the rho = 20 rows (the *_payload_realarm.toml configs by least squares): white noise of sigma on the measured q
 # and 10 sigma on q-dot (seed 0), sigma from below one encoder count (2^18 per revolution: 2.4e-5 rad) to the
 # compare grids' noise condition (1e-4 rad)
 for sigma in (1e-5, 3e-5, 1e-4):

@@ -51,7 +51,10 @@ def scenarios(which: str):
     oracle = Scenario.from_dict(apply_settings(oracle_of(config), sets), config.parent)
     rows = [("adaptive SMC, same parameterisation", hybrid.baseline(), False),
             ("hybrid, measured criterion (shipped)", hybrid, True),
-            ("hybrid, measured criterion, rho = 20 /s (the realarm config)",
+            ("hybrid, measured criterion, rho = 20 /s, by least squares",
+             Scenario.from_toml(ROOT / "configs" / f"{which}_payload_realarm.toml",
+                                settings=["controller.criterion.instruments=none"]), True),
+            ("hybrid, measured criterion, rho = 20 /s, instruments (the realarm config)",
              Scenario.from_toml(ROOT / "configs" / f"{which}_payload_realarm.toml"), True),
             ("hybrid, oracle criterion", oracle, True)]
     if which == "ur5":  # the plant's friction is viscous + Coulomb: the model can hold it exactly

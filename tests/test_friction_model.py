@@ -221,29 +221,34 @@ def test_ur5_target_with_friction_in_the_model():
 @pytest.mark.parametrize("arm,shipped_slow", [("ur5", 0), ("panda", 1)])
 def test_the_realarm_configs_re_identify_within_half_a_second(arm, shipped_slow):
     """configs/{ur5,panda}_payload_realarm.toml: issue 16's target conditions in the plant, friction
-    in the model and the criterion's memory at the auto-tune's choice rho = 20 /s
-    (docs/nonidealities.md).  The hybrid is within one candidate within 0.5 s of each change
-    (measured: UR5 0.29 s / 0.08 s, Panda 0.12 s / 0.07 s); with the shipped memory (5 /s) it is
-    not (UR5 0.65 s after the pick-up, Panda 0.74 s after the drop), so the memory is what
-    does it.  The ratio to adaptive SMC with the same parameterisation stays under the issue's
-    5x (UR5 3.8x / 3.3x, Panda 2.5x / 2.4x)."""
+    in the model, the criterion's memory at the auto-tune's choice rho = 20 /s and its moments
+    fitted with instruments (docs/nonidealities.md).  The hybrid is within one candidate within
+    0.5 s of each change (measured: UR5 0.12 s / 0.08 s, Panda 0.12 s / 0.11 s).  By least
+    squares it is too at rho = 20 /s (UR5 0.29 s / 0.08 s, Panda 0.12 s / 0.07 s) but not with
+    the shipped memory, 5 /s (UR5 0.65 s after the pick-up, Panda 0.74 s after the drop); with
+    instruments that memory does it as well (UR5 0.19 s / 0.14 s, Panda 0.15 s / 0.09 s).  The
+    ratio to adaptive SMC with the same parameterisation stays under the issue's 5x (UR5 3.6x /
+    3.4x, Panda 2.5x / 2.9x)."""
     from hsmc import Scenario
     from hsmc.study.compare import reidentification
     seconds, ratio = {}, {}
-    for rho in (20.0, 5.0):
-        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml",
-                                settings=[] if rho == 20.0 else [f"controller.criterion.forgetting={rho}"])
-        if rho == 20.0:
+    for rho, inst in ((20.0, "reference"), (20.0, "none"), (5.0, "none"), (5.0, "reference")):
+        shipped = rho == 20.0 and inst == "reference"
+        sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml", settings=[] if shipped else [
+            f"controller.criterion.forgetting={rho}", f"controller.criterion.instruments={inst}"])
+        if shipped:
             c = sc.config
-            assert c.controller.criterion.forgetting == 20.0 and sc.components().nonideal.friction is not None
+            assert c.controller.criterion.forgetting == 20.0 and c.controller.criterion.instruments == "reference"
+            assert sc.components().nonideal.friction is not None
         tr = sc.run()
-        seconds[rho] = [r["seconds"] for r in reidentification(sc, tr)]
-        if rho == 20.0:
+        seconds[rho, inst] = [r["seconds"] for r in reidentification(sc, tr)]
+        if shipped:
             a = sc.baseline()
             w, wa = sc.metrics(tr)["windows"], a.metrics(a.run())["windows"]
             ratio = [wa[k]["rms_error"] / w[k]["rms_error"] for k in ("after_pickup", "after_drop")]
-    assert all(s is not None and s < 0.5 for s in seconds[20.0]), seconds
-    assert seconds[5.0][shipped_slow] > 0.5, seconds  # the shipped 0.2 s memory is what misses it
+    for key in ((20.0, "reference"), (20.0, "none"), (5.0, "reference")):
+        assert all(s is not None and s < 0.5 for s in seconds[key]), seconds
+    assert seconds[5.0, "none"][shipped_slow] > 0.5, seconds  # by least squares the 0.2 s memory misses it
     assert 2.0 < min(ratio) and max(ratio) < 5.0, ratio
 
 
@@ -284,8 +289,8 @@ def test_what_bounds_the_ratio_the_oracle_criterion(arm):
 
 
 def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identification():
-    """docs/nonidealities.md, "Sensor noise on top of the target": the realarm configs with
-    white noise on the measured q (sigma) and q-dot (10 sigma).  On the UR5, sigma = 1e-5 rad
+    """docs/nonidealities.md, "Sensor noise on top of the target": the realarm configs by least
+    squares (instruments = "none") with white noise on the measured q (sigma) and q-dot (10 sigma).  On the UR5, sigma = 1e-5 rad
     (under half an encoder count) keeps both re-identifications within 0.5 s; on the Panda,
     sigma = 1e-4 rad (the compare grids' noise) biases the criterion's estimate toward zero
     (1.89 / 0.36 kg for 3 / 1 kg), no change is re-identified, and the hybrid's error is
@@ -296,7 +301,8 @@ def test_sensor_noise_biases_the_measured_criterion_and_ends_the_re_identificati
 
     def run(arm, sigma, extra=()):
         sc = Scenario.from_toml(f"src/hsmc/configs/{arm}_payload_realarm.toml", settings=[
-            f"simulation.noise.q={sigma}", f"simulation.noise.dq={10 * sigma}", "simulation.noise.seed=0", *extra])
+            f"simulation.noise.q={sigma}", f"simulation.noise.dq={10 * sigma}", "simulation.noise.seed=0",
+            "controller.criterion.instruments=none", *extra])
         tr, a = sc.run(), sc.baseline()
         ta = a.run()
         w, wa = sc.metrics(tr)["windows"], a.metrics(ta)["windows"]

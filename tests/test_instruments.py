@@ -155,14 +155,18 @@ def test_validate_refuses_bad_instruments_naming_the_field(tmp_path, text, words
 
 def test_least_squares_dumps_as_before_instruments_existed():
     """``instruments = "none"`` is not in the resolved config (run ids and sweep identities of
-    every earlier result are unchanged); "reference" is, and gives another run id."""
+    every earlier result are unchanged); "reference" is, and gives another run id.  The realarm
+    configs ship "reference"."""
     from hsmc import Scenario
     from hsmc.study.batch import run_id
-    sc = Scenario.from_toml("src/hsmc/configs/ur5_payload_realarm.toml")
+    assert "instruments" not in Scenario.from_toml("src/hsmc/configs/ur5_payload.toml").to_dict()["controller"][
+        "criterion"]
+    sc = Scenario.from_toml("src/hsmc/configs/ur5_payload_realarm.toml", settings=["controller.criterion.instruments=none"])
     assert "instruments" not in sc.to_dict()["controller"]["criterion"]
     iv = sc.with_overrides({"controller.criterion.instruments": "reference"})
     assert iv.to_dict()["controller"]["criterion"]["instruments"] == "reference"
     assert run_id(iv) != run_id(sc)
+    assert run_id(iv) == run_id(Scenario.from_toml("src/hsmc/configs/ur5_payload_realarm.toml"))
     assert Scenario.from_dict(iv.to_dict()).to_dict() == iv.to_dict()
 
 
