@@ -203,15 +203,12 @@ def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
     Layout (first-order filters, ``monitor_update``): mnp[0..3] = W1_f, W2_f, W1 and W2 of
     the previous sample (n x p each); mn[0..4] = tau_f, w10_f, w20_f, w10 and w20 of the
     previous sample (n each), the known parts of the momentum and bias (zero for a robot
-    without one).  Second-order filters (``monitor_update2``) add mnp[4..5] = W1_ff, W2_ff
+    without one).  Second-order filters (``monitor_filter2``) add mnp[4..5] = W1_ff, W2_ff
     and mn[5..7] = tau_ff, w10_ff, w20_ff.  The moments R, b and cval = [c, w] start at
     zero.
     """
-    mnp[:, :, :] = 0.0
+    regressor_filter_init(w1, w2, mnp)
     mn[:, :] = 0.0
-    for k in (0, 2, 4):
-        mnp[k, :, :] = w1
-    mnp[3, :, :] = w2
     for k in (1, 3, 6):
         mn[k, :] = w10
     mn[4, :] = w20
@@ -219,6 +216,15 @@ def monitor_init(w1, w10, w2, w20, mnp, mn, rmat, bvec, cval):
     bvec[:] = 0.0
     cval[0] = 0.0
     cval[1] = 0.0
+
+
+@njit(**JIT)
+def regressor_filter_init(w1, w2, mnp):
+    """The regressor filters' part of ``monitor_init`` (mnp): W1's filters at W1(0), W2's at zero."""
+    mnp[:, :, :] = 0.0
+    for k in (0, 2, 4):
+        mnp[k, :, :] = w1
+    mnp[3, :, :] = w2
 
 
 @njit(**JIT)
@@ -291,9 +297,9 @@ def _moments_update(yf, yf0, mn, row, beta, period, rmat, bvec, cval):
 
 
 @njit(**JIT)
-def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, mnp, mn, rmat, bvec, cval, yf,
-                    yf0):
-    """``monitor_update`` with second-order filters (a/(s+a))^2 (docs/method.md §7).
+def monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0):
+    """``monitor_filter`` with second-order filters (a/(s+a))^2 (docs/method.md §7): Yf, yf0
+    and tau_ff = mn[5] one sample on (the moments follow from ``_moments_update`` with row 5).
 
     The regressor is Yf = a (W1_f - W1_ff) + W2_ff, the image of dp/dt under
     a^2 s/(s+a)^2, and the target tau_ff.  With the first-order filter the regressor holds
@@ -304,13 +310,6 @@ def monitor_update2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, beta, period, 
     Data, Springer 2008).  The second stage is the same first-order-hold recursion on the
     first stage's samples.  Layout: ``monitor_init``.
     """
-    monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0)
-    _moments_update(yf, yf0, mn, 5, beta, period, rmat, bvec, cval)
-
-
-@njit(**JIT)
-def monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, yf0):
-    """``monitor_update2``'s filters alone: Yf, yf0 and tau_ff = mn[5] one sample on."""
     n = w1.shape[0]
     for j in range(n):
         f0 = alpha * mn[0, j] + (g0 + g1) * tau_prev[j]
@@ -330,7 +329,7 @@ def monitor_filter2(w1, w10, w2, w20, tau_prev, a, alpha, g0, g1, mnp, mn, yf, y
 
 @njit(**JIT)
 def regressor_filter2(w1, w2, a, alpha, g0, g1, mnp, yf):
-    """The regressor part of ``monitor_filter2`` (states in mnp[0..5])."""
+    """The regressor part of ``monitor_filter2`` (states in mnp[0..5]); the instruments' too."""
     n, p = w1.shape
     for j in range(n):
         for i in range(p):
@@ -646,10 +645,7 @@ def instrument_init(z1, z2, mnz):
     """Initial state of the instruments' filters, ``monitor_init``'s layout for the regressor
     part: the momentum regressor's filters start at Z1(0), so the instrument's derivative
     filter starts at zero; Z2's at zero."""
-    mnz[:, :, :] = 0.0
-    for k in (0, 2, 4):
-        mnz[k, :, :] = z1
-    mnz[3, :, :] = z2
+    regressor_filter_init(z1, z2, mnz)
 
 
 @njit(**LOOP)
